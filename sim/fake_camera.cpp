@@ -57,6 +57,12 @@ void FakeGvCamera::start() {
                                  static_cast<guint32>(spec_.exposure_s * kUsPerS));
   arv_fake_camera_set_fill_pattern(
       fake, reinterpret_cast<ArvFakeCameraFillPattern>(&FakeGvCamera::fill_callback), this);
+  if (packet_loss_ > 0.0) set_packet_loss(packet_loss_);
+}
+
+void FakeGvCamera::set_packet_loss(double probability) {
+  packet_loss_ = std::clamp(probability, 0.0, 1.0);
+  if (gv_) g_object_set(gv_, "gvsp-lost-ratio", packet_loss_, nullptr);
 }
 
 void FakeGvCamera::stop() {

@@ -36,6 +36,9 @@ class FakeGvCamera {
   void start();
   void stop();  // the device disappears from the network (fault camera_lost); safe to repeat
   bool running() const { return gv_ != nullptr; }
+  // Fault packet_drop: each GVSP packet is dropped with this probability (0 <= p <= 1; Aravis's
+  // "gvsp-lost-ratio"); kept across stop()/start().
+  void set_packet_loss(double probability);
   std::uint64_t frames() const { return frames_.load(); }
   const CameraSpec& spec() const { return spec_; }
 
@@ -50,6 +53,7 @@ class FakeGvCamera {
   drivers::TimeNs start_ns_;
   TruthWriter* truth_;
   ArvGvFakeCamera* gv_ = nullptr;
+  double packet_loss_ = 0.0;
   std::atomic<std::uint64_t> frames_{0};
   std::vector<std::uint8_t> scratch_;
   std::vector<TargetTruth> truth_targets_;

@@ -9,6 +9,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstring>
+#include <functional>
 #include <iostream>
 #include <memory>
 #include <optional>
@@ -19,9 +20,11 @@
 
 #include <opencv2/core/utility.hpp>
 
+#include "sim/canopen/canopen_rig.hpp"
 #include "sim/fake_camera.hpp"
 #include "sim/gv_client.hpp"
 #include "sim/inprocess.hpp"
+#include "sim/modbus/modbus_rig.hpp"
 #include "sim/rig_sim.hpp"
 #include "sim/scenario.hpp"
 #include "sim/truth.hpp"
@@ -48,6 +51,7 @@ struct Args {
   std::string pull;  // comma-separated device ids: client mode
   double pull_seconds = 3.0;
   int packet_size = 8000;
+  canopen::CanopenRigOptions can_hub;  // --can-hub HOST:PORT
 };
 
 double process_cpu_s() {
@@ -66,6 +70,7 @@ void usage(std::FILE* to) {
                "  --virtual        in-process virtual clock, faster than real time, repeatable\n"
                "  --truth FILE     write JSON-lines ground truth (docs/simulator.md)\n"
                "  --masks          include target masks (row runs) in the truth file\n"
+               "  --can-hub H:P    CANopen UDP hub address (default 127.0.0.1:11898)\n"
                "       ptztrack-sim --pull ID[,ID...] [--seconds S] [--packet-size BYTES]\n"
                "  client mode: stream from GigE Vision devices, print frame counts as JSON\n"
                "Real-time mode serves each camera on its own loopback address: run it under\n"
@@ -116,6 +121,15 @@ std::optional<Args> parse_args(int argc, char** argv) {
       }
       if (k == "--seconds") a.pull_seconds = d;
       else a.packet_size = static_cast<int>(d);
+    } else if (k == "--can-hub") {
+      auto v = value();
+      if (!v) return std::nullopt;
+      try {
+        a.can_hub = canopen::parse_hub_address(*v);
+      } catch (const std::invalid_argument& e) {
+        std::fprintf(stderr, "ptztrack-sim: --can-hub: %s\n", e.what());
+        return std::nullopt;
+      }
     } else if (k == "--masks") {
       a.masks = true;
     } else if (k == "--help" || k == "-h") {
@@ -149,7 +163,7 @@ int run_virtual_mode(RigSim& rig, double duration, TruthWriter* truth) {
   return 0;
 }
 
-int run_real_time(RigSim& rig, double duration, TruthWriter* truth) {
+int run_real_time(RigSim& rig, double duration, TruthWriter* truth, const Args& args) {
   const Scenario& s = rig.scenario();
   const auto start = std::chrono::steady_clock::now();
   const ptz::drivers::TimeNs start_ns =
@@ -163,19 +177,27 @@ int run_real_time(RigSim& rig, double duration, TruthWriter* truth) {
                  s.cameras[i].height, ptz::drivers::to_string(s.cameras[i].pixel_format),
                  s.cameras[i].frame_rate_hz, s.cameras[i].address.c_str());
   }
-  // TODO(sim): CANopen CiA 402 slaves (sim/canopen) and Modbus drives (sim/modbus) are served by
-  // their modules; until they are wired in here, the drive models step in-process and hold still.
-  for (const auto& d : s.drives) {
-    std::fprintf(stderr, "ptztrack-sim: drive %s (%s) modelled in-process (protocol server: TODO)\n",
-                 d.name.c_str(), to_string(d.protocol));
-  }
+  // The drives on the wire: CiA 402 slaves behind a UDP CAN hub, Modbus drives on their servers.
+  // Both move RigSim's drive models under rig.mutex(): the motion the protocols command is the
+  // motion the cameras render and the truth file records.
+  canopen::CanopenRig can(rig, args.can_hub);
+  can.start();
+  modbus::ModbusRig mb(rig);
+  mb.start();
+  for (const auto& line : can.describe()) std::fprintf(stderr, "ptztrack-sim: drive %s\n", line.c_str());
+  for (const auto& line : mb.describe()) std::fprintf(stderr, "ptztrack-sim: drive %s\n", line.c_str());
   // Statistics window: from the moment every camera is streaming (a client started acquisition)
   // to the end, so that the CPU share reflects rendering + serving, not waiting for a client.
   double cpu0 = 0.0;
   std::optional<std::chrono::steady_clock::time_point> window_start;
   std::vector<std::uint64_t> frames0(cams.size(), 0);
   size_t next_fault = 0;
-  std::vector<std::pair<double, size_t>> restore;  // (time, camera) to bring back
+  struct Restore {
+    double at_s;
+    std::string event;        // truth event when it ends
+    std::function<void()> undo;
+  };
+  std::vector<Restore> restore;  // faults with a duration, to end
   double next_truth = 0.0;
   auto next_tick = start;
   while (!g_stop) {
@@ -209,22 +231,47 @@ int run_real_time(RigSim& rig, double duration, TruthWriter* truth) {
       std::fprintf(stderr, "ptztrack-sim: t=%.2f fault %s on %s\n", t, to_string(f.kind),
                    f.device.c_str());
       if (truth) truth->write_event(t, std::string(to_string(f.kind)) + " " + f.device);
-      if (f.kind == FaultKind::kCameraLost) {
-        const int i = rig.camera_index(f.device);
-        cams[static_cast<size_t>(i)]->stop();
-        restore.push_back({t + f.duration_s, static_cast<size_t>(i)});
-      } else if (f.kind == FaultKind::kDriveFault || f.kind == FaultKind::kEmergency) {
-        std::lock_guard lock(rig.mutex());
-        rig.drive(f.device)->inject_fault();
-      } else {
-        std::fprintf(stderr, "ptztrack-sim: fault %s is not simulated in this mode yet\n",
-                     to_string(f.kind));
+      const double until = f.duration_s > 0.0 ? t + f.duration_s : duration + 1.0;
+      bool applied = true;
+      switch (f.kind) {
+        case FaultKind::kCameraLost: {
+          const auto i = static_cast<size_t>(rig.camera_index(f.device));
+          cams[i]->stop();
+          restore.push_back({until, "camera_back " + f.device, [&cams, i] { cams[i]->start(); }});
+          break;
+        }
+        case FaultKind::kPacketDrop: {
+          const auto i = static_cast<size_t>(rig.camera_index(f.device));
+          cams[i]->set_packet_loss(f.probability);
+          restore.push_back({until, "packet_drop_end " + f.device,
+                             [&cams, i] { cams[i]->set_packet_loss(0.0); }});
+          break;
+        }
+        case FaultKind::kHeartbeatLoss:
+          applied = can.apply_fault(f, t);  // ended by can.tick()
+          break;
+        case FaultKind::kModbusTimeout:
+          applied = mb.apply_fault(f);  // the server ends the silence itself
+          if (applied) restore.push_back({t + f.duration_s, "modbus_back " + f.device, [] {}});
+          break;
+        case FaultKind::kDriveFault:
+        case FaultKind::kEmergency:
+          // Latched in the drive model and reported by its protocol (EMCY / alarm register).
+          applied = can.apply_fault(f, t) || mb.apply_fault(f);
+          break;
+      }
+      if (!applied) {
+        std::fprintf(stderr, "ptztrack-sim: fault %s on %s: no such device served in this mode\n",
+                     to_string(f.kind), f.device.c_str());
       }
     }
+    for (const auto& name : can.tick(t)) {
+      if (truth) truth->write_event(t, "heartbeat_back " + name);
+    }
     for (auto it = restore.begin(); it != restore.end();) {
-      if (it->first <= t) {
-        cams[it->second]->start();
-        if (truth) truth->write_event(t, "camera_back " + s.cameras[it->second].name);
+      if (it->at_s <= t) {
+        it->undo();
+        if (truth) truth->write_event(t, it->event);
         it = restore.erase(it);
       } else {
         ++it;
@@ -299,7 +346,7 @@ int main(int argc, char** argv) {
     std::signal(SIGINT, on_signal);
     std::signal(SIGTERM, on_signal);
     const int rc = args->virtual_clock ? run_virtual_mode(rig, duration, truth.get())
-                                       : run_real_time(rig, duration, truth.get());
+                                       : run_real_time(rig, duration, truth.get(), *args);
     if (truth) truth->flush();
     return rc;
   } catch (const std::exception& e) {

@@ -69,9 +69,17 @@ void Cia402SlaveOptions::check() const {
   dynamics.check();
 }
 
-Cia402Slave::Cia402Slave(const Cia402SlaveOptions& options, TimeNs now)
-    : options_(options), dynamics_(options.dynamics), sdo_(options.node_id) {
+Cia402Slave::Cia402Slave(const Cia402SlaveOptions& options, TimeNs now, DriveDynamics* external)
+    : options_(options), sdo_(options.node_id) {
+  if (external) {
+    options_.dynamics = external->options();  // the object dictionary describes the shared model
+    dyn_ = external;
+  }
   options_.check();
+  if (!external) {
+    owned_ = std::make_unique<DriveDynamics>(options_.dynamics);
+    dyn_ = owned_.get();
+  }
   last_step_ = now;
   build_object_dictionary();
   nmt_ = NmtState::kBootUp;  // the boot-up message goes out on the first advance()
@@ -119,7 +127,7 @@ void Cia402Slave::build_object_dictionary() {
   }
   od_.add_bytes(od::kScratchDomain, {}, kScratchBytes, rw);
 
-  const double cpr = dynamics_.counts_per_rad();
+  const double cpr = dyn_->counts_per_rad();
   const auto& dyn = options_.dynamics;
   od_.add_int(od::kErrorCode, 2, false, 0, ro, true, 0, kU16Max);
   od_.add_int(od::kControlword, 2, false, 0, rw, true, 0, kU16Max);
@@ -213,9 +221,9 @@ dc::SdoAbort Cia402Slave::check_write(ObjectAddress at, ObjectDictionary::Entry&
     const double window = static_cast<double>(value) / counts_per_rad();
     const double time = static_cast<double>(od_.get(od::kFollowingErrorTimeout)) / kMsPerS;
     if (at == od::kFollowingErrorWindow) {
-      dynamics_.set_following_error_window(window, time);
+      dyn_->set_following_error_window(window, time);
     } else {
-      dynamics_.set_following_error_window(
+      dyn_->set_following_error_window(
           static_cast<double>(od_.get(od::kFollowingErrorWindow)) / counts_per_rad(),
           static_cast<double>(value) / kMsPerS);
     }
@@ -234,7 +242,8 @@ dc::SdoAbort Cia402Slave::check_write(ObjectAddress at, ObjectDictionary::Entry&
 
 void Cia402Slave::step_to(TimeNs now) {
   if (now > last_step_) {
-    dynamics_.step(static_cast<double>(now - last_step_) / kNsPerS);
+    // An external model is stepped by its owner (RigSim::advance_to under the shared mutex).
+    if (owned_) dyn_->step(static_cast<double>(now - last_step_) / kNsPerS);
     last_step_ = now;
   }
 }
@@ -249,7 +258,7 @@ void Cia402Slave::boot(TimeNs now, std::vector<CanFrame>* out, bool reset_applic
     keep.copy_range_from(od_, kCommunicationFirst, kCommunicationLast);
     od_ = std::move(keep);
   }
-  dynamics_.set_enabled(false);
+  dyn_->set_enabled(false);
   state_ = Cia402State::kSwitchOnDisabled;
   mode_display_ = 0;
   master_heard_.reset();
@@ -387,7 +396,7 @@ void Cia402Slave::on_sync(TimeNs now, std::vector<CanFrame>* out) {
   if (state_ == Cia402State::kOperationEnabled &&
       mode_display_ == static_cast<std::int8_t>(OperationMode::kCyclicSynchronousPosition)) {
     const std::int64_t target = clip_to_limits(od_.get(od::kTargetPosition));
-    dynamics_.set_cyclic_setpoint(rad(target), period);
+    dyn_->set_cyclic_setpoint(rad(target), period);
   }
   update_actuals();
   send_tpdos(out);
@@ -401,7 +410,7 @@ void Cia402Slave::process_controlword(TimeNs now, std::vector<CanFrame>* out) {
   const Cia402State before = state_;
   if (state_ == Cia402State::kFault) {
     if (reset_edge) {
-      dynamics_.clear_fault();
+      dyn_->clear_fault();
       heartbeat_lost_ = false;
       master_heard_.reset();
       fault_stopping_ = false;
@@ -416,32 +425,32 @@ void Cia402Slave::process_controlword(TimeNs now, std::vector<CanFrame>* out) {
   }
   if (state_ != before) {
     if (state_ == Cia402State::kOperationEnabled) {
-      dynamics_.set_enabled(false);  // fresh hold at the current position
-      dynamics_.set_enabled(true);
+      dyn_->set_enabled(false);  // fresh hold at the current position
+      dyn_->set_enabled(true);
       mode_display_ = static_cast<std::int8_t>(od_.get(od::kModesOfOperation));
       homing_active_ = false;
     } else if (state_ == Cia402State::kQuickStopActive) {
-      dynamics_.quick_stop();
+      dyn_->quick_stop();
     } else if (!powered(state_)) {
-      dynamics_.set_enabled(false);
+      dyn_->set_enabled(false);
     }
   }
   if (state_ == Cia402State::kOperationEnabled) {
     const auto mode = static_cast<std::int8_t>(od_.get(od::kModesOfOperation));
     if (mode != mode_display_) {
       mode_display_ = mode;
-      dynamics_.halt();
+      dyn_->halt();
       homing_active_ = false;
       setpoint_ack_ = false;
     }
     if (c & cw::kHalt) {
-      dynamics_.halt();
+      dyn_->halt();
     } else if (mode_display_ == static_cast<std::int8_t>(OperationMode::kProfilePosition)) {
       if (bit4_edge) {
         std::int64_t target = od_.get(od::kTargetPosition);
-        if (c & cw::kRelative) target += std::llround(dynamics_.demand_position_rad() * counts_per_rad());
+        if (c & cw::kRelative) target += std::llround(dyn_->demand_position_rad() * counts_per_rad());
         target = clip_to_limits(target);
-        dynamics_.move_to(rad(target), rad(od_.get(od::kProfileVelocity)),
+        dyn_->move_to(rad(target), rad(od_.get(od::kProfileVelocity)),
                           rad(od_.get(od::kProfileAcceleration)));
         setpoint_ack_ = true;
       } else if (!(c & cw::kNewSetpoint)) {
@@ -452,12 +461,12 @@ void Cia402Slave::process_controlword(TimeNs now, std::vector<CanFrame>* out) {
       homing_attained_ = false;
       const auto method = static_cast<std::int8_t>(od_.get(od::kHomingMethod));
       if (method == dc::kHomingOnCurrentPosition) {
-        dynamics_.set_encoder_position(rad(od_.get(od::kHomeOffset)));
+        dyn_->set_encoder_position(rad(od_.get(od::kHomeOffset)));
         homing_attained_ = true;
       } else if (method == dc::kHomingOnHomeSwitchPositive) {
-        const double target = dynamics_.measured_position_rad() +
-                              (options_.home_switch_rad - dynamics_.true_position_rad());
-        dynamics_.move_to(target, rad(od_.get(od::kHomingSpeedSwitch)),
+        const double target = dyn_->measured_position_rad() +
+                              (options_.home_switch_rad - dyn_->true_position_rad());
+        dyn_->move_to(target, rad(od_.get(od::kHomingSpeedSwitch)),
                           rad(od_.get(od::kHomingAcceleration)));
         homing_active_ = true;
       } else {
@@ -481,17 +490,17 @@ void Cia402Slave::enter_fault(std::uint16_t code, std::uint8_t error_register, T
   if (state_ == Cia402State::kFaultReactionActive || state_ == Cia402State::kFault) return;
   if (state_ == Cia402State::kOperationEnabled || state_ == Cia402State::kQuickStopActive) {
     state_ = Cia402State::kFaultReactionActive;
-    dynamics_.quick_stop();
+    dyn_->quick_stop();
   } else {
     state_ = Cia402State::kFault;
-    dynamics_.set_enabled(false);
+    dyn_->set_enabled(false);
   }
   homing_active_ = false;
 }
 
 void Cia402Slave::inject_fault(std::uint16_t emcy_code, TimeNs now, std::vector<CanFrame>* out) {
   step_to(now);
-  dynamics_.inject_fault();
+  dyn_->inject_fault();
   enter_fault(emcy_code, dc::error_register::kManufacturer, now, out);
 }
 
@@ -516,24 +525,24 @@ void Cia402Slave::advance(TimeNs now, std::vector<CanFrame>* out) {
     enter_fault(emcy::kHeartbeat, dc::error_register::kCommunication, now, out);
   }
   // Motion faults detected by the dynamics.
-  if (dynamics_.fault() != DriveFault::kNone && state_ != Cia402State::kFaultReactionActive &&
+  if (dyn_->fault() != DriveFault::kNone && state_ != Cia402State::kFaultReactionActive &&
       state_ != Cia402State::kFault) {
-    const std::uint16_t code = dynamics_.fault() == DriveFault::kFollowingError ? emcy::kFollowingError
-                               : dynamics_.fault() == DriveFault::kHardLimit  ? emcy::kReferenceLimit
+    const std::uint16_t code = dyn_->fault() == DriveFault::kFollowingError ? emcy::kFollowingError
+                               : dyn_->fault() == DriveFault::kHardLimit  ? emcy::kReferenceLimit
                                                                               : emcy::kGeneric;
     enter_fault(code, dc::error_register::kManufacturer, now, out);
   }
-  if (homing_active_ && dynamics_.target_reached()) {
-    dynamics_.set_encoder_position(rad(od_.get(od::kHomeOffset)));
-    dynamics_.halt();
+  if (homing_active_ && dyn_->target_reached()) {
+    dyn_->set_encoder_position(rad(od_.get(od::kHomeOffset)));
+    dyn_->halt();
     homing_active_ = false;
     homing_attained_ = true;
   }
-  if (state_ == Cia402State::kFaultReactionActive && dynamics_.target_reached()) {
+  if (state_ == Cia402State::kFaultReactionActive && dyn_->target_reached()) {
     state_ = Cia402State::kFault;
-    dynamics_.set_enabled(false);
+    dyn_->set_enabled(false);
   }
-  if (heartbeat_lost_ && !events_.stopped_at && dynamics_.velocity_rad_s() == 0.0) {
+  if (heartbeat_lost_ && !events_.stopped_at && dyn_->velocity_rad_s() == 0.0) {
     events_.stopped_at = now;
   }
   update_actuals();
@@ -546,7 +555,7 @@ std::uint16_t Cia402Slave::statusword() const {
     s |= sw::kVoltageEnabled;
   }
   if (internal_limit_) s |= sw::kInternalLimit;
-  const bool at_rest = dynamics_.target_reached();
+  const bool at_rest = dyn_->target_reached();
   if (state_ == Cia402State::kOperationEnabled) {
     switch (static_cast<OperationMode>(mode_display_)) {
       case OperationMode::kProfilePosition:
@@ -564,17 +573,17 @@ std::uint16_t Cia402Slave::statusword() const {
   } else if (state_ == Cia402State::kQuickStopActive && at_rest) {
     s |= sw::kTargetReached;
   }
-  if (dynamics_.fault() == DriveFault::kFollowingError) s |= sw::kFollowingError;
+  if (dyn_->fault() == DriveFault::kFollowingError) s |= sw::kFollowingError;
   return s;
 }
 
 void Cia402Slave::update_actuals() {
   const double cpr = counts_per_rad();
   od_.set(od::kStatusword, statusword());
-  od_.set(od::kPositionActual, std::clamp(dynamics_.encoder_counts(), kI32Min, kI32Max));
-  od_.set(od::kVelocityActual, saturate_i32(dynamics_.velocity_rad_s() * cpr));
-  od_.set(od::kFollowingErrorActual, saturate_i32(dynamics_.following_error_rad() * cpr));
-  od_.set(od::kPositionDemand, saturate_i32(dynamics_.demand_position_rad() * cpr));
+  od_.set(od::kPositionActual, std::clamp(dyn_->encoder_counts(), kI32Min, kI32Max));
+  od_.set(od::kVelocityActual, saturate_i32(dyn_->velocity_rad_s() * cpr));
+  od_.set(od::kFollowingErrorActual, saturate_i32(dyn_->following_error_rad() * cpr));
+  od_.set(od::kPositionDemand, saturate_i32(dyn_->demand_position_rad() * cpr));
   od_.set(od::kModesOfOperationDisplay, mode_display_);
 }
 
@@ -606,9 +615,25 @@ void Cia402Slave::send_tpdos(std::vector<CanFrame>* out) {
 
 SlaveHost::SlaveHost(std::unique_ptr<dc::CanTransport> transport,
                      std::vector<Cia402SlaveOptions> slaves, int realtime_priority)
-    : transport_(std::move(transport)), realtime_priority_(realtime_priority) {
+    : SlaveHost(std::move(transport), std::move(slaves), {}, nullptr, realtime_priority) {}
+
+SlaveHost::SlaveHost(std::unique_ptr<dc::CanTransport> transport,
+                     std::vector<Cia402SlaveOptions> slaves, std::vector<DriveDynamics*> external,
+                     std::mutex* external_mutex, int realtime_priority)
+    : transport_(std::move(transport)),
+      mutex_(external_mutex ? external_mutex : &own_mutex_),
+      realtime_priority_(realtime_priority) {
+  if (!external.empty() && external.size() != slaves.size()) {
+    throw std::invalid_argument("SlaveHost: external models must be one per slave");
+  }
+  if (!external.empty() && !external_mutex) {
+    throw std::invalid_argument("SlaveHost: external models need their owner's mutex");
+  }
   const TimeNs now = dc::steady_now_ns();
-  for (const auto& o : slaves) slaves_.push_back(std::make_unique<Cia402Slave>(o, now));
+  for (size_t i = 0; i < slaves.size(); ++i) {
+    slaves_.push_back(
+        std::make_unique<Cia402Slave>(slaves[i], now, external.empty() ? nullptr : external[i]));
+  }
   thread_ = std::thread([this] { run(); });
 }
 
@@ -620,7 +645,7 @@ SlaveHost::~SlaveHost() {
 void SlaveHost::inject_fault(std::size_t i, std::uint16_t emcy_code) {
   std::vector<CanFrame> out;
   {
-    std::lock_guard lock(mutex_);
+    std::lock_guard lock(*mutex_);
     slaves_.at(i)->inject_fault(emcy_code, dc::steady_now_ns(), &out);
   }
   for (const auto& f : out) transport_->send(f);
@@ -636,7 +661,7 @@ void SlaveHost::run() {
     const TimeNs now = dc::steady_now_ns();
     out.clear();
     {
-      std::lock_guard lock(mutex_);
+      std::lock_guard lock(*mutex_);
       for (auto& s : slaves_) {
         if (status == dc::TransportStatus::kOk) s->on_frame(frame, now, &out);
         s->advance(now, &out);

@@ -55,7 +55,11 @@ struct SlaveEvents {
 
 class Cia402Slave {
  public:
-  explicit Cia402Slave(const Cia402SlaveOptions& options, TimeNs now = 0);
+  // `external`: drive this model (owned and stepped by someone else, e.g. RigSim, whose mutex the
+  // caller then holds around every call) instead of an own one built from options.dynamics; the
+  // object dictionary is then built from external->options().
+  explicit Cia402Slave(const Cia402SlaveOptions& options, TimeNs now = 0,
+                       DriveDynamics* external = nullptr);
 
   // A frame seen on the bus at `now`; replies/PDOs/EMCYs are appended to `out`.
   void on_frame(const drivers::canopen::CanFrame& frame, TimeNs now,
@@ -72,10 +76,12 @@ class Cia402Slave {
   NmtState nmt_state() const { return nmt_; }
   Cia402State drive_state() const { return state_; }
   std::int8_t mode_display() const { return mode_display_; }
-  const DriveDynamics& dynamics() const { return dynamics_; }
+  const DriveDynamics& dynamics() const { return *dyn_; }
+  bool owns_dynamics() const { return owned_ != nullptr; }
+  bool silent() const { return silent_; }
   const SlaveEvents& events() const { return events_; }
   ObjectDictionary& object_dictionary() { return od_; }
-  double counts_per_rad() const { return dynamics_.counts_per_rad(); }
+  double counts_per_rad() const { return dyn_->counts_per_rad(); }
 
  private:
   void boot(TimeNs now, std::vector<drivers::canopen::CanFrame>* out, bool reset_application);
@@ -96,7 +102,8 @@ class Cia402Slave {
   std::int64_t clip_to_limits(std::int64_t counts);
 
   Cia402SlaveOptions options_;
-  DriveDynamics dynamics_;
+  std::unique_ptr<DriveDynamics> owned_;  // null with an external model
+  DriveDynamics* dyn_ = nullptr;
   ObjectDictionary od_;
   SdoServer sdo_;
   NmtState nmt_ = NmtState::kBootUp;
@@ -124,6 +131,11 @@ class SlaveHost {
   // realtime_priority: SCHED_FIFO priority of the host thread (0: normal), as CanopenBusOptions.
   SlaveHost(std::unique_ptr<drivers::canopen::CanTransport> transport,
             std::vector<Cia402SlaveOptions> slaves, int realtime_priority = 0);
+  // Slaves over external models (one per slave, e.g. RigSim's drives), all serialised by the
+  // owner's `external_mutex`, which the host then uses as its own lock.
+  SlaveHost(std::unique_ptr<drivers::canopen::CanTransport> transport,
+            std::vector<Cia402SlaveOptions> slaves, std::vector<DriveDynamics*> external,
+            std::mutex* external_mutex, int realtime_priority = 0);
   ~SlaveHost();
   SlaveHost(const SlaveHost&) = delete;
   SlaveHost& operator=(const SlaveHost&) = delete;
@@ -132,7 +144,7 @@ class SlaveHost {
   // Runs `fn(slave)` on slave i under the host's lock (inspection, fault injection).
   template <typename Fn>
   auto with_slave(std::size_t i, Fn&& fn) {
-    std::lock_guard lock(mutex_);
+    std::lock_guard lock(*mutex_);
     return fn(*slaves_.at(i));
   }
   void inject_fault(std::size_t i, std::uint16_t emcy_code);
@@ -141,7 +153,8 @@ class SlaveHost {
   void run();
   std::unique_ptr<drivers::canopen::CanTransport> transport_;
   std::vector<std::unique_ptr<Cia402Slave>> slaves_;
-  std::mutex mutex_;
+  std::mutex own_mutex_;
+  std::mutex* mutex_;  // &own_mutex_, or the external models' owner's mutex
   std::atomic<bool> stop_{false};
   int realtime_priority_ = 0;
   std::thread thread_;
