@@ -1,5 +1,6 @@
 # ptz_daemon: wiring, threads, clocks, configuration, client protocol, outputs, systemd integration.
-# Executables: ptztrackd (daemon/ptztrackd_main.cpp), ptztrack-ctl (daemon/ctl_main.cpp).
+# Executables: ptztrackd (daemon/ptztrackd_main.cpp), ptztrack-ctl (daemon/ctl_main.cpp),
+# ptztrack-sim-calibration (daemon/sim_calibration_main.cpp: the simulator's true rig as files).
 find_package(nlohmann_json REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(TOMLPP REQUIRED IMPORTED_TARGET tomlplusplus)
@@ -8,17 +9,17 @@ file(GLOB PTZ_DAEMON_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cpp
 list(FILTER PTZ_DAEMON_SOURCES EXCLUDE REGEX ".*_main\\.cpp$")
 add_library(ptz_daemon STATIC ${PTZ_DAEMON_SOURCES})
 set(PTZ_DAEMON_DEPS ptz_core ptz_control)
-# calibration joins when the daemon loads calibration files.
-foreach(dep tracking drivers sim)
+foreach(dep tracking calibration drivers sim)
   if(TARGET ptz_${dep})
     list(APPEND PTZ_DAEMON_DEPS ptz_${dep})
   endif()
 endforeach()
 target_link_libraries(ptz_daemon PUBLIC ${PTZ_DAEMON_DEPS} nlohmann_json::nlohmann_json
   PkgConfig::TOMLPP Threads::Threads)
-foreach(exe ptztrackd ptztrack-ctl)
+foreach(exe ptztrackd ptztrack-ctl ptztrack-sim-calibration)
   string(REPLACE "-" "_" stem ${exe})
   string(REPLACE "ptztrack_ctl" "ctl" stem ${stem})
+  string(REPLACE "ptztrack_sim_calibration" "sim_calibration" stem ${stem})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${stem}_main.cpp)
     add_executable(${exe} ${stem}_main.cpp)
     target_link_libraries(${exe} PRIVATE ptz_daemon)

@@ -97,6 +97,11 @@ Config load_config(const std::string& file) {
   if (!fs::is_regular_file(c.calibration_file)) {
     calibration.fail("file", "'" + c.calibration_file + "' does not exist or is not a file");
   }
+  c.slave_intrinsics_file = resolve(calibration.string("slave_intrinsics"), file);
+  if (!fs::is_regular_file(c.slave_intrinsics_file)) {
+    calibration.fail("slave_intrinsics",
+                     "'" + c.slave_intrinsics_file + "' does not exist or is not a file");
+  }
   calibration.finish();
 
   c.master = read_gimbal(root.table("master"));

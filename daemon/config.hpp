@@ -66,7 +66,8 @@ struct ServiceConfig {
 struct Config {
   std::string file;
   SiteConfig site;
-  std::string calibration_file;  // must exist
+  std::string calibration_file;  // pointing calibration (ptztrack-calib fit); must exist
+  std::string slave_intrinsics_file;  // slave camera at its working zoom, OpenCV YAML; must exist
   GimbalConfig master, slave;
   control::PointingOptions pointing;
   std::optional<control::ZoomPolicyOptions> zoom;

@@ -26,8 +26,11 @@ class ConfigTest : public ::testing::Test {
     dir_ = fs::temp_directory_path() / ("ptztrack-config-test-" + std::to_string(::getpid()));
     fs::create_directories(dir_ / "cal");
     std::ofstream(dir_ / "cal" / "calibration.json") << "{}";
+    std::ofstream(dir_ / "cal" / "slave_intrinsics.yaml") << "%YAML:1.0\n";
     sim_ = read_file(fs::path(PTZ_SOURCE_DIR) / "config" / "sim.toml");
     replace(&sim_, "file = \"../build/sim/calibration.json\"", "file = \"cal/calibration.json\"");
+    replace(&sim_, "slave_intrinsics = \"../build/sim/slave_intrinsics.yaml\"",
+            "slave_intrinsics = \"cal/slave_intrinsics.yaml\"");
   }
   void TearDown() override { fs::remove_all(dir_); }
 
@@ -62,7 +65,7 @@ class ConfigTest : public ::testing::Test {
 
 TEST_F(ConfigTest, ShippedSimConfigLoads) {
   const Config c = load_config(write(sim_));
-  EXPECT_EQ(c.master.camera.width, 1024);
+  EXPECT_EQ(c.master.camera.width, 1280);
   EXPECT_EQ(c.slave.pan.protocol, "modbus");
   EXPECT_NEAR(c.slave.pan.max_velocity_rad_s, 90.0 * 3.14159265358979323846 / 180.0, 1e-12);
   EXPECT_TRUE(c.pointing.pan.wraps);  // -180..180 is a full turn
@@ -112,8 +115,8 @@ TEST_F(ConfigTest, OutOfRangeValues) {
 }
 
 TEST_F(ConfigTest, InconsistentLimits) {
-  EXPECT_EQ(error_with("min_deg = -30\nmax_deg = 60\nmax_velocity_deg_s = 90",
-                       "min_deg = 60\nmax_deg = -30\nmax_velocity_deg_s = 90"),
+  EXPECT_EQ(error_with("min_deg = -40\nmax_deg = 40\nmax_velocity_deg_s = 60",
+                       "min_deg = 40\nmax_deg = -40\nmax_velocity_deg_s = 60"),
             "slave.tilt.min_deg: must be below max_deg");
   EXPECT_EQ(error_with("park_tilt_deg = 0", "park_tilt_deg = 80"),
             "service.park_pan_deg/park_tilt_deg: park position outside the slave's soft limits");

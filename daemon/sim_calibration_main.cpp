@@ -1,0 +1,66 @@
+// ptztrack-sim-calibration: writes the simulator's TRUE rig as calibration files, so that the
+// daemon's loop can be measured apart from the calibration's own error (docs/demo.md). A real rig
+// (and the calibration test) gets its files from `ptztrack-calib` instead.
+//
+//   ptztrack-sim-calibration --scenario FILE --out DIR
+//     DIR/calibration.json       pointing calibration, RigModel over the true kinematics and lens
+//     DIR/slave_intrinsics.yaml  the slave camera at the scenario's zoom (OpenCV YAML)
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+#include <string>
+
+#include "calibration/pointing_file.hpp"
+#include "daemon/rig_models.hpp"
+#include "sim/rig_sim.hpp"
+#include "sim/scenario.hpp"
+
+int main(int argc, char** argv) {
+  std::string scenario_path, out;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string k = argv[i];
+    if (k == "--scenario") scenario_path = argv[i + 1];
+    else if (k == "--out") out = argv[i + 1];
+    else {
+      std::fprintf(stderr, "ptztrack-sim-calibration: unknown option %s\n", k.c_str());
+      return 64;
+    }
+  }
+  if (scenario_path.empty() || out.empty() || argc % 2 == 0) {
+    std::fprintf(stderr, "usage: ptztrack-sim-calibration --scenario FILE --out DIR\n");
+    return 64;
+  }
+  try {
+    const ptz::sim::Scenario scenario = ptz::sim::load_scenario(scenario_path);
+    ptz::sim::RigSim rig(scenario);
+    const auto master = static_cast<size_t>(rig.camera_index("master"));
+    const auto slave = static_cast<size_t>(rig.camera_index("slave"));
+    std::shared_ptr<const ptz::core::CameraModel> master_camera =
+        rig.renderer(master).model().clone();
+    const auto slave_camera = rig.renderer(slave).model().clone();
+    const auto* slave_bc = dynamic_cast<const ptz::core::BrownConradyCamera*>(slave_camera.get());
+    if (slave_bc == nullptr) {
+      std::fprintf(stderr, "ptztrack-sim-calibration: %s: the slave lens must be brown_conrady\n",
+                   scenario_path.c_str());
+      return 65;
+    }
+    ptz::core::Plane ground;
+    ground.normal = Eigen::Vector3d::UnitZ();
+    ground.offset_m = 0.0;
+    ptz::calibration::PointingCalibration cal;
+    cal.rig_model = std::make_shared<ptz::core::RigModel>(
+        ptz::core::Rig{rig.kinematics(ptz::sim::GimbalRole::kMaster),
+                       rig.kinematics(ptz::sim::GimbalRole::kSlave)},
+        master_camera, ground);
+    cal.report.recommended = ptz::core::PointingModelKind::kRigModel;
+    cal.report.reason = "simulator truth (ptztrack-sim-calibration), not a fit";
+    std::filesystem::create_directories(out);
+    ptz::calibration::save_pointing_calibration(cal, out + "/calibration.json");
+    ptz::daemon::write_intrinsics_yaml(out + "/slave_intrinsics.yaml", *slave_bc);
+    std::printf("%s/calibration.json\n%s/slave_intrinsics.yaml\n", out.c_str(), out.c_str());
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "ptztrack-sim-calibration: %s\n", e.what());
+    return 70;
+  }
+}
