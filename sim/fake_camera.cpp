@@ -43,6 +43,11 @@ void FakeGvCamera::start() {
                              " (is the address on lo? run inside tools/netns.sh)");
   }
   ArvFakeCamera* fake = arv_gv_fake_camera_get_fake_camera(gv_);
+  // The sensor is the scenario's image: a client asking for the whole sensor gets exactly it.
+  arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_SENSOR_WIDTH,
+                                 static_cast<guint32>(spec_.width));
+  arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_SENSOR_HEIGHT,
+                                 static_cast<guint32>(spec_.height));
   arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_WIDTH,
                                  static_cast<guint32>(spec_.width));
   arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_HEIGHT,
