@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <numbers>
 #include <stdexcept>
 
@@ -85,8 +86,28 @@ void DriveDynamics::set_enabled(bool enabled) {
   enabled_ = enabled;
 }
 
+bool DriveDynamics::count_command(double target_rad) {
+  ++commands_;
+  if (std::isfinite(target_rad)) last_command_rad_ = target_rad;
+  return replay_;
+}
+
+void DriveDynamics::set_replay(bool on) {
+  replay_ = on;
+  if (on) replay_counts_ = encoder_counts();
+}
+
+void DriveDynamics::replay_sample(double encoder_rad, double velocity_rad_s) {
+  replay_counts_ = std::llround(encoder_rad * counts_per_rad_);
+  pos_ = static_cast<double>(replay_counts_) / counts_per_rad_ - offset_rad_;
+  vel_ = velocity_rad_s;
+  demand_pos_ = pos_;
+  demand_vel_ = vel_;
+}
+
 void DriveDynamics::move_to(double target_rad, double velocity_rad_s,
                             double acceleration_rad_s2) {
+  if (count_command(target_rad)) return;
   if (!enabled_ || mode_ == Mode::kQuickStop) return;
   const double noise = options_.repeatability_rad > 0.0
                            ? options_.repeatability_rad * normal_(rng_)
@@ -103,6 +124,7 @@ void DriveDynamics::move_to(double target_rad, double velocity_rad_s,
 }
 
 void DriveDynamics::set_cyclic_setpoint(double setpoint_rad, double period_s) {
+  if (count_command(setpoint_rad)) return;
   if (!enabled_ || mode_ == Mode::kQuickStop || !(period_s > 0.0)) return;
   // Interpolate from wherever the demand is now to the new set-point over one period; the slope is
   // the velocity feed-forward.
@@ -117,6 +139,7 @@ void DriveDynamics::set_cyclic_setpoint(double setpoint_rad, double period_s) {
 }
 
 void DriveDynamics::halt() {
+  if (replay_) return;
   if (mode_ == Mode::kQuickStop) return;
   mode_ = Mode::kHold;
   demand_vel_ = 0.0;
@@ -124,6 +147,7 @@ void DriveDynamics::halt() {
 }
 
 void DriveDynamics::quick_stop() {
+  if (count_command(std::numeric_limits<double>::quiet_NaN())) return;
   if (mode_ != Mode::kQuickStop) {
     // Ramp down from the actual motion so the stop is as short as the drive allows.
     demand_pos_ = pos_;
@@ -155,6 +179,7 @@ void DriveDynamics::latch_fault(DriveFault fault) {
 }
 
 std::int64_t DriveDynamics::encoder_counts() const {
+  if (replay_) return replay_counts_;
   return static_cast<std::int64_t>(std::floor((pos_ + offset_rad_) * counts_per_rad_));
 }
 
@@ -164,6 +189,7 @@ double DriveDynamics::measured_position_rad() const {
 
 bool DriveDynamics::target_reached() const {
   const double still = options_.max_acceleration_rad_s2 * options_.internal_step_s;
+  if (replay_) return std::abs(vel_) < still;
   switch (mode_) {
     case Mode::kProfile:
       return demand_pos_ == profile_target_ && demand_vel_ == 0.0 && std::abs(vel_) < still &&
@@ -177,6 +203,10 @@ bool DriveDynamics::target_reached() const {
 
 void DriveDynamics::step(double dt_s) {
   if (!(dt_s > 0.0)) return;
+  if (replay_) {  // the recorded samples are the motion
+    time_s_ += dt_s;
+    return;
+  }
   double left = dt_s;
   while (left > 0.0) {
     const double dt = std::min(left, options_.internal_step_s);

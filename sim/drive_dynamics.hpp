@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <random>
 #include <string>
 
@@ -90,6 +91,15 @@ class DriveDynamics {
   // True once a profile move or quick stop has come to rest at its goal.
   bool target_reached() const;
 
+  // Replay (ptztrack-sim --replay): the drive reports recorded samples (replay_sample: the encoder
+  // reads exactly those counts, the velocity that value) whatever it is commanded; commands are
+  // accepted and counted (commands(), last_command_rad()) but move nothing, step() only keeps time.
+  void set_replay(bool on);
+  bool replaying() const { return replay_; }
+  void replay_sample(double encoder_rad, double velocity_rad_s);
+  std::uint64_t commands() const { return commands_; }
+  double last_command_rad() const { return last_command_rad_; }  // encoder frame; NaN: none yet
+
   // Mechanical (true) values for ground truth.
   double true_position_rad() const { return pos_; }
   double time_s() const { return time_s_; }
@@ -121,6 +131,11 @@ class DriveDynamics {
   double cyclic_vel_ = 0.0;
   bool cyclic_primed_ = false;
   double offset_rad_ = 0.0;  // encoder frame = mechanical + offset
+  bool replay_ = false;
+  std::int64_t replay_counts_ = 0;
+  std::uint64_t commands_ = 0;
+  double last_command_rad_ = std::numeric_limits<double>::quiet_NaN();
+  bool count_command(double target_rad);  // true when replaying: the command is ignored
   double following_error_time_ = 0.0;
 };
 

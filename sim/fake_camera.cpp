@@ -30,6 +30,9 @@ FakeGvCamera::FakeGvCamera(RigSim& rig, size_t camera_index, drivers::TimeNs sta
   scratch_.resize(static_cast<size_t>(spec_.width) * static_cast<size_t>(spec_.height));
 }
 
+FakeGvCamera::FakeGvCamera(const CameraSpec& spec, FrameSource source)
+    : source_(std::move(source)), spec_(spec) {}
+
 FakeGvCamera::~FakeGvCamera() { stop(); }
 
 void FakeGvCamera::start() {
@@ -92,6 +95,11 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
   if (!data) return;
 
   const drivers::TimeNs now = steady_ns();
+  if (source_) {  // replay: the recorded frame, as it was served
+    const bool have = source_(data, static_cast<int>(width), static_cast<int>(height));
+    if (have) frames_.fetch_add(1);
+    return;
+  }
   const double t_end = static_cast<double>(now - start_ns_) * 1e-9;
   const double t_mid = t_end - 0.5 * spec_.exposure_s;
   std::vector<JointSample> hist;
@@ -127,6 +135,18 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
     rec.hash = frame_hash(data, static_cast<size_t>(width) * height);
     rec.targets = truth_targets_;
     truth_->write_frame(rec, *rig_);
+  }
+  if (sink_) {
+    served_.frame_id = arv_buffer_get_frame_id(buffer);
+    served_.width = static_cast<int>(width);
+    served_.height = static_cast<int>(height);
+    served_.format = spec_.pixel_format;
+    served_.status = drivers::FrameStatus::kComplete;
+    served_.device_timestamp_ns = static_cast<drivers::TimeNs>(arv_buffer_get_timestamp(buffer));
+    served_.exposure_mid_ns = now - static_cast<drivers::TimeNs>(0.5 * spec_.exposure_s * 1e9);
+    served_.received_ns = now;
+    served_.data.assign(data, data + static_cast<size_t>(width) * height);
+    sink_(served_);
   }
   frames_.fetch_add(1);
 }

@@ -10,10 +10,12 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <mutex>
 #include <string>
 #include <vector>
 
+#include "drivers/camera.hpp"
 #include "drivers/lifecycle.hpp"
 #include "sim/rig_sim.hpp"
 #include "sim/truth.hpp"
@@ -25,8 +27,19 @@ namespace ptz::sim {
 
 class FakeGvCamera {
  public:
+  // Replay: fills `out` (`bytes` = width x height the client asked for, `width` per row) with the
+  // frame to serve now; false when there is none (the buffer is then left as it is).
+  using FrameSource = std::function<bool(std::uint8_t* out, int width, int height)>;
+  // Recording: every frame exactly as served (pixels, id, exposure mid-point, receive time).
+  using FrameSink = std::function<void(const drivers::Frame&)>;
+
   // `start_ns` is steady_clock ns of scenario time 0. `truth` may be null.
   FakeGvCamera(RigSim& rig, size_t camera_index, drivers::TimeNs start_ns, TruthWriter* truth);
+  // Serves recorded frames (ptztrack-sim --replay) with the camera's address, serial, size, format
+  // and frame rate; nothing is rendered.
+  FakeGvCamera(const CameraSpec& spec, FrameSource source);
+  // Before start(): hand every served frame to `sink` (called on the fake camera's thread).
+  void set_frame_sink(FrameSink sink) { sink_ = std::move(sink); }
   ~FakeGvCamera();
   FakeGvCamera(const FakeGvCamera&) = delete;
   FakeGvCamera& operator=(const FakeGvCamera&) = delete;
@@ -47,11 +60,14 @@ class FakeGvCamera {
                             std::uint32_t gain, std::uint32_t pixel_format);
   void fill(ArvBuffer* buffer);
 
-  RigSim* rig_;
-  size_t index_;
+  RigSim* rig_ = nullptr;  // null when replaying
+  FrameSource source_;
+  FrameSink sink_;
+  drivers::Frame served_;  // what the sink gets (reused)
+  size_t index_ = 0;
   CameraSpec spec_;
-  drivers::TimeNs start_ns_;
-  TruthWriter* truth_;
+  drivers::TimeNs start_ns_ = 0;
+  TruthWriter* truth_ = nullptr;
   ArvGvFakeCamera* gv_ = nullptr;
   double packet_loss_ = 0.0;
   std::atomic<std::uint64_t> frames_{0};

@@ -42,6 +42,17 @@ RigSim::RigSim(const Scenario& scenario, RenderOptions options)
     renderers_.push_back(std::make_unique<CameraRenderer>(
         c, *world_, panoramas_[static_cast<size_t>(gi(c.gimbal))], static_cast<int>(i), options));
   }
+  make_drives();
+}
+
+RigSim::RigSim(const Scenario& scenario, DrivesOnly)
+    : scenario_(scenario),
+      master_(make_kinematics(scenario_.master)),
+      slave_(make_kinematics(scenario_.slave)) {
+  make_drives();
+}
+
+void RigSim::make_drives() {
   for (size_t i = 0; i < scenario_.drives.size(); ++i) {
     const DriveSpec& d = scenario_.drives[i];
     const GimbalSpec& g = scenario_.gimbal(d.gimbal);

@@ -36,6 +36,10 @@ class RigSim {
   static constexpr double kStepS = 0.001;      // drive integration step of advance_to()
 
   RigSim(const Scenario& scenario, RenderOptions options = {});
+  // Drives only (ptztrack-sim --replay): drive models, kinematics and joint history; no world,
+  // panoramas or renderers (camera_count() is 0, world() and render() must not be called).
+  struct DrivesOnly {};
+  RigSim(const Scenario& scenario, DrivesOnly);
 
   const Scenario& scenario() const { return scenario_; }
   const World& world() const { return *world_; }
@@ -73,6 +77,7 @@ class RigSim {
   std::mutex& mutex() { return mutex_; }
 
  private:
+  void make_drives();
   Scenario scenario_;
   std::unique_ptr<World> world_;
   core::GimbalKinematics master_, slave_;

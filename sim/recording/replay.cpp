@@ -1,0 +1,204 @@
+#include "sim/recording/replay.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+#include <stdexcept>
+
+namespace ptz::sim::recording {
+
+namespace {
+
+constexpr TimeNs kLookaheadNs = 300'000'000;  // read this far ahead of the replay clock
+constexpr TimeNs kLoaderPollNs = 5'000'000;
+constexpr TimeNs kMaxLateNs = 100'000'000;  // a frame this late is skipped, not served
+
+TimeNs steady_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+}  // namespace
+
+nlohmann::json sim_manifest(const Scenario& s, const std::string& scenario_toml, TimeNs start_ns) {
+  nlohmann::json m;
+  m["source"] = "ptztrack-sim";
+  m["scenario_file"] = s.source;
+  m["scenario_toml"] = scenario_toml;
+  m["start_ns"] = start_ns;
+  m["cameras"] = nlohmann::json::array();
+  for (const auto& c : s.cameras) {
+    m["cameras"].push_back({{"name", c.name},
+                            {"serial", c.serial},
+                            {"address", c.address},
+                            {"width", c.width},
+                            {"height", c.height},
+                            {"pixel_format", drivers::to_string(c.pixel_format)},
+                            {"frame_rate_hz", c.frame_rate_hz},
+                            {"exposure_s", c.exposure_s}});
+  }
+  m["axes"] = nlohmann::json::array();
+  for (const auto& d : s.drives) {
+    nlohmann::json a = {{"name", d.name},
+                        {"protocol", to_string(d.protocol)},
+                        {"gimbal", to_string(d.gimbal)},
+                        {"joint", to_string(d.joint)},
+                        {"unit", "rad (encoder)"}};
+    if (d.protocol == DriveProtocol::kCanopen) a["node_id"] = d.node_id;
+    else a["unit_id"] = d.unit_id;
+    m["axes"].push_back(a);
+  }
+  m["text_streams"] = {{"1", "ground truth (docs/simulator.md#truth-file)"}, {"2", "events"}};
+  return m;
+}
+
+ReplaySource::ReplaySource(const std::string& dir) : reader_(dir) {
+  const auto& m = reader_.manifest();
+  const auto toml = m.find("scenario_toml");
+  const auto start = m.find("start_ns");
+  if (m.value("source", "") != "ptztrack-sim" || toml == m.end() || !toml->is_string() ||
+      start == m.end() || !start->is_number_integer()) {
+    throw std::runtime_error(dir + "/manifest.json: not a ptztrack-sim recording (needs "
+                             "\"source\": \"ptztrack-sim\", \"scenario_toml\" and \"start_ns\")");
+  }
+  scenario_toml_ = toml->get<std::string>();
+  scenario_source_ = m.value("scenario_file", dir + "/manifest.json");
+  rec_start_ns_ = start->get<TimeNs>();
+  for (const auto& c : m.value("cameras", nlohmann::json::array())) {
+    camera_names_.push_back(c.value("name", "camera"));
+  }
+  cameras_.resize(camera_names_.size());
+  axes_.resize(m.value("axes", nlohmann::json::array()).size());
+}
+
+ReplaySource::~ReplaySource() { stop(); }
+
+void ReplaySource::start(TimeNs start_ns) {
+  start_ns_ = start_ns;
+  thread_ = std::thread([this] { loader(); });
+}
+
+void ReplaySource::stop() {
+  stop_.store(true);
+  wake_.notify_all();
+  if (thread_.joinable()) thread_.join();
+}
+
+void ReplaySource::loader() {
+  for (;;) {
+    if (stop_.load()) return;
+    // Read ahead only as far as the lookahead: memory stays bounded for long recordings.
+    {
+      std::unique_lock lock(mutex_);
+      if (last_record_ns_ > steady_ns() + kLookaheadNs) {
+        wake_.wait_for(lock, std::chrono::nanoseconds(kLoaderPollNs));
+        continue;
+      }
+    }
+    auto record = std::make_shared<Record>();
+    if (!reader_.next(record.get())) {
+      std::lock_guard lock(mutex_);
+      done_ = true;
+      if (!reader_.stop_reason().empty()) {
+        std::string last;
+        for (size_t i = 0; i < cameras_.size(); ++i) {
+          last += (i ? ", " : "") + std::string("frame ") +
+                  (cameras_[i].read ? std::to_string(cameras_[i].read - 1) : std::string("none")) +
+                  " of " + camera_names_[i];
+        }
+        damage_ = reader_.stop_reason() + " (after " + last + ")";
+      }
+      return;
+    }
+    const TimeNs t = replay_time(record->header.time_ns);
+    std::lock_guard lock(mutex_);
+    last_record_ns_ = std::max(last_record_ns_, t);
+    const size_t stream = record->header.stream;
+    if (record->type() == RecordType::kFrame && record->frame() && stream < cameras_.size()) {
+      cameras_[stream].pending.push_back(std::move(record));
+      ++cameras_[stream].read;
+    } else if (record->type() == RecordType::kAxisSample && record->axis() &&
+               stream < axes_.size()) {
+      axes_[stream].pending.push_back(std::move(record));
+      ++axes_[stream].read;
+    }
+    // Text records (truth, events) are not served: the recorded truth stays in the recording.
+  }
+}
+
+bool ReplaySource::fill_frame(size_t camera, std::uint8_t* out, int width, int height, TimeNs now) {
+  std::shared_ptr<const Record> r;
+  {
+    std::lock_guard lock(mutex_);
+    if (camera >= cameras_.size()) return false;
+    Stream& s = cameras_[camera];
+    // One recorded frame per served frame, in order (the fake camera runs at the recorded rate);
+    // frames already kMaxLateNs overdue are skipped so a stall does not delay the rest.
+    bool fresh = false;
+    while (!s.pending.empty() && replay_time(s.pending.front()->header.time_ns) <= now) {
+      s.current = std::move(s.pending.front());
+      s.pending.pop_front();
+      fresh = true;
+      if (s.pending.empty() || now - replay_time(s.pending.front()->header.time_ns) < kMaxLateNs) {
+        break;
+      }
+    }
+    if (!s.current) return false;
+    if (fresh) ++s.served;
+    r = s.current;
+  }
+  const FramePayload& f = *r->frame();
+  const std::uint8_t* px = r->pixels();
+  const int fw = static_cast<int>(f.width), fh = static_cast<int>(f.height);
+  if (fw == width && fh == height) {
+    std::memcpy(out, px, static_cast<size_t>(fw) * static_cast<size_t>(fh));
+  } else {  // the client's region differs from the recording: the top-left part
+    const int w = std::min(fw, width), h = std::min(fh, height);
+    for (int y = 0; y < h; ++y) {
+      std::memcpy(out + static_cast<size_t>(y) * static_cast<size_t>(width),
+                  px + static_cast<size_t>(y) * static_cast<size_t>(fw), static_cast<size_t>(w));
+    }
+  }
+  return true;
+}
+
+bool ReplaySource::axis_sample(size_t axis, TimeNs now, AxisSamplePayload* out) {
+  std::lock_guard lock(mutex_);
+  if (axis >= axes_.size()) return false;
+  Stream& s = axes_[axis];
+  while (!s.pending.empty() && replay_time(s.pending.front()->header.time_ns) <= now) {
+    s.current = std::move(s.pending.front());
+    s.pending.pop_front();
+    ++s.served;
+  }
+  if (!s.current) return false;
+  *out = *s.current->axis();
+  return true;
+}
+
+bool ReplaySource::finished(TimeNs now) {
+  std::lock_guard lock(mutex_);
+  return done_ && now >= last_record_ns_;
+}
+
+std::string ReplaySource::damage() const {
+  std::lock_guard lock(mutex_);
+  return damage_;
+}
+
+std::vector<std::uint64_t> ReplaySource::frames_served() const {
+  std::lock_guard lock(mutex_);
+  std::vector<std::uint64_t> v;
+  for (const auto& s : cameras_) v.push_back(s.served);
+  return v;
+}
+
+std::vector<std::uint64_t> ReplaySource::frames_read() const {
+  std::lock_guard lock(mutex_);
+  std::vector<std::uint64_t> v;
+  for (const auto& s : cameras_) v.push_back(s.read);
+  return v;
+}
+
+}  // namespace ptz::sim::recording
