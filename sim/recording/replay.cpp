@@ -11,6 +11,7 @@ namespace {
 
 constexpr TimeNs kLookaheadNs = 300'000'000;  // read this far ahead of the replay clock
 constexpr TimeNs kLoaderPollNs = 5'000'000;
+constexpr TimeNs kFirstFrameLookaheadNs = 10'000'000'000;
 constexpr TimeNs kMaxLateNs = 100'000'000;  // a frame this late is skipped, not served
 
 TimeNs steady_ns() {
@@ -91,7 +92,11 @@ void ReplaySource::loader() {
     // Read ahead only as far as the lookahead: memory stays bounded for long recordings.
     {
       std::unique_lock lock(mutex_);
-      if (last_record_ns_ > steady_ns() + kLookaheadNs) {
+      // ... but always far enough to hold each camera's first frame (served until it is due).
+      bool first_frames = true;
+      for (const auto& c : cameras_) first_frames = first_frames && c.read > 0;
+      const TimeNs ahead = first_frames ? kLookaheadNs : kFirstFrameLookaheadNs;
+      if (last_record_ns_ > steady_ns() + ahead) {
         wake_.wait_for(lock, std::chrono::nanoseconds(kLoaderPollNs));
         continue;
       }
@@ -144,9 +149,11 @@ bool ReplaySource::fill_frame(size_t camera, std::uint8_t* out, int width, int h
         break;
       }
     }
-    if (!s.current) return false;
     if (fresh) ++s.served;
-    r = s.current;
+    // Before its first recorded frame is due the camera shows that frame (pre-roll): every frame
+    // served is a recorded one.
+    r = s.current ? s.current : s.pending.empty() ? nullptr : s.pending.front();
+    if (!r) return false;
   }
   const FramePayload& f = *r->frame();
   const std::uint8_t* px = r->pixels();

@@ -52,7 +52,8 @@ class ReplaySource {
 
   // Camera i: copies the next recorded frame due at `now` into `out` (width x height; the top-left
   // part when sizes differ) — in order, skipping only frames more than 0.1 s overdue; the previous
-  // one again when none is due. False before the first.
+  // one again when none is due; before the first is due, the first (pre-roll). False when the
+  // camera has no frame loaded at all.
   bool fill_frame(size_t camera, std::uint8_t* out, int width, int height, TimeNs now);
   // Axis i: the newest sample due at `now`. False before the first.
   bool axis_sample(size_t axis, TimeNs now, AxisSamplePayload* out);
