@@ -1,5 +1,6 @@
 #include "daemon/pipeline.hpp"
 
+#include <cmath>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
@@ -26,6 +27,13 @@ void PipelineOptions::check() const {
     throw std::invalid_argument("pipeline.slave_locate_sigma_px: must be > 0");
   }
   if (!(encoder_sigma_rad >= 0.0)) throw std::invalid_argument("pipeline.encoder_sigma: must be >= 0");
+  cross_view.check();
+  if (!(master_match_sigma_px > 0.0) || !(master_centroid_sigma_px > 0.0)) {
+    throw std::invalid_argument("pipeline.master_match_sigma_px / master_centroid_sigma_px: must be > 0");
+  }
+  if (!(timestamp_sigma_s >= 0.0)) throw std::invalid_argument("pipeline.timestamp_sigma_s: must be >= 0");
+  if (!(epipolar_gate_sigmas > 0.0)) throw std::invalid_argument("pipeline.epipolar_gate_sigmas: must be > 0");
+  if (!(pair_max_dt_s >= 0.0)) throw std::invalid_argument("pipeline.pair_max_dt_s: must be >= 0");
   if (!(range_max_age_s > 0.0)) throw std::invalid_argument("pipeline.range_max_age_s: must be > 0");
 }
 
@@ -112,6 +120,22 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
   last_master_exposure_ns_ = exposure_ns;
   selector_.update(tracker_.tracks());
 
+  // Keep the frame (and its full pose) for the cross-view match of the slave frames around it.
+  if (const auto joints = master_poses_.joints_at(exposure_ns)) {
+    MasterSnapshot& snap = snapshots_[next_snapshot_];
+    next_snapshot_ = (next_snapshot_ + 1) % snapshots_.size();
+    image.copyTo(snap.image);
+    snap.exposure_ns = exposure_ns;
+    snap.world_from_camera = models_.master_gimbal.world_from_camera(*joints);
+    snap.valid = image.type() == CV_8UC1;
+    // A slave frame waiting for this master frame (or one that will not get a nearer one).
+    if (pending_.valid && snap.valid &&
+        static_cast<double>(exposure_ns - pending_.exposure_ns) / kNsPerS >= -options_.pair_max_dt_s) {
+      const MasterSnapshot* nearest = nearest_snapshot(pending_.exposure_ns);
+      if (nearest != nullptr) triangulate_pending(*nearest);
+    }
+  }
+
   master_goal_.reset();
   const tracking::Track* track = selected_track();
   if (track == nullptr) return true;
@@ -143,7 +167,7 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
   const Eigen::Isometry3d world_from_master =
       models_.master_gimbal.world_from_camera(*master_joints);
 
-  // The master's view of the target, predicted to the slave's exposure.
+  // The master's view of the target, predicted to the slave's exposure (for the expected pixel).
   const double dt_s = static_cast<double>(exposure_ns - last_master_exposure_ns_) / kNsPerS;
   const core::AzEl predicted = track->filter.position_at(dt_s);
   const Eigen::Vector3d master_dir =
@@ -152,7 +176,7 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
 
   const bool recent_range =
       report_.has_range() && report_.track_id == track->id &&
-      static_cast<double>(exposure_ns - report_.time_ns) / kNsPerS < options_.range_max_age_s;
+      static_cast<double>(exposure_ns - report_.range_time_ns) / kNsPerS < options_.range_max_age_s;
   const Eigen::Vector3d expected_point =
       master_origin + master_dir * (recent_range ? report_.range_m : kFarRangeM);
   const auto expected_px = models_.slave_camera->project(world_from_slave.inverse() * expected_point);
@@ -173,6 +197,7 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
     return true;
   }
   report_.time_ns = exposure_ns;
+  report_.slave_pixel = location.pixel;
   const Eigen::Vector3d slave_dir = world_from_slave.rotation() * location.dir_in_slave_camera;
 
   // Closed loop: the joint change that would have centred the target at this exposure.
@@ -185,22 +210,118 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
     have_offset_ = true;
   }
 
-  // Range: the master ray (track) with the slave's measured ray — never the commanded direction.
-  const double slave_sigma = std::hypot(
-      options_.slave_locate_sigma_px / models_.slave_camera->pinhole().fx, options_.encoder_sigma_rad);
-  const double master_sigma =
-      std::hypot(track->filter.position_sigma_rad(), options_.encoder_sigma_rad);
-  core::Ray master_ray{master_origin, master_dir, master_sigma};
-  core::Ray slave_ray{world_from_slave.translation(), slave_dir, slave_sigma};
-  const core::Triangulation t = core::triangulate(master_ray, slave_ray, options_.triangulation);
+  // Range: the slave's measured ray (never the commanded direction) with the master ray to the
+  // same point, from the master frame exposed nearest in time (now, or when it arrives).
+  const Eigen::Vector2d rate = track->filter.velocity_rad_s();
+  const double angular_rate =
+      std::hypot(rate.x() * std::cos(predicted.elevation_rad), rate.y());
+  pending_.valid = true;
+  pending_.track_id = track->id;
+  pending_.exposure_ns = exposure_ns;
+  pending_.view = tracking::make_slave_view(slave_gray, *models_.slave_camera, location,
+                                            models_.master_camera->pinhole().fx,
+                                            options_.cross_view);
+  pending_.ray = core::Ray{
+      world_from_slave.translation(), slave_dir,
+      std::sqrt(std::pow(options_.slave_locate_sigma_px / models_.slave_camera->pinhole().fx, 2) +
+                std::pow(options_.encoder_sigma_rad, 2) +
+                std::pow(angular_rate * options_.timestamp_sigma_s, 2))};
+  const MasterSnapshot* snapshot = nearest_snapshot(exposure_ns);
+  if (snapshot != nullptr &&
+      std::abs(static_cast<double>(snapshot->exposure_ns - exposure_ns)) / kNsPerS <=
+          options_.pair_max_dt_s) {
+    triangulate_pending(*snapshot);
+  }
+  return true;
+}
+
+const TrackingPipeline::MasterSnapshot* TrackingPipeline::nearest_snapshot(std::int64_t t_ns) const {
+  const MasterSnapshot* best = nullptr;
+  for (const MasterSnapshot& s : snapshots_) {
+    if (!s.valid) continue;
+    if (best == nullptr || std::abs(s.exposure_ns - t_ns) < std::abs(best->exposure_ns - t_ns)) {
+      best = &s;
+    }
+  }
+  return best;
+}
+
+void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot) {
+  pending_.valid = false;
+  const tracking::Track* track = selected_track();
+  if (track == nullptr || track->id != pending_.track_id) return;
+  const double f_master = models_.master_camera->pinhole().fx;
+  // From the master exposure to the slave exposure, and the filter's own time to the master's.
+  const double dt_s = static_cast<double>(pending_.exposure_ns - snapshot.exposure_ns) / kNsPerS;
+  const double track_dt_s =
+      static_cast<double>(snapshot.exposure_ns - last_master_exposure_ns_) / kNsPerS;
+  const Eigen::Vector2d rate = track->filter.velocity_rad_s();
+  const Eigen::Matrix2d rate_cov = track->filter.covariance().bottomRightCorner<2, 2>();
+  const double rate_sigma = std::sqrt(std::max(0.0, rate_cov.trace()));
+  const core::AzEl at_master = track->filter.position_at(track_dt_s);
+  const double angular_rate = std::hypot(rate.x() * std::cos(at_master.elevation_rad), rate.y());
+
+  // Master ray at the master exposure: the cross-view match if it succeeds, else the track.
+  Eigen::Vector3d dir_at_master =
+      core::direction_from_az_el(at_master.azimuth_rad, at_master.elevation_rad);
+  double variance = std::pow(options_.encoder_sigma_rad, 2) +
+                    std::pow(angular_rate * options_.timestamp_sigma_s, 2) +
+                    std::pow(rate_sigma * dt_s, 2);
+  report_.master_matched = false;
+  report_.master_match_score = 0.0;
+  const Eigen::Matrix3d camera_from_world = snapshot.world_from_camera.rotation().transpose();
+  const auto expected_px = models_.master_camera->project(camera_from_world * dir_at_master);
+  tracking::CrossViewMatch match;
+  if (expected_px && pending_.view.ok()) {
+    match = tracking::match_slave_view(pending_.view, snapshot.image, *expected_px,
+                                       options_.cross_view);
+    report_.master_match_score = match.score;
+  }
+  const core::UnprojectResult ray =
+      match.ok ? models_.master_camera->unproject(match.master_px) : core::UnprojectResult{};
+  if (ray.ok()) {
+    dir_at_master = snapshot.world_from_camera.rotation() * ray.dir_in_camera;
+    variance += std::pow(options_.master_match_sigma_px / f_master, 2);
+    report_.master_matched = true;
+  } else {
+    const double s = track->filter.position_sigma_rad();
+    variance += s * s + std::pow(options_.master_centroid_sigma_px / f_master, 2);
+  }
+  report_.master_prediction_s = dt_s;
+  // ... moved to the slave exposure by the track's rate.
+  const core::AzEl ae = core::az_el_from_direction(dir_at_master);
+  const Eigen::Vector3d master_dir = core::direction_from_az_el(
+      ae.azimuth_rad + rate.x() * dt_s, ae.elevation_rad + rate.y() * dt_s);
+
+  const core::Ray master_ray{snapshot.world_from_camera.translation(), master_dir,
+                             std::sqrt(variance)};
+  report_.master_ray = master_ray;
+  report_.slave_ray = pending_.ray;
+  ++report_.range_serial;
+  // Epipolar test: the slave ray's angle out of the plane of the baseline and the master ray.
+  const Eigen::Vector3d baseline = pending_.ray.origin - master_ray.origin;
+  const Eigen::Vector3d plane_normal = baseline.cross(master_dir).normalized();
+  const double miss_rad = pending_.ray.direction.normalized().dot(plane_normal);
+  report_.epipolar_miss_sigmas =
+      std::abs(miss_rad) / std::hypot(master_ray.sigma_rad, pending_.ray.sigma_rad);
+  report_.epipolar_rejected = report_.epipolar_miss_sigmas > options_.epipolar_gate_sigmas;
+  if (report_.epipolar_rejected || (!report_.master_matched && !options_.range_without_match)) {
+    // No range from this frame; the last one stays usable for pointing while it is recent.
+    const bool recent = report_.has_range() && report_.track_id == track->id &&
+                        static_cast<double>(pending_.exposure_ns - report_.range_time_ns) / kNsPerS <
+                            options_.range_max_age_s;
+    if (!recent) report_.triangulation = core::TriangulationStatus::kInvalidInput;
+    return;
+  }
+  const core::Triangulation t = core::triangulate(master_ray, pending_.ray, options_.triangulation);
   report_.triangulation = t.status;
+  report_.range_time_ns = pending_.exposure_ns;
   if (t.valid()) {
     report_.range_m = t.range_m;
     report_.range_sigma_m = t.range_sigma_m;
     report_.position_in_world = t.point;
     report_.covariance = t.covariance;
   }
-  return true;
 }
 
 control::PointingCommand TrackingPipeline::control_step(std::int64_t now_ns, double dt_s) {
@@ -218,7 +339,7 @@ control::PointingCommand TrackingPipeline::control_step(std::int64_t now_ns, dou
     estimate.measured_at_ns = last_master_exposure_ns_;
     const bool recent =
         report_.has_range() && report_.track_id == track->id &&
-        static_cast<double>(now_ns - report_.time_ns) / kNsPerS < options_.range_max_age_s;
+        static_cast<double>(now_ns - report_.range_time_ns) / kNsPerS < options_.range_max_age_s;
     if (recent) estimate.range_m = report_.range_m;
   }
   const control::SlaveOffset* offset =

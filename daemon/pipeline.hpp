@@ -12,6 +12,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <Eigen/Geometry>
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <optional>
@@ -46,8 +48,29 @@ struct PipelineOptions {
   tracking::RegionOptions master_region;   // keep the selected target inside this master region
   control::PointingOptions pointing;
   core::TriangulationOptions triangulation;
+  tracking::CrossViewOptions cross_view;   // the slave's located point found in the master frame
   double slave_locate_sigma_px = 0.7;      // 1-sigma of the locator's centre, slave pixels
   double encoder_sigma_rad = 3e-5;         // joint angle noise of either gimbal (1-sigma)
+  // Master ray from the cross-view match: 1-sigma of the matched master pixel (full resolution).
+  double master_match_sigma_px = 0.25;
+  // Master ray from the track alone (no match): the blob centroid's error against the target's
+  // centre, full-resolution master pixels (measured on the default scenario: 1.3-1.5 px RMS, from
+  // the blob's quantisation at working scale 1/2 and parts of the target lost against the
+  // background; the track's filter sigma does not contain it).
+  double master_centroid_sigma_px = 1.5;
+  // Exposure time-stamp uncertainty of either camera (1-sigma); times the target's angular rate.
+  double timestamp_sigma_s = 2e-4;
+  // A slave frame is paired with the master frame whose exposure is nearest, when within this;
+  // otherwise with the nearest one available (prediction by the track's rate, its uncertainty
+  // added to the master sigma).
+  double pair_max_dt_s = 0.01;
+  // Epipolar consistency: the two rays must meet; their miss angle across the epipolar plane above
+  // this many sigmas means the locator found something else (no range).
+  double epipolar_gate_sigmas = 4.0;
+  // Without a cross-view match the master ray is the track's (sigma ~ master_centroid_sigma_px):
+  // ranges from it are ~5x less precise and not protected against locator mistakes along the
+  // epipolar line. Off by default: no range then.
+  bool range_without_match = false;
   double range_max_age_s = 1.0;            // older ranges are not used for pointing
   void check() const;                      // throws std::invalid_argument naming the field
 };
@@ -63,6 +86,16 @@ struct TargetReport {
   double range_m = 0.0, range_sigma_m = 0.0;           // from the master camera centre
   Eigen::Vector3d position_in_world = Eigen::Vector3d::Zero();
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  // Diagnosis: the two rays that were triangulated (world frame) and the slave pixel located.
+  core::Ray master_ray, slave_ray;
+  Eigen::Vector2d slave_pixel = Eigen::Vector2d::Zero();
+  double master_prediction_s = 0.0;  // master frame exposure -> slave exposure (s)
+  bool master_matched = false;       // master ray from the cross-view match (else the track)
+  bool epipolar_rejected = false;    // the rays missed each other (triangulation kInvalidInput)
+  double epipolar_miss_sigmas = 0.0; // miss angle across the epipolar plane / its sigma
+  double master_match_score = 0.0;
+  std::int64_t range_time_ns = 0;    // slave exposure the range belongs to
+  std::uint64_t range_serial = 0;    // incremented at every triangulation attempt
   bool has_range() const { return triangulation == core::TriangulationStatus::kValid; }
 };
 
@@ -100,6 +133,23 @@ class TrackingPipeline {
  private:
   class Aim;  // control::SlaveAim over the pointing map
   const tracking::Track* selected_track() const;
+  // A master frame kept for the cross-view match (the caller's buffer may be reused).
+  struct MasterSnapshot {
+    cv::Mat image;
+    std::int64_t exposure_ns = 0;
+    Eigen::Isometry3d world_from_camera = Eigen::Isometry3d::Identity();
+    bool valid = false;
+  };
+  // A located slave frame waiting for its master frame.
+  struct PendingSlave {
+    bool valid = false;
+    std::uint64_t track_id = 0;
+    std::int64_t exposure_ns = 0;
+    tracking::SlaveView view;
+    core::Ray ray;
+  };
+  const MasterSnapshot* nearest_snapshot(std::int64_t t_ns) const;
+  void triangulate_pending(const MasterSnapshot& snapshot);
 
   PipelineModels models_;
   PipelineOptions options_;
@@ -122,6 +172,9 @@ class TrackingPipeline {
   bool have_offset_ = false;
   bool controller_started_ = false;
   cv::Mat mask_full_;
+  std::array<MasterSnapshot, 2> snapshots_;
+  size_t next_snapshot_ = 0;
+  PendingSlave pending_;
 };
 
 }  // namespace ptz::daemon

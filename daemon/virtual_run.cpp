@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 
 #include "sim/inprocess.hpp"
 #include "sim/rig_sim.hpp"
@@ -15,6 +17,17 @@ namespace {
 
 constexpr double kExposureEndMarginS = 0.006;  // a frame is processed once its exposure ended
 constexpr double kTruthGateRad = 0.01;
+
+// In-plane / across components of the angular error of `measured` against `truth`, for a ray from
+// `origin` with the other camera at `other` (the epipolar plane holds the baseline and the ray).
+Eigen::Vector2d ray_error(const Eigen::Vector3d& origin, const Eigen::Vector3d& other,
+                          const Eigen::Vector3d& measured, const Eigen::Vector3d& target) {
+  const Eigen::Vector3d u = (target - origin).normalized();
+  const Eigen::Vector3d n = (other - origin).cross(u).normalized();
+  const Eigen::Vector3d p = n.cross(u);
+  const Eigen::Vector3d d = measured.normalized();
+  return {d.dot(p), d.dot(n)};
+}
 
 bool in_central_quarter(const Eigen::Vector2d& px, int width, int height) {
   return std::abs(px.x() - 0.5 * width) <= 0.25 * width &&
@@ -93,10 +106,80 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
                             tracking::PixelFormat::kMono8);
 
   VirtualRunSummary summary;
+  // Diagnosis: PTZ_VIRTUAL_RESIDUALS=file.csv writes one line of residuals per ranged sample.
+  std::FILE* residuals = nullptr;
+  if (const char* path = std::getenv("PTZ_VIRTUAL_RESIDUALS"); path != nullptr && *path) {
+    residuals = std::fopen(path, "w");
+    if (residuals != nullptr) {
+      std::fprintf(residuals,
+                   "t_s,track,range_m,sigma_m,true_range_m,master_in_mrad,master_across_mrad,"
+                   "slave_in_mrad,slave_across_mrad,master_pred_ms,slave_loc_dx_px,"
+                   "slave_loc_dy_px,master_cent_dx_px,master_cent_dy_px,matched,score\n");
+    }
+  }
   std::vector<double> pointing_errors;
+  // The sample of the last slave frame stays open until its range arrives (the pipeline pairs it
+  // with the master frame exposed nearest in time, which may be processed after it).
+  struct OpenSample {
+    bool active = false;
+    std::int64_t exposure_ns = 0;
+    bool has_truth = false, after_acquisition = false;
+    sim::TargetTruth truth;
+    VirtualSample sample;
+  } open;
+  std::uint64_t seen_serial = 0;
+  auto finish_open = [&]() {
+    if (!open.active) return;
+    open.active = false;
+    VirtualSample& sample = open.sample;
+    if (open.has_truth && open.after_acquisition && sample.has_range) {
+      ++summary.range_samples;
+      if (std::abs(sample.range_m - sample.true_range_m) <= 2.0 * sample.range_sigma_m) {
+        ++summary.range_within_2sigma;
+      }
+    }
+    if (residuals != nullptr && sample.truth_matched && sample.has_range) {
+      std::fprintf(residuals,
+                   "%.4f,%llu,%.3f,%.3f,%.3f,%.4f,%.4f,%.4f,%.4f,%.4f,%.3f,%.3f,%.3f,%.3f,%d,%.3f\n",
+                   sample.time_s, static_cast<unsigned long long>(sample.track_id), sample.range_m,
+                   sample.range_sigma_m, sample.true_range_m, 1e3 * sample.master_err_in_plane_rad,
+                   1e3 * sample.master_err_across_rad, 1e3 * sample.slave_err_in_plane_rad,
+                   1e3 * sample.slave_err_across_rad, 1e3 * sample.master_prediction_s,
+                   sample.slave_locate_err_px.x(), sample.slave_locate_err_px.y(),
+                   sample.master_centroid_err_px, sample.master_centroid_err_y_px,
+                   pipeline.report().master_matched ? 1 : 0, pipeline.report().master_match_score);
+    }
+    if (on_sample) on_sample(sample);
+  };
+  // Takes the pipeline's newest range if it belongs to the open sample, and closes it.
+  auto take_range = [&]() {
+    const TargetReport& report = pipeline.report();
+    if (report.range_serial == seen_serial) return;
+    seen_serial = report.range_serial;
+    if (!open.active || report.range_time_ns != open.exposure_ns) return;
+    VirtualSample& sample = open.sample;
+    sample.has_range = report.has_range();
+    sample.range_m = report.range_m;
+    sample.range_sigma_m = report.range_sigma_m;
+    sample.position_in_world = report.position_in_world;
+    sample.master_prediction_s = report.master_prediction_s;
+    if (open.has_truth && sample.has_range) {
+      const Eigen::Vector3d& mo = report.master_ray.origin;
+      const Eigen::Vector3d& so = report.slave_ray.origin;
+      const Eigen::Vector2d em = ray_error(mo, so, report.master_ray.direction, open.truth.centre_m);
+      const Eigen::Vector2d es = ray_error(so, mo, report.slave_ray.direction, open.truth.centre_m);
+      sample.master_err_in_plane_rad = em.x();
+      sample.master_err_across_rad = em.y();
+      sample.slave_err_in_plane_rad = es.x();
+      sample.slave_err_across_rad = es.y();
+      sample.slave_locate_err_px = report.slave_pixel - open.truth.centre_px;
+    }
+    finish_open();
+  };
   drivers::Frame frame;
   std::int64_t tick = 0;
   double master_busy_until_s = 0.0;
+  Eigen::Vector2d master_centroid_err = Eigen::Vector2d::Zero();
   for (;;) {
     const double t_tick = static_cast<double>(tick) * options.control_period_s;
     const double t_master = master_cam.next_frame_time() + kExposureEndMarginS;
@@ -138,6 +221,23 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
     if (is_master) {
       ++summary.master_frames;
       pipeline.on_master_frame(image, frame.exposure_mid_ns);
+      take_range();
+      // Centroid error of the selected track's detection against the truth in this frame.
+      if (const auto sel = pipeline.selected()) {
+        for (const auto& track : pipeline.tracks()) {
+          if (track.id != *sel || track.detection_index < 0) continue;
+          const auto& d = pipeline.detections()[static_cast<size_t>(track.detection_index)];
+          double best_d = 1e9;
+          for (const auto& truth : master_cam.last_truth()) {
+            if (!truth.in_front) continue;
+            const Eigen::Vector2d e = d.centroid_px - truth.centre_px;
+            if (e.norm() < best_d) {
+              best_d = e.norm();
+              master_centroid_err = e;
+            }
+          }
+        }
+      }
       if (summary.target_first_in_master_s < 0) {
         for (const auto& truth : master_cam.last_truth()) {
           if (truth.in_image) summary.target_first_in_master_s = t_s;
@@ -146,6 +246,7 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       continue;
     }
     ++summary.slave_frames;
+    finish_open();  // the previous slave frame's sample, if its range never came
     if (!pipeline.on_slave_frame(image, frame.exposure_mid_ns) || !pipeline.selected()) continue;
     const tracking::Track* selected = nullptr;
     for (const auto& track : pipeline.tracks()) {
@@ -153,15 +254,14 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
     }
     if (selected == nullptr) continue;
 
-    VirtualSample sample;
+    VirtualSample& sample = open.sample;
+    sample = VirtualSample{};
+    open.active = true;
+    open.exposure_ns = frame.exposure_mid_ns;
+    open.has_truth = false;
     sample.time_s = t_s;
     sample.track_id = selected->id;
     sample.direction = selected->filter.position();
-    const TargetReport& report = pipeline.report();
-    sample.has_range = report.has_range() && report.time_ns == frame.exposure_mid_ns;
-    sample.range_m = report.range_m;
-    sample.range_sigma_m = report.range_sigma_m;
-    sample.position_in_world = report.position_in_world;
     // The truth target nearest the track's direction, as seen from the master.
     const Eigen::Vector3d master_origin =
         rig.world_from_camera(sim::GimbalRole::kMaster, t_s).translation();
@@ -177,27 +277,28 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       }
     }
     if (truth != nullptr) {
+      open.has_truth = true;
+      open.truth = *truth;
       sample.truth_matched = true;
       sample.true_range_m = (truth->centre_m - master_origin).norm();
       sample.in_central_quarter =
           truth->in_front && in_central_quarter(truth->centre_px, slave_spec.width, slave_spec.height);
       sample.pointing_error_px =
           (truth->centre_px - Eigen::Vector2d(0.5 * slave_spec.width, 0.5 * slave_spec.height)).norm();
+      sample.master_centroid_err_px = master_centroid_err.x();
+      sample.master_centroid_err_y_px = master_centroid_err.y();
       if (summary.acquired_s < 0 && sample.in_central_quarter) summary.acquired_s = t_s;
-      if (summary.acquired_s >= 0) {
+      open.after_acquisition = summary.acquired_s >= 0;
+      if (open.after_acquisition) {
         ++summary.slave_frames_after_acquisition;
         summary.in_central_quarter += sample.in_central_quarter ? 1 : 0;
         if (truth->in_front) pointing_errors.push_back(sample.pointing_error_px);
-        if (sample.has_range) {
-          ++summary.range_samples;
-          if (std::abs(sample.range_m - sample.true_range_m) <= 2.0 * sample.range_sigma_m) {
-            ++summary.range_within_2sigma;
-          }
-        }
       }
     }
-    if (on_sample) on_sample(sample);
+    take_range();  // paired at once when the master frame was already there
   }
+  finish_open();
+  if (residuals != nullptr) std::fclose(residuals);
   std::sort(pointing_errors.begin(), pointing_errors.end());
   if (!pointing_errors.empty()) {
     summary.pointing_error_p50_px = pointing_errors[pointing_errors.size() / 2];

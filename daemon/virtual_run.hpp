@@ -35,6 +35,15 @@ struct VirtualSample {
   bool in_central_quarter = false;      // truth centre inside the slave's central quarter
   double pointing_error_px = 0.0;       // truth centre to the slave image centre
   Eigen::Vector3d position_in_world = Eigen::Vector3d::Zero();
+  // Residuals against the truth (valid when truth_matched and has_range). Angular errors of the
+  // triangulated rays against the true directions from their origins to the target centre, split
+  // into the component in the epipolar plane (the one that moves the range) and across it.
+  double master_err_in_plane_rad = 0.0, master_err_across_rad = 0.0;
+  double slave_err_in_plane_rad = 0.0, slave_err_across_rad = 0.0;
+  double master_prediction_s = 0.0;
+  Eigen::Vector2d slave_locate_err_px = Eigen::Vector2d::Zero();  // located - true centre pixel
+  double master_centroid_err_px = 0.0;  // last master detection of the track - true centre (x)
+  double master_centroid_err_y_px = 0.0;
 };
 
 struct VirtualRunSummary {

@@ -281,6 +281,8 @@ SlaveLocation SlaveLocator::locate(const cv::Mat& slave, const core::CameraModel
               best_area < kMaxAreaRatio * prior_area) {
             centre = Eigen::Vector2d(region.x + cents.at<double>(best_label, 0),
                                      region.y + cents.at<double>(best_label, 1));
+            cv::compare(cc, best_label, out.silhouette, cv::CMP_EQ);
+            out.silhouette_rect = region;
           }
         }
       }
@@ -288,6 +290,17 @@ SlaveLocation SlaveLocator::locate(const cv::Mat& slave, const core::CameraModel
     if ((centre - previous).norm() < kSilhouetteConvergedPx) break;
   }
 
+  if (out.silhouette.empty()) {
+    // No silhouette: the aligned scaled master mask (inside the image).
+    const cv::Rect placed(static_cast<int>(std::lround(centre.x() - mm.m10 / mm.m00)),
+                          static_cast<int>(std::lround(centre.y() - mm.m01 / mm.m00)), ts.width,
+                          ts.height);
+    const cv::Rect inside = placed & cv::Rect(0, 0, slave.cols, slave.rows);
+    if (inside.area() > 0) {
+      out.silhouette = tmask(inside - placed.tl()).clone();
+      out.silhouette_rect = inside;
+    }
+  }
   out.pixel = centre;
   out.confidence = std::clamp(best, 0.0, 1.0);
   const auto ray = camera.unproject(centre);
@@ -300,6 +313,91 @@ SlaveLocation SlaveLocator::locate(const cv::Mat& slave, const core::CameraModel
   out.offset_y_rad = std::atan2(ray.dir_in_camera.y(), ray.dir_in_camera.z());
   out.status = out.confidence >= options_.min_confidence ? LocateStatus::kOk
                                                          : LocateStatus::kLowConfidence;
+  return out;
+}
+
+}  // namespace ptz::tracking
+
+namespace ptz::tracking {
+
+void CrossViewOptions::check() const {
+  require(ring_master_px >= 0.0, "cross_view.ring_master_px must be >= 0");
+  require(search_radius_px >= 1.0, "cross_view.search_radius_px must be >= 1");
+  require(min_score >= 0.0 && min_score <= 1.0, "cross_view.min_score must be in [0, 1]");
+}
+
+SlaveView make_slave_view(const cv::Mat& slave, const core::CameraModel& camera,
+                          const SlaveLocation& loc, double master_focal_px,
+                          const CrossViewOptions& options) {
+  SlaveView view;
+  if (loc.silhouette.empty() || master_focal_px <= 0.0 || slave.empty()) return view;
+  const double ratio = 0.5 * (camera.pinhole().fx + camera.pinhole().fy) / master_focal_px;
+  if (!(ratio > 0.0)) return view;
+  std::vector<cv::Point> pts;
+  cv::findNonZero(loc.silhouette, pts);
+  if (pts.empty()) return view;
+  const cv::Rect sil = cv::boundingRect(pts) + loc.silhouette_rect.tl();
+  // Patch: silhouette box plus the ring plus one master pixel, a whole number of master pixels.
+  const double pad_master = options.ring_master_px + 1.0;
+  const int tw = static_cast<int>(std::ceil(sil.width / ratio + 2.0 * pad_master));
+  const int th = static_cast<int>(std::ceil(sil.height / ratio + 2.0 * pad_master));
+  if (tw < 3 || th < 3) return view;
+  const int rw = static_cast<int>(std::lround(tw * ratio)), rh = static_cast<int>(std::lround(th * ratio));
+  const cv::Point2d c(sil.x + 0.5 * (sil.width - 1), sil.y + 0.5 * (sil.height - 1));
+  const cv::Rect roi(static_cast<int>(std::lround(c.x - 0.5 * (rw - 1))),
+                     static_cast<int>(std::lround(c.y - 0.5 * (rh - 1))), rw, rh);
+  if ((roi & cv::Rect(0, 0, slave.cols, slave.rows)) != roi) return view;  // not whole in the image
+  // Weights: silhouette dilated by the ring, area-averaged to master pixels.
+  cv::Mat mask = cv::Mat::zeros(roi.size(), CV_8UC1);
+  const cv::Rect sil_in_roi = loc.silhouette_rect - roi.tl();
+  const cv::Rect common = sil_in_roi & cv::Rect(0, 0, roi.width, roi.height);
+  if (common.area() == 0) return view;
+  loc.silhouette(common - sil_in_roi.tl()).copyTo(mask(common));
+  const int ring = static_cast<int>(std::lround(options.ring_master_px * ratio));
+  if (ring > 0) {
+    cv::dilate(mask, mask,
+               cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * ring + 1, 2 * ring + 1}));
+  }
+  cv::Mat patch, weights;
+  cv::resize(slave(roi), patch, cv::Size(tw, th), 0, 0, cv::INTER_AREA);
+  cv::resize(mask, weights, cv::Size(tw, th), 0, 0, cv::INTER_AREA);
+  patch.convertTo(view.patch, CV_32F);
+  weights.convertTo(view.weights, CV_32F, 1.0 / 255.0);
+  const double sx = static_cast<double>(tw) / rw, sy = static_cast<double>(th) / rh;
+  view.located_in_patch = {(loc.pixel.x() - roi.x + 0.5) * sx - 0.5,
+                           (loc.pixel.y() - roi.y + 0.5) * sy - 0.5};
+  return view;
+}
+
+CrossViewMatch match_slave_view(const SlaveView& view, const cv::Mat& master,
+                                const Eigen::Vector2d& expected_px, const CrossViewOptions& options) {
+  CrossViewMatch out;
+  if (!view.ok() || master.empty() || master.type() != CV_8UC1) return out;
+  // Search window for the patch's top-left corner.
+  const int r = static_cast<int>(std::ceil(options.search_radius_px));
+  const Eigen::Vector2d tl = expected_px - view.located_in_patch;
+  const cv::Rect window(static_cast<int>(std::lround(tl.x())) - r, static_cast<int>(std::lround(tl.y())) - r,
+                        view.patch.cols + 2 * r, view.patch.rows + 2 * r);
+  if ((window & cv::Rect(0, 0, master.cols, master.rows)) != window) return out;
+  cv::Mat image;
+  master(window).convertTo(image, CV_32F);
+  cv::Mat score;
+  cv::matchTemplate(image, view.patch, score, cv::TM_CCOEFF_NORMED, view.weights);
+  cv::patchNaNs(score, -1.0);
+  double best = 0.0;
+  cv::Point peak;
+  cv::minMaxLoc(score, nullptr, &best, nullptr, &peak);
+  out.score = best;
+  if (best < options.min_score || peak.x == 0 || peak.y == 0 || peak.x == score.cols - 1 ||
+      peak.y == score.rows - 1) {
+    return out;
+  }
+  const double dx = parabola_offset(score.at<float>(peak.y, peak.x - 1), best,
+                                    score.at<float>(peak.y, peak.x + 1));
+  const double dy = parabola_offset(score.at<float>(peak.y - 1, peak.x), best,
+                                    score.at<float>(peak.y + 1, peak.x));
+  out.master_px = Eigen::Vector2d(window.x + peak.x + dx, window.y + peak.y + dy) + view.located_in_patch;
+  out.ok = true;
   return out;
 }
 

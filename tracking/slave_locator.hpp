@@ -59,8 +59,49 @@ struct SlaveLocation {
   double offset_x_rad = 0.0, offset_y_rad = 0.0;
   Eigen::Vector3d dir_in_slave_camera = Eigen::Vector3d::UnitZ();
   double confidence = 0.0;  // NCC peak in [0, 1]
+  // The target's silhouette in the slave image (255 = target) inside `silhouette_rect`; when the
+  // silhouette step did not run or was rejected, the aligned scaled master mask.
+  cv::Rect silhouette_rect;
+  cv::Mat silhouette;
   bool ok() const { return status == LocateStatus::kOk; }
 };
+
+// Cross-view correspondence: the slave's view of the located target shrunk to the master's
+// resolution, to find the master pixel of the very point the slave located (the slave ray and the
+// master ray then meet at one physical point, whatever the master's own blob centroid says).
+// Copies what it needs: the slave frame may be reused after make_slave_view returns.
+struct SlaveView {
+  cv::Mat patch;    // CV_32F slave pixels around the silhouette, at master resolution
+  cv::Mat weights;  // CV_32F in [0, 1]: silhouette plus a ring of `ring_master_px`, same size
+  Eigen::Vector2d located_in_patch = Eigen::Vector2d::Zero();  // the located point, patch pixels
+  bool ok() const { return !patch.empty(); }
+};
+
+struct CrossViewOptions {
+  double ring_master_px = 1.0;    // background ring kept around the silhouette (edge information)
+  double search_radius_px = 8.0;  // master pixels around the expected master pixel
+  double min_score = 0.7;         // masked NCC peak below this: no match
+  void check() const;
+};
+
+// `master_focal_px`: full-resolution master focal length. Empty view when the location has no
+// silhouette or the view would be smaller than 3x3 master pixels.
+SlaveView make_slave_view(const cv::Mat& slave_gray, const core::CameraModel& slave_camera,
+                          const SlaveLocation& location, double master_focal_px,
+                          const CrossViewOptions& options);
+
+struct CrossViewMatch {
+  bool ok = false;
+  Eigen::Vector2d master_px = Eigen::Vector2d::Zero();  // master pixel of the slave's located point
+  double score = 0.0;                                   // masked NCC peak
+};
+
+// Masked normalised cross-correlation of the view around `expected_master_px` (the track's
+// prediction at the master exposure), parabolic sub-pixel peak. Not ok when the peak is below
+// min_score or on the search window's border (the true peak is outside it).
+CrossViewMatch match_slave_view(const SlaveView& view, const cv::Mat& master_gray,
+                                const Eigen::Vector2d& expected_master_px,
+                                const CrossViewOptions& options);
 
 class SlaveLocator {
  public:
