@@ -1,6 +1,7 @@
-// ptztrackd: the tracking daemon. Modes: --check-config (validate a configuration), --simulate
-// (the whole tracking loop against the simulator's in-process devices on the virtual clock). The
-// real-time loop over the protocol drivers is being wired (docs/daemon.md).
+// ptztrackd: the tracking daemon. Modes: --config (the real-time loop over the rig's devices, as
+// the systemd service runs it), --check-config (validate a configuration), --simulate (the whole
+// tracking loop against the simulator's in-process devices on the virtual clock). docs/daemon.md.
+#include <csignal>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -9,6 +10,9 @@
 #include <string>
 
 #include "daemon/config.hpp"
+#include "daemon/hardware.hpp"
+#include "daemon/realtime_loop.hpp"
+#include "daemon/rig_models.hpp"
 #include "daemon/virtual_run.hpp"
 
 namespace {
@@ -16,7 +20,8 @@ namespace {
 constexpr const char* kRelease = "0.1.0";
 
 void usage(std::ostream& out) {
-  out << "usage: ptztrackd --config FILE\n"
+  out << "usage: ptztrackd --config FILE [--duration S] [--track-log FILE] [--rt-priority N]\n"
+         "                 run the rig (until SIGTERM, or for S seconds, then print a summary)\n"
          "       ptztrackd --check-config FILE   validate FILE and exit (0 if valid)\n"
          "       ptztrackd --simulate SCENARIO [--duration S]\n"
          "                 run the tracking loop on the simulator's virtual clock and print the\n"
@@ -74,10 +79,51 @@ int simulate(const std::string& scenario, double duration_s) {
 
 }  // namespace
 
+ptz::daemon::RealtimeDaemon* g_daemon = nullptr;
+void on_signal(int) {
+  if (g_daemon != nullptr) g_daemon->stop();
+}
+
+int run_rig(const ptz::daemon::Config& config, ptz::daemon::RealtimeOptions options) {
+  ptz::daemon::HardwareOptions hw;
+  hw.control_rate_hz = config.service.control_rate_hz;
+  hw.realtime_priority = options.realtime_priority;
+  ptz::daemon::RealtimeDaemon daemon(config, ptz::daemon::open_rig_hardware(config, hw),
+                                     ptz::daemon::load_pipeline_models(config), options);
+  g_daemon = &daemon;
+  std::signal(SIGTERM, on_signal);
+  std::signal(SIGINT, on_signal);
+  daemon.start();
+  std::fprintf(stderr, "ptztrackd: tracking; clients on %s:%u, metrics on %s:%u\n",
+               config.outputs.client.bind_address.c_str(), daemon.client_port(),
+               config.outputs.metrics.bind_address.c_str(), daemon.metrics_port());
+  const ptz::daemon::RealtimeSummary s = daemon.run();
+  g_daemon = nullptr;
+  std::string faults;
+  for (const auto& f : s.faults) faults += (faults.empty() ? "" : "; ") + f;
+  std::printf("{\"mode\":\"realtime\",\"seconds\":%.1f,\"latency_p50_ms\":%.2f,"
+              "\"latency_p99_ms\":%.2f,\"fps_master\":%.2f,\"fps_slave\":%.2f,"
+              "\"master_frames\":%llu,\"slave_frames\":%llu,\"dropped\":%llu,"
+              "\"drop_fraction\":%.4f,\"control_overruns\":%llu,\"control_cycles\":%llu,"
+              "\"setpoints_outside_limits\":%llu,\"cpu_ms_per_frame\":%.2f,\"faults\":\"%s\"}\n",
+              s.wall_s, s.latency_p50_ms, s.latency_p99_ms, s.fps_master, s.fps_slave,
+              static_cast<unsigned long long>(s.master_frames),
+              static_cast<unsigned long long>(s.slave_frames),
+              static_cast<unsigned long long>(s.master_dropped + s.slave_dropped + s.camera_missing),
+              s.drop_fraction(), static_cast<unsigned long long>(s.control_overruns),
+              static_cast<unsigned long long>(s.control_cycles),
+              static_cast<unsigned long long>(s.setpoints_outside_limits), s.cpu_ms_per_frame,
+              faults.c_str());
+  std::fflush(stdout);
+  return s.setpoints_outside_limits == 0 ? 0 : 1;
+}
+
 int main(int argc, char** argv) {
   std::string config_file, scenario;
   double duration_s = 60.0;
+  bool duration_given = false;
   bool check_only = false;
+  ptz::daemon::RealtimeOptions rt;
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
     if ((arg == "--config" || arg == "--check-config") && i + 1 < argc) {
@@ -92,6 +138,17 @@ int main(int argc, char** argv) {
         std::cerr << "ptztrackd: --duration needs a positive number of seconds\n";
         return 2;
       }
+      duration_given = true;
+    } else if (arg == "--track-log" && i + 1 < argc) {
+      rt.track_log = argv[++i];
+    } else if (arg == "--rt-priority" && i + 1 < argc) {
+      char* end = nullptr;
+      const long p = std::strtol(argv[++i], &end, 10);
+      if (*end != '\0' || p < 0 || p > 99) {
+        std::cerr << "ptztrackd: --rt-priority needs 0..99\n";
+        return 2;
+      }
+      rt.realtime_priority = static_cast<int>(p);
     } else if (arg == "--version") {
       std::cout << "ptztrackd " << kRelease << "\n";
       return 0;
@@ -122,11 +179,11 @@ int main(int argc, char** argv) {
       std::cout << config_file << ": ok\n";
       return 0;
     }
+    rt.duration_s = duration_given ? duration_s : 0.0;
+    rt.release = kRelease;
+    return run_rig(config, rt);
   } catch (const std::exception& e) {
     std::cerr << "ptztrackd: " << e.what() << "\n";
     return 1;
   }
-  std::cerr << "ptztrackd: the real-time loop over the protocol drivers is not wired yet; "
-               "use --simulate for the virtual-clock loop (docs/daemon.md)\n";
-  return 1;
 }

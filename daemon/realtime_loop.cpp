@@ -1,0 +1,872 @@
+#include "daemon/realtime_loop.hpp"
+
+#include <pthread.h>
+#include <sched.h>
+#include <sys/resource.h>
+#include <time.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <condition_variable>
+#include <cstdio>
+#include <fstream>
+#include <mutex>
+#include <optional>
+#include <stdexcept>
+#include <thread>
+
+#include <nlohmann/json.hpp>
+
+#include "control/axis_limiter.hpp"
+#include "core/angles.hpp"
+#include "core/geodesy.hpp"
+#include "daemon/cot.hpp"
+#include "daemon/http_metrics.hpp"
+#include "daemon/loop_monitor.hpp"
+#include "daemon/metrics.hpp"
+#include "daemon/protocol.hpp"
+#include "daemon/sd_notify.hpp"
+#include "daemon/tcp_server.hpp"
+#include "daemon/watchdog.hpp"
+
+namespace ptz::daemon {
+namespace {
+
+using json = nlohmann::json;
+using Clock = std::chrono::steady_clock;
+constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
+constexpr std::int64_t kNsPerS = 1'000'000'000;
+
+std::int64_t now_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+}
+
+std::int64_t unix_now_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+double cpu_seconds() {
+  rusage u{};
+  ::getrusage(RUSAGE_SELF, &u);
+  return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
+}
+
+// Latest-frame mailbox between a capture thread and a vision thread. Frames are swapped, never
+// copied: three Frame objects circulate and their buffers are reused.
+class FrameMailbox {
+ public:
+  void put(drivers::Frame* frame) {
+    {
+      std::lock_guard lock(mutex_);
+      if (fresh_) ++dropped_;
+      std::swap(slot_, *frame);
+      fresh_ = true;
+    }
+    ready_.notify_one();
+  }
+  bool take(drivers::Frame* out, std::chrono::milliseconds timeout) {
+    std::unique_lock lock(mutex_);
+    if (!ready_.wait_for(lock, timeout, [&] { return fresh_; })) return false;
+    std::swap(slot_, *out);
+    fresh_ = false;
+    return true;
+  }
+  std::uint64_t dropped() const {
+    std::lock_guard lock(mutex_);
+    return dropped_;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  std::condition_variable ready_;
+  drivers::Frame slot_;
+  bool fresh_ = false;
+  std::uint64_t dropped_ = 0;
+};
+
+// Samples for p50/p99 without allocating in the control cycle: a fixed ring of the last N.
+class LatencyRing {
+ public:
+  explicit LatencyRing(size_t capacity) : values_(capacity) {}
+  void add(double v) {
+    const std::uint64_t i = count_.fetch_add(1, std::memory_order_relaxed);
+    values_[i % values_.size()] = static_cast<float>(v);
+  }
+  // Percentiles of what the ring holds (I/O thread; tolerates a concurrent writer).
+  std::pair<double, double> p50_p99() const {
+    const std::uint64_t n = std::min<std::uint64_t>(count_.load(), values_.size());
+    if (n == 0) return {-1.0, -1.0};
+    std::vector<float> v(values_.begin(), values_.begin() + static_cast<std::ptrdiff_t>(n));
+    std::sort(v.begin(), v.end());
+    return {v[n / 2], v[std::min<std::uint64_t>(n - 1, (n * 99) / 100)]};
+  }
+
+ private:
+  std::vector<float> values_;
+  std::atomic<std::uint64_t> count_{0};
+};
+
+const char* drive_word(drivers::DriveState s) {
+  switch (s) {
+    case drivers::DriveState::kEnabled: return "enabled";
+    case drivers::DriveState::kHoming: return "homing";
+    case drivers::DriveState::kQuickStop: return "quick_stop";
+    case drivers::DriveState::kFault: return "fault";
+    case drivers::DriveState::kDisabled: return "disabled";
+    case drivers::DriveState::kUnknown: break;
+  }
+  return "unknown";
+}
+
+bool try_realtime(int priority) {
+  if (priority <= 0) return false;
+  sched_param p{};
+  p.sched_priority = priority;
+  return pthread_setschedparam(pthread_self(), SCHED_FIFO, &p) == 0;
+}
+
+control::AxisLimiterOptions limiter_for(const drivers::AxisLimits& l) {
+  control::AxisLimiterOptions o;
+  o.min_position_rad = l.min_rad;
+  o.max_position_rad = l.max_rad;
+  o.max_velocity_rad_s = l.max_velocity_rad_s;
+  o.max_acceleration_rad_s2 = l.max_acceleration_rad_s2;
+  return o;
+}
+
+// Operator modes (requests from clients and SIGTERM).
+enum class Mode : int { kTracking, kManual, kPark, kIdle };
+
+// One selected-target sample from slave vision, for the I/O thread.
+struct TrackSample {
+  std::uint64_t seq = 0;
+  std::uint64_t track_id = 0;
+  std::int64_t exposure_ns = 0;
+  std::int64_t unix_ns = 0;
+  core::AzEl direction;
+  TargetReport report;
+  double quality = 0.0;
+};
+
+}  // namespace
+
+double RealtimeSummary::drop_fraction() const {
+  const double offered = static_cast<double>(master_frames + slave_frames + master_dropped +
+                                             slave_dropped + camera_missing);
+  return offered > 0 ? static_cast<double>(master_dropped + slave_dropped + camera_missing) / offered
+                     : 0.0;
+}
+
+struct RealtimeDaemon::Impl {
+  Impl(Config c, RigHardware hw, PipelineModels m, RealtimeOptions o)
+      : config(std::move(c)), hardware(std::move(hw)), models(std::move(m)), options(std::move(o)),
+        latencies(1 << 15),
+        local_frame(core::Geodetic{config.site.latitude_rad * kRadToDeg,
+                                   config.site.longitude_rad * kRadToDeg, config.site.height_m}) {
+    pipeline_options.pointing = config.pointing;
+    make_pipeline();
+    m_latency = &metrics.histogram("ptztrack_frame_to_setpoint_seconds",
+                                   "Master frame arrival to the slave set-point using it",
+                                   {0.002, 0.004, 0.006, 0.008, 0.011, 0.015, 0.02, 0.033, 0.05, 0.1});
+    m_frames_master = &metrics.counter("ptztrack_frames_total", "Frames processed", "camera=\"master\"");
+    m_frames_slave = &metrics.counter("ptztrack_frames_total", "Frames processed", "camera=\"slave\"");
+    m_drops_master = &metrics.gauge("ptztrack_frames_dropped", "Frames dropped (mailbox + driver)",
+                                    "camera=\"master\"");
+    m_drops_slave = &metrics.gauge("ptztrack_frames_dropped", "Frames dropped (mailbox + driver)",
+                                   "camera=\"slave\"");
+    m_fps_master = &metrics.gauge("ptztrack_fps", "Frames processed per second", "camera=\"master\"");
+    m_fps_slave = &metrics.gauge("ptztrack_fps", "Frames processed per second", "camera=\"slave\"");
+    m_pointing_error = &metrics.gauge("ptztrack_pointing_error_slave_px",
+                                      "Selected target's offset from the slave image centre");
+    m_range_sigma = &metrics.gauge("ptztrack_range_sigma_m", "1-sigma of the last range");
+    m_overruns = &metrics.counter("ptztrack_control_overruns_total", "Control cycles that overran");
+    m_cycles = &metrics.counter("ptztrack_control_cycles_total", "Control cycles run");
+    m_limit_refusals = &metrics.counter("ptztrack_setpoints_outside_limits_total",
+                                        "Set-points refused for leaving the soft limits");
+    const char* names[] = {"master_pan", "master_tilt", "slave_pan", "slave_tilt"};
+    for (int i = 0; i < 4; ++i) {
+      m_drive_state[i] = &metrics.gauge("ptztrack_drive_state",
+                                        "Drive state (0 unknown 1 disabled 2 enabled 3 homing 4 "
+                                        "quick stop 5 fault)",
+                                        std::string("axis=\"") + names[i] + "\"");
+    }
+  }
+
+  void make_pipeline() {
+    pipeline = std::make_unique<TrackingPipeline>(
+        models, pipeline_options, cv::Size(config.master.camera.width, config.master.camera.height),
+        config.master.camera.pixel_format == "BayerRG8" ? tracking::PixelFormat::kBayerRG8
+                                                        : tracking::PixelFormat::kMono8);
+  }
+
+  void fault(const std::string& what) {
+    std::lock_guard lock(faults_mutex);
+    if (std::find(active_faults.begin(), active_faults.end(), what) == active_faults.end()) {
+      active_faults.push_back(what);
+      all_faults.push_back(what);
+      std::fprintf(stderr, "ptztrackd: fault: %s\n", what.c_str());
+    }
+  }
+  void clear_fault(const std::string& what) {
+    std::lock_guard lock(faults_mutex);
+    active_faults.erase(std::remove(active_faults.begin(), active_faults.end(), what),
+                        active_faults.end());
+  }
+  std::vector<std::string> faults_now() {
+    std::lock_guard lock(faults_mutex);
+    return active_faults;
+  }
+
+  // --- threads -------------------------------------------------------------------------------
+  void capture_loop(drivers::Camera* camera, FrameMailbox* box, std::atomic<std::int64_t>* last_ns,
+                    int slot) {
+    drivers::Frame frame;
+    while (!stopping.load()) {
+      monitor.check_in(slot, now_ns());
+      if (!camera->take_latest(&frame, 100'000'000).is_ok()) continue;
+      if (frame.status == drivers::FrameStatus::kFailed) continue;
+      last_ns->store(now_ns());
+      box->put(&frame);
+    }
+  }
+
+  void master_vision_loop(int slot) {
+    drivers::Frame frame;
+    while (!stopping.load()) {
+      monitor.check_in(slot, now_ns());
+      if (!master_box.take(&frame, std::chrono::milliseconds(100))) continue;
+      const cv::Mat image(frame.height, frame.width, CV_8UC1, frame.data.data());
+      std::lock_guard lock(pipeline_mutex);
+      if (pipeline->on_master_frame(image, frame.exposure_mid_ns)) {
+        master_processed.fetch_add(1);
+        pending_master_received_ns.store(frame.received_ns);
+      }
+    }
+  }
+
+  void slave_vision_loop(int slot) {
+    drivers::Frame frame;
+    while (!stopping.load()) {
+      monitor.check_in(slot, now_ns());
+      if (!slave_box.take(&frame, std::chrono::milliseconds(100))) continue;
+      const cv::Mat image(frame.height, frame.width, CV_8UC1, frame.data.data());
+      TrackSample sample;
+      {
+        std::lock_guard lock(pipeline_mutex);
+        slave_processed.fetch_add(1);
+        if (!pipeline->on_slave_frame(image, frame.exposure_mid_ns) || !pipeline->selected()) continue;
+        const tracking::Track* selected = nullptr;
+        for (const auto& t : pipeline->tracks()) {
+          if (t.id == *pipeline->selected()) selected = &t;
+        }
+        if (selected == nullptr) continue;
+        sample.track_id = selected->id;
+        sample.direction = selected->filter.position();
+        sample.report = pipeline->report();
+        sample.quality = std::clamp(sample.report.confidence, 0.0, 1.0);
+      }
+      sample.exposure_ns = frame.exposure_mid_ns;
+      sample.unix_ns = unix_now_ns() - (now_ns() - frame.exposure_mid_ns);
+      {
+        std::lock_guard lock(sample_mutex);
+        sample.seq = ++sample_seq;
+        latest_sample = sample;
+      }
+      sample_ready.notify_one();
+    }
+  }
+
+  void control_loop(int slot) {
+    realtime_granted = try_realtime(options.realtime_priority);
+    const std::int64_t period = static_cast<std::int64_t>(1e9 / config.service.control_rate_hz);
+    const double dt = 1.0 / config.service.control_rate_hz;
+    drivers::Axis& mp = *hardware.master.pan;
+    drivers::Axis& mt = *hardware.master.tilt;
+    drivers::Axis& sp = *hardware.slave.pan;
+    drivers::Axis& st = *hardware.slave.tilt;
+    drivers::Axis* axes[4] = {&mp, &mt, &sp, &st};
+    drivers::AxisState states[4];
+    control::AxisLimiter manual_pan(limiter_for(sp.limits())), manual_tilt(limiter_for(st.limits()));
+    Mode last_mode = Mode::kIdle;
+    std::uint64_t last_master_seen = 0;
+    std::int64_t next_master_move_ns = 0;
+    timespec next{};
+    clock_gettime(CLOCK_MONOTONIC, &next);
+    while (!stopping.load()) {
+      next.tv_nsec += period;
+      while (next.tv_nsec >= kNsPerS) {
+        next.tv_nsec -= kNsPerS;
+        ++next.tv_sec;
+      }
+      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
+      const std::int64_t deadline = next.tv_sec * kNsPerS + next.tv_nsec;
+      std::int64_t t = now_ns();
+      if (t - deadline > period) {
+        m_overruns->add();
+        // Skip the missed cycles instead of running them back to back.
+        next.tv_sec = t / kNsPerS;
+        next.tv_nsec = t % kNsPerS;
+      }
+      m_cycles->add();
+      monitor.check_in(slot, t);
+
+      bool drive_fault = false;
+      for (int i = 0; i < 4; ++i) {
+        if (axes[i]->read(&states[i]).is_ok()) {
+          m_drive_state[i]->set(static_cast<double>(states[i].drive_state));
+          axis_state[i].store(states[i].position_rad);
+          axis_drive[i].store(static_cast<int>(states[i].drive_state));
+        }
+        if (states[i].drive_state == drivers::DriveState::kFault ||
+            states[i].drive_state == drivers::DriveState::kQuickStop) {
+          drive_fault = true;
+        }
+      }
+      if (drive_fault && !drive_fault_latched.exchange(true)) {
+        // Drive fault: stop the other axes and report; the operator clears it (docs/daemon.md).
+        for (drivers::Axis* a : axes) a->quick_stop();
+        fault_from_control.store(true);
+      }
+      const bool cameras_ok = now_ns() - last_master_frame_ns.load() <
+                                  static_cast<std::int64_t>(options.camera_lost_after_s * 1e9) &&
+                              now_ns() - last_slave_frame_ns.load() <
+                                  static_cast<std::int64_t>(options.camera_lost_after_s * 1e9);
+
+      Mode m = static_cast<Mode>(mode.load());
+      if (m == Mode::kTracking && restart_pipeline.exchange(false)) {
+        std::lock_guard lock(pipeline_mutex);
+        make_pipeline();
+      }
+      control::PointingCommand cmd;
+      std::optional<core::JointAngles> master_goal;
+      std::uint64_t master_seen = 0;
+      std::int64_t master_received = 0;
+      {
+        std::lock_guard lock(pipeline_mutex);
+        pipeline->on_master_joints(states[0].measured_at_ns, {states[0].position_rad, states[1].position_rad});
+        pipeline->on_slave_joints(states[2].measured_at_ns, {states[2].position_rad, states[3].position_rad});
+        if (m == Mode::kTracking) {
+          if (const auto choice = select_request.exchange(kNoRequest); choice != kNoRequest) {
+            pipeline->select(choice < 0 ? std::nullopt
+                                        : std::optional<std::uint64_t>(static_cast<std::uint64_t>(choice)));
+          }
+          cmd = pipeline->control_step(t, dt);
+          master_goal = pipeline->master_goal();
+          master_seen = master_processed.load();
+          master_received = pending_master_received_ns.load();
+        }
+      }
+      if (drive_fault_latched.load()) {
+        last_mode = m;
+        continue;  // hold: nothing is commanded until the fault is cleared
+      }
+      if (m != last_mode) {
+        const bool manual = m == Mode::kManual || m == Mode::kPark;
+        manual_pan.reset(states[2].position_rad);
+        manual_tilt.reset(states[3].position_rad);
+        if (manual && m == Mode::kPark) {
+          mp.set_mode(drivers::AxisMode::kProfilePosition);
+          mt.set_mode(drivers::AxisMode::kProfilePosition);
+          mp.write_position(std::clamp(config.service.park_pan_rad, mp.limits().min_rad, mp.limits().max_rad));
+          mt.write_position(std::clamp(config.service.park_tilt_rad, mt.limits().min_rad, mt.limits().max_rad));
+        }
+        last_mode = m;
+      }
+      double pan = 0, tilt = 0;
+      bool command_slave = false;
+      if (m == Mode::kTracking) {
+        if (cameras_ok) {
+          pan = cmd.setpoint.pan_rad;
+          tilt = cmd.setpoint.tilt_rad;
+          command_slave = true;
+        }
+      } else if (m == Mode::kManual || m == Mode::kPark) {
+        const double goal_pan = m == Mode::kPark ? config.service.park_pan_rad : manual_goal_pan.load();
+        const double goal_tilt = m == Mode::kPark ? config.service.park_tilt_rad : manual_goal_tilt.load();
+        pan = manual_pan.step(goal_pan, 0.0, dt);
+        tilt = manual_tilt.step(goal_tilt, 0.0, dt);
+        command_slave = true;
+      }
+      if (command_slave) {
+        const bool inside = pan >= sp.limits().min_rad && pan <= sp.limits().max_rad &&
+                            tilt >= st.limits().min_rad && tilt <= st.limits().max_rad;
+        if (!inside) {
+          m_limit_refusals->add();  // never sent: the drives would refuse it anyway
+        } else {
+          sp.write_position(pan);
+          st.write_position(tilt);
+          slave_setpoint_pan.store(pan);
+          slave_setpoint_tilt.store(tilt);
+          if (m == Mode::kTracking && master_seen != last_master_seen && master_received > 0) {
+            const double latency_s = static_cast<double>(now_ns() - master_received) * 1e-9;
+            m_latency->observe(latency_s);
+            latencies.add(latency_s * 1e3);
+            last_master_seen = master_seen;
+          }
+        }
+      }
+      if (m == Mode::kTracking && master_goal && cameras_ok && t >= next_master_move_ns) {
+        const double gp = master_goal->pan_rad, gt = master_goal->tilt_rad;
+        if (gp >= mp.limits().min_rad && gp <= mp.limits().max_rad && gt >= mt.limits().min_rad &&
+            gt <= mt.limits().max_rad) {
+          mp.write_position(gp);
+          mt.write_position(gt);
+          next_master_move_ns = t + static_cast<std::int64_t>(options.master_move_interval_s * 1e9);
+        } else {
+          m_limit_refusals->add();
+        }
+      }
+    }
+  }
+
+  json track_json(const TrackSample& s) {
+    json j = {{"class", "TRACK"},
+              {"id", s.track_id},
+              {"time", iso8601_utc(s.unix_ns)},
+              {"mono_ns", s.exposure_ns},
+              {"az_deg", s.direction.azimuth_rad * kRadToDeg},
+              {"el_deg", s.direction.elevation_rad * kRadToDeg},
+              {"quality", s.quality},
+              {"selected", true}};
+    const TargetReport& r = s.report;
+    if (r.has_range() && r.time_ns == s.exposure_ns) {
+      j["range_m"] = r.range_m;
+      j["range_sigma_m"] = r.range_sigma_m;
+      const Eigen::Vector3d& p = r.position_in_world;
+      j["enu_m"] = {p.x(), p.y(), p.z()};
+      try {
+        const core::GeodeticFix fix = local_frame.fix(p, r.covariance);
+        j["lat_deg"] = fix.position.latitude_deg;
+        j["lon_deg"] = fix.position.longitude_deg;
+        j["hae_m"] = fix.position.height_m;
+        j["ce_m"] = fix.error.ce90_m;
+        j["le_m"] = fix.error.le90_m;
+      } catch (const std::exception&) {
+        // A covariance that is not positive semi-definite: position without error figures.
+      }
+      // Velocity: finite difference of positions of the same track, smoothed.
+      if (have_last_position && last_position_track == s.track_id) {
+        const double dts = static_cast<double>(s.exposure_ns - last_position_ns) * 1e-9;
+        if (dts > 1e-3) {
+          const Eigen::Vector3d v = (p - last_position) / dts;
+          velocity = velocity_valid ? 0.8 * velocity + 0.2 * v : v;
+          velocity_valid = true;
+        }
+      } else {
+        velocity_valid = false;
+      }
+      last_position = p;
+      last_position_ns = s.exposure_ns;
+      last_position_track = s.track_id;
+      have_last_position = true;
+      if (velocity_valid) j["velocity_m_s"] = {velocity.x(), velocity.y(), velocity.z()};
+      m_range_sigma->set(r.range_sigma_m);
+    }
+    return j;
+  }
+
+  json rig_json() {
+    auto gimbal = [&](int pan, int tilt) {
+      return json{{"pan_deg", axis_state[pan].load() * kRadToDeg},
+                  {"tilt_deg", axis_state[tilt].load() * kRadToDeg},
+                  {"drive", drive_word(static_cast<drivers::DriveState>(
+                                std::max(axis_drive[pan].load(), axis_drive[tilt].load())))}};
+    };
+    return {{"class", "RIG"}, {"master", gimbal(0, 1)}, {"slave", gimbal(2, 3)}};
+  }
+
+  json health_json() {
+    const auto [p50, p99] = latencies.p50_p99();
+    const std::uint64_t drops = master_box.dropped() + slave_box.dropped() + driver_missing();
+    return {{"class", "HEALTH"},       {"fps_master", fps_master},  {"fps_slave", fps_slave},
+            {"drops", drops},          {"latency_p50_ms", p50},     {"latency_p99_ms", p99},
+            {"overruns", m_overruns->value()}, {"faults", faults_now()}};
+  }
+
+  std::uint64_t driver_missing() const {
+    std::uint64_t n = 0;
+    for (const drivers::Camera* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) {
+      const drivers::CameraCounters k = c->counters();
+      n += k.missing_frames + k.failed + k.incomplete;
+    }
+    return n;
+  }
+
+  void handle_request(TcpServer::ConnectionId id, const std::string& line, bool too_long) {
+    if (too_long) {
+      client_server->send(id, to_line(error_message("request longer than 4096 bytes")));
+      return;
+    }
+    const ParsedRequest parsed = parse_request(line, token);
+    if (!parsed.request) {
+      client_server->send(id, to_line(error_message(parsed.error)));
+      return;
+    }
+    std::visit(
+        [&](const auto& r) {
+          using T = std::decay_t<decltype(r)>;
+          if constexpr (std::is_same_v<T, WatchRequest>) {
+            std::lock_guard lock(clients_mutex);
+            watching[id] = r.enable;
+            client_server->send(id, to_line(ack_message("WATCH")));
+          } else if constexpr (std::is_same_v<T, PollRequest>) {
+            client_server->send(id, to_line(health_json()));
+          } else if constexpr (std::is_same_v<T, SelectRequest>) {
+            select_request.store(r.track_id);
+            client_server->send(id, to_line(ack_message("SELECT")));
+          } else if constexpr (std::is_same_v<T, SlewRequest>) {
+            manual_goal_pan.store(r.pan_rad);
+            manual_goal_tilt.store(r.tilt_rad);
+            mode.store(static_cast<int>(Mode::kManual));
+            client_server->send(id, to_line(ack_message("SLEW")));
+          } else if constexpr (std::is_same_v<T, ParkRequest>) {
+            mode.store(static_cast<int>(Mode::kPark));
+            client_server->send(id, to_line(ack_message("PARK")));
+          } else if constexpr (std::is_same_v<T, TrackingRequest>) {
+            if (r.enable) {
+              if (mode.exchange(static_cast<int>(Mode::kTracking)) != static_cast<int>(Mode::kTracking)) {
+                restart_pipeline.store(true);
+              }
+            } else {
+              mode.store(static_cast<int>(Mode::kIdle));
+            }
+            client_server->send(id, to_line(ack_message("TRACKING")));
+          }
+        },
+        *parsed.request);
+  }
+
+  void broadcast_watchers(const std::string& line) {
+    client_server->broadcast(line, [&](TcpServer::ConnectionId id) {
+      std::lock_guard lock(clients_mutex);
+      const auto it = watching.find(id);
+      return it != watching.end() && it->second;
+    });
+  }
+
+  void io_loop(int slot) {
+    std::uint64_t last_seq = 0;
+    std::int64_t next_health = now_ns() + kNsPerS;
+    std::uint64_t last_mf = 0, last_sf = 0;
+    std::int64_t last_rate_ns = now_ns();
+    std::optional<CotSender> cot;
+    if (!config.outputs.cot_address.empty()) cot.emplace(config.outputs.cot_address);
+    while (!stopping.load()) {
+      monitor.check_in(slot, now_ns());
+      TrackSample s;
+      bool have = false;
+      {
+        std::unique_lock lock(sample_mutex);
+        sample_ready.wait_for(lock, std::chrono::milliseconds(50), [&] { return sample_seq != last_seq; });
+        if (sample_seq != last_seq) {
+          s = latest_sample;
+          last_seq = sample_seq;
+          have = true;
+        }
+      }
+      const std::int64_t t = now_ns();
+      // Camera supervision: a camera without frames is a fault (the driver reconnects).
+      const auto lost_after = static_cast<std::int64_t>(options.camera_lost_after_s * 1e9);
+      if (t - last_master_frame_ns.load() > lost_after) fault("camera master: no frames");
+      else clear_fault("camera master: no frames");
+      if (t - last_slave_frame_ns.load() > lost_after) fault("camera slave: no frames");
+      else clear_fault("camera slave: no frames");
+      if (fault_from_control.exchange(false)) {
+        const char* names[] = {"master.pan", "master.tilt", "slave.pan", "slave.tilt"};
+        for (int i = 0; i < 4; ++i) {
+          const int d = axis_drive[i].load();
+          if (d == static_cast<int>(drivers::DriveState::kFault) ||
+              d == static_cast<int>(drivers::DriveState::kQuickStop)) {
+            fault(std::string("drive ") + names[i] + ": " +
+                  drive_word(static_cast<drivers::DriveState>(d)) + " (rig stopped)");
+          }
+        }
+      }
+      if (have) {
+        const json j = track_json(s);
+        const std::string line = to_line(j);
+        broadcast_watchers(line);
+        if (track_log) {
+          *track_log << line;
+          track_log->flush();
+        }
+        const Eigen::Vector2d err(s.report.offset_pan_rad, s.report.offset_tilt_rad);
+        m_pointing_error->set(err.norm() * models.slave_camera->pinhole().fx);
+        if (cot && j.contains("lat_deg")) {
+          CotTrack c;
+          c.uid = "ptztrack.track." + std::to_string(s.track_id);
+          c.latitude_deg = j["lat_deg"];
+          c.longitude_deg = j["lon_deg"];
+          c.height_above_ellipsoid_m = j["hae_m"];
+          if (j.contains("ce_m")) c.ce_m = j["ce_m"];
+          if (j.contains("le_m")) c.le_m = j["le_m"];
+          if (velocity_valid) {
+            c.speed_m_s = std::hypot(velocity.x(), velocity.y());
+            c.course_deg = std::fmod(std::atan2(velocity.x(), velocity.y()) * kRadToDeg + 360.0, 360.0);
+          }
+          c.time_unix_ns = s.unix_ns;
+          cot->send(c);
+        }
+      }
+      if (t >= next_health) {
+        const double dt = static_cast<double>(t - last_rate_ns) * 1e-9;
+        const std::uint64_t mf = master_processed.load(), sf = slave_processed.load();
+        fps_master = static_cast<double>(mf - last_mf) / dt;
+        fps_slave = static_cast<double>(sf - last_sf) / dt;
+        last_mf = mf;
+        last_sf = sf;
+        last_rate_ns = t;
+        m_fps_master->set(fps_master);
+        m_fps_slave->set(fps_slave);
+        m_drops_master->set(static_cast<double>(master_box.dropped()));
+        m_drops_slave->set(static_cast<double>(slave_box.dropped()));
+        broadcast_watchers(to_line(rig_json()));
+        broadcast_watchers(to_line(health_json()));
+        next_health += kNsPerS;
+      }
+    }
+  }
+
+  // --- lifecycle -----------------------------------------------------------------------------
+  void start() {
+    if (!config.outputs.token_file.empty()) token = read_token_file(config.outputs.token_file);
+    if (!options.track_log.empty()) {
+      track_log = std::make_unique<std::ofstream>(options.track_log, std::ios::trunc);
+      if (!*track_log) throw std::runtime_error(options.track_log + ": cannot open the track log");
+    }
+    notifier.status("configuring devices");
+    for (drivers::Axis* a : hardware.axes()) {
+      a->configure();
+      a->activate();
+    }
+    hardware.slave.pan->set_mode(drivers::AxisMode::kCyclicSynchronousPosition);
+    hardware.slave.tilt->set_mode(drivers::AxisMode::kCyclicSynchronousPosition);
+    hardware.master.pan->set_mode(drivers::AxisMode::kProfilePosition);
+    hardware.master.tilt->set_mode(drivers::AxisMode::kProfilePosition);
+    for (drivers::Camera* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) {
+      c->configure();
+      c->activate();
+    }
+    TcpServer::Handler h;
+    h.on_open = [this](TcpServer::ConnectionId id) {
+      client_server->send(id, to_line(version_message(options.release)));
+    };
+    h.on_data = [this](TcpServer::ConnectionId id, std::string& input) {
+      std::vector<LineSplitter::Line> lines;
+      {
+        std::lock_guard lock(clients_mutex);
+        splitters[id].feed(input, &lines);
+      }
+      for (const auto& l : lines) handle_request(id, l.text, l.too_long);
+      return TcpServer::Action::kKeep;
+    };
+    h.on_close = [this](TcpServer::ConnectionId id) {
+      std::lock_guard lock(clients_mutex);
+      splitters.erase(id);
+      watching.erase(id);
+    };
+    client_server = std::make_unique<TcpServer>(config.outputs.client, h);
+    client_server->start();
+    metrics_server = std::make_unique<MetricsHttpServer>(config.outputs.metrics, metrics);
+    metrics_server->start();
+
+    const std::int64_t t = now_ns();
+    last_master_frame_ns = t;
+    last_slave_frame_ns = t;
+    const auto gap = static_cast<std::int64_t>(0.5e9);
+    const int s_cap_m = monitor.add("capture.master", gap, t);
+    const int s_cap_s = monitor.add("capture.slave", gap, t);
+    const int s_vis_m = monitor.add("vision.master", gap, t);
+    const int s_vis_s = monitor.add("vision.slave", gap, t);
+    const int s_ctl = monitor.add("control", gap, t);
+    const int s_io = monitor.add("io", gap, t);
+    mode.store(static_cast<int>(Mode::kTracking));
+    threads.emplace_back([=, this] {
+      capture_loop(hardware.master.camera.get(), &master_box, &last_master_frame_ns, s_cap_m);
+    });
+    threads.emplace_back([=, this] {
+      capture_loop(hardware.slave.camera.get(), &slave_box, &last_slave_frame_ns, s_cap_s);
+    });
+    threads.emplace_back([=, this] { master_vision_loop(s_vis_m); });
+    threads.emplace_back([=, this] { slave_vision_loop(s_vis_s); });
+    threads.emplace_back([=, this] { control_loop(s_ctl); });
+    threads.emplace_back([=, this] { io_loop(s_io); });
+    if (const auto period = notifier.watchdog_period()) {
+      watchdog = std::make_unique<Watchdog>(notifier, monitor, *period / 2, now_ns,
+                                            [this](const std::string& loop) {
+                                              fault("loop " + loop + " stalled: watchdog pings stopped");
+                                            });
+      watchdog->start();
+    }
+    started_wall = Clock::now();
+    started_cpu = cpu_seconds();
+    notifier.ready();
+    notifier.status("tracking");
+  }
+
+  RealtimeSummary run(const std::atomic<bool>& stop_requested) {
+    const auto end = options.duration_s > 0
+                         ? started_wall + std::chrono::microseconds(static_cast<std::int64_t>(options.duration_s * 1e6))
+                         : Clock::time_point::max();
+    while (!stop_requested.load() && Clock::now() < end) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    RealtimeSummary summary;
+    summary.wall_s = std::chrono::duration<double>(Clock::now() - started_wall).count();
+    summary.cpu_s = cpu_seconds() - started_cpu;
+    summary.master_frames = master_processed.load();
+    summary.slave_frames = slave_processed.load();
+    summary.master_dropped = master_box.dropped();
+    summary.slave_dropped = slave_box.dropped();
+    summary.camera_missing = driver_missing();
+    summary.control_cycles = m_cycles->value();
+    summary.control_overruns = m_overruns->value();
+    summary.setpoints_outside_limits = m_limit_refusals->value();
+    std::tie(summary.latency_p50_ms, summary.latency_p99_ms) = latencies.p50_p99();
+    summary.fps_master = static_cast<double>(summary.master_frames) / summary.wall_s;
+    summary.fps_slave = static_cast<double>(summary.slave_frames) / summary.wall_s;
+    const std::uint64_t frames = summary.master_frames + summary.slave_frames;
+    summary.cpu_ms_per_frame = frames > 0 ? 1e3 * summary.cpu_s / static_cast<double>(frames) : 0.0;
+    {
+      std::lock_guard lock(faults_mutex);
+      summary.faults = all_faults;
+    }
+    shutdown();
+    return summary;
+  }
+
+  void shutdown() {
+    notifier.stopping();
+    notifier.status("parking");
+    // Park: the control thread drives both gimbals to the park position.
+    mode.store(static_cast<int>(Mode::kPark));
+    const auto park_deadline =
+        Clock::now() + std::chrono::milliseconds(static_cast<int>(config.service.park_timeout_s * 1e3));
+    constexpr double kParkedRad = 0.002;
+    while (Clock::now() < park_deadline && !drive_fault_latched.load()) {
+      const bool parked = std::abs(axis_state[0].load() - config.service.park_pan_rad) < kParkedRad &&
+                          std::abs(axis_state[1].load() - config.service.park_tilt_rad) < kParkedRad &&
+                          std::abs(axis_state[2].load() - config.service.park_pan_rad) < kParkedRad &&
+                          std::abs(axis_state[3].load() - config.service.park_tilt_rad) < kParkedRad;
+      if (parked) {
+        parked_ok = true;
+        break;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    if (!parked_ok) std::fprintf(stderr, "ptztrackd: park not reached within %.1f s\n", config.service.park_timeout_s);
+    stopping.store(true);
+    if (watchdog) watchdog->stop();
+    for (auto& t : threads) t.join();
+    threads.clear();
+    if (client_server) client_server->stop();
+    if (metrics_server) metrics_server->stop();
+    for (drivers::Camera* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) c->deactivate();
+    for (drivers::Axis* a : hardware.axes()) a->deactivate();
+  }
+
+  static constexpr int kNoRequest = -1000;
+
+  Config config;
+  RigHardware hardware;
+  PipelineModels models;
+  RealtimeOptions options;
+  PipelineOptions pipeline_options;
+  std::unique_ptr<TrackingPipeline> pipeline;
+  std::mutex pipeline_mutex;
+  FrameMailbox master_box, slave_box;
+  std::atomic<std::int64_t> last_master_frame_ns{0}, last_slave_frame_ns{0};
+  std::atomic<std::uint64_t> master_processed{0}, slave_processed{0};
+  std::atomic<std::int64_t> pending_master_received_ns{0};
+  LatencyRing latencies;
+  std::atomic<int> mode{static_cast<int>(Mode::kIdle)};
+  std::atomic<bool> restart_pipeline{false};
+  std::atomic<int> select_request{kNoRequest};
+  std::atomic<double> manual_goal_pan{0.0}, manual_goal_tilt{0.0};
+  std::atomic<double> slave_setpoint_pan{0.0}, slave_setpoint_tilt{0.0};
+  std::atomic<double> axis_state[4] = {};
+  std::atomic<int> axis_drive[4] = {};
+  std::atomic<bool> drive_fault_latched{false}, fault_from_control{false};
+  std::atomic<bool> stopping{false};
+  bool realtime_granted = false;
+  bool parked_ok = false;
+
+  std::mutex sample_mutex;
+  std::condition_variable sample_ready;
+  TrackSample latest_sample;
+  std::uint64_t sample_seq = 0;
+
+  // I/O thread state.
+  core::LocalFrame local_frame;
+  Eigen::Vector3d last_position = Eigen::Vector3d::Zero(), velocity = Eigen::Vector3d::Zero();
+  std::int64_t last_position_ns = 0;
+  std::uint64_t last_position_track = 0;
+  bool have_last_position = false, velocity_valid = false;
+  double fps_master = 0.0, fps_slave = 0.0;
+  std::unique_ptr<std::ofstream> track_log;
+
+  std::mutex faults_mutex;
+  std::vector<std::string> active_faults, all_faults;
+
+  std::string token;
+  std::mutex clients_mutex;
+  std::map<TcpServer::ConnectionId, LineSplitter> splitters;
+  std::map<TcpServer::ConnectionId, bool> watching;
+  std::unique_ptr<TcpServer> client_server;
+  MetricsRegistry metrics;
+  std::unique_ptr<MetricsHttpServer> metrics_server;
+  SdNotifier notifier;
+  LoopMonitor monitor;
+  std::unique_ptr<Watchdog> watchdog;
+  std::vector<std::thread> threads;
+  Clock::time_point started_wall;
+  double started_cpu = 0.0;
+
+  Histogram* m_latency = nullptr;
+  Counter *m_frames_master = nullptr, *m_frames_slave = nullptr, *m_overruns = nullptr,
+          *m_cycles = nullptr, *m_limit_refusals = nullptr;
+  Gauge *m_drops_master = nullptr, *m_drops_slave = nullptr, *m_fps_master = nullptr,
+        *m_fps_slave = nullptr, *m_pointing_error = nullptr, *m_range_sigma = nullptr;
+  Gauge* m_drive_state[4] = {};
+};
+
+RealtimeDaemon::RealtimeDaemon(Config config, RigHardware hardware, PipelineModels models,
+                               RealtimeOptions options)
+    : impl_(std::make_unique<Impl>(std::move(config), std::move(hardware), std::move(models),
+                                   std::move(options))) {}
+
+RealtimeDaemon::~RealtimeDaemon() {
+  if (impl_ && !impl_->threads.empty()) {
+    impl_->stopping.store(true);
+    for (auto& t : impl_->threads) t.join();
+  }
+}
+
+void RealtimeDaemon::start() {
+  try {
+    impl_->start();
+  } catch (...) {
+    impl_->stopping.store(true);
+    for (auto& t : impl_->threads) t.join();
+    impl_->threads.clear();
+    for (drivers::Axis* a : impl_->hardware.axes()) a->deactivate();
+    for (drivers::Camera* c : {impl_->hardware.master.camera.get(), impl_->hardware.slave.camera.get()}) {
+      c->deactivate();
+    }
+    throw;
+  }
+}
+
+RealtimeSummary RealtimeDaemon::run() { return impl_->run(stop_requested_); }
+
+std::uint16_t RealtimeDaemon::client_port() const {
+  return impl_->client_server ? impl_->client_server->port() : 0;
+}
+std::uint16_t RealtimeDaemon::metrics_port() const {
+  return impl_->metrics_server ? impl_->metrics_server->port() : 0;
+}
+
+}  // namespace ptz::daemon

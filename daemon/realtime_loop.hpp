@@ -1,0 +1,80 @@
+// ptztrackd's real-time loop over the rig's devices (docs/daemon.md#threads):
+//
+//   capture.master / capture.slave  take_latest() from the camera driver -> frame mailbox
+//   vision.master                   mailbox -> TrackingPipeline::on_master_frame (detect, track, select)
+//   vision.slave                    mailbox -> on_slave_frame (locate, close the loop, range) -> outputs
+//   control                         fixed rate, absolute deadlines, SCHED_FIFO where permitted: read
+//                                   every axis, feed the encoder samples, control_step, write the
+//                                   slave set-point, master re-centring moves, operator commands
+//   io                              client protocol (TRACK/RIG/HEALTH), Cursor-on-Target, metrics
+//                                   gauges, systemd notify and watchdog
+//
+// Mailboxes hold the latest value (a newer frame replaces an unprocessed one and counts a drop).
+// The pipeline is shared by vision and control under one mutex; control holds it only for the
+// set-point computation (tens of microseconds) — the one lock the control cycle takes.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "daemon/config.hpp"
+#include "daemon/hardware.hpp"
+#include "daemon/pipeline.hpp"
+
+namespace ptz::daemon {
+
+struct RealtimeOptions {
+  double duration_s = 0.0;           // 0: until stop() (SIGTERM)
+  int realtime_priority = 20;        // SCHED_FIFO priority of the control thread (0: none)
+  double master_move_interval_s = 1.0;  // at most one master re-centring move per interval
+  double camera_lost_after_s = 0.5;  // no frame for this long: hold the slave, report the fault
+  std::string track_log;             // write every TRACK line here as well ("" = no)
+  std::string release = "0.1.0";
+};
+
+// What the run measured (HEALTH reports the same figures live).
+struct RealtimeSummary {
+  double wall_s = 0.0, cpu_s = 0.0;
+  std::uint64_t master_frames = 0, slave_frames = 0;      // processed by vision
+  std::uint64_t master_dropped = 0, slave_dropped = 0;    // replaced in a mailbox unprocessed
+  std::uint64_t camera_missing = 0;                       // lost or incomplete at the driver
+  std::uint64_t control_cycles = 0, control_overruns = 0;
+  std::uint64_t setpoints_outside_limits = 0;             // must stay 0
+  double latency_p50_ms = -1.0, latency_p99_ms = -1.0;    // frame arrival -> slave set-point
+  double fps_master = 0.0, fps_slave = 0.0;
+  double cpu_ms_per_frame = 0.0;
+  std::vector<std::string> faults;                        // every fault seen, in order
+  double drop_fraction() const;
+};
+
+class RealtimeDaemon {
+ public:
+  // Takes the devices and models; nothing is started yet.
+  RealtimeDaemon(Config config, RigHardware hardware, PipelineModels models, RealtimeOptions options);
+  ~RealtimeDaemon();
+  RealtimeDaemon(const RealtimeDaemon&) = delete;
+  RealtimeDaemon& operator=(const RealtimeDaemon&) = delete;
+
+  // Configures and enables every device, starts the outputs and the threads, then READY=1.
+  // Throws std::runtime_error naming the device on failure (after deactivating what was started).
+  void start();
+  // Blocks until the duration ends or stop() is called; then STOPPING=1, parks within the
+  // configured time, disables the drives and stops every thread. Returns the summary.
+  RealtimeSummary run();
+  // Async-signal-safe: asks run() to return.
+  void stop() { stop_requested_.store(true); }
+
+  std::uint16_t client_port() const;
+  std::uint16_t metrics_port() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  std::atomic<bool> stop_requested_{false};
+};
+
+}  // namespace ptz::daemon

@@ -1,0 +1,163 @@
+#include "daemon/truth_compare.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <stdexcept>
+
+#include "core/angles.hpp"
+
+namespace ptz::daemon {
+namespace {
+
+constexpr double kGateRad = 0.01;  // a TRACK matches a truth target within 10 mrad (as virtual_run)
+constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
+
+Eigen::Vector3d vec3(const nlohmann::json& j) {
+  return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()};
+}
+
+bool in_central_quarter(const Eigen::Vector2d& px, int width, int height) {
+  return std::abs(px.x() - 0.5 * width) <= 0.25 * width &&
+         std::abs(px.y() - 0.5 * height) <= 0.25 * height;
+}
+
+}  // namespace
+
+TruthIndex::TruthIndex(const std::string& path, int slave_width, int slave_height)
+    : path_(path), width_(slave_width), height_(slave_height) {
+  std::ifstream in(path_);
+  if (!in) throw std::runtime_error(path_ + ": cannot open the truth file");
+  refresh();
+}
+
+void TruthIndex::refresh() {
+  std::ifstream in(path_);
+  if (!in) return;
+  in.seekg(offset_);
+  std::string line;
+  while (true) {
+    const std::streamoff start = in.tellg();
+    if (!std::getline(in, line)) break;
+    if (in.eof()) {  // a line without its newline is still being written: read it next time
+      offset_ = start;
+      return;
+    }
+    parse_line(line);
+    offset_ = in.tellg();
+  }
+}
+
+void TruthIndex::parse_line(const std::string& line) {
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(line);
+    if (j.value("type", "") != "frame") return;
+    TruthFrame f;
+    f.camera = j.at("camera").get<std::string>();
+    f.exposure_mid_ns = j.at("exposure_mid_ns").get<std::int64_t>();
+    f.master_camera_m = vec3(j.at("gimbals").at("master").at("camera_position_m"));
+    for (const auto& t : j.at("targets")) {
+      TruthTarget target;
+      target.name = t.at("name").get<std::string>();
+      target.position_m = vec3(t.at("position_m"));
+      target.in_front = t.at("in_front").get<bool>();
+      target.in_image = t.at("in_image").get<bool>();
+      target.centre_px = {t.at("centre_px").at(0).get<double>(), t.at("centre_px").at(1).get<double>()};
+      f.targets.push_back(target);
+    }
+    if (first_frame_ns_ < 0) first_frame_ns_ = f.exposure_mid_ns;
+    if (f.camera == "master") {
+      const bool visible = std::any_of(f.targets.begin(), f.targets.end(),
+                                       [](const TruthTarget& t) { return t.in_image; });
+      if (visible && first_master_target_ns_ < 0) first_master_target_ns_ = f.exposure_mid_ns;
+    } else if (f.camera == "slave") {
+      slave_frames_[f.exposure_mid_ns] = std::move(f);
+    }
+  } catch (const nlohmann::json::exception&) {
+    ++skipped_;
+  }
+}
+
+std::optional<ScoredTrack> TruthIndex::score(const nlohmann::json& track) const {
+  if (!track.contains("mono_ns") || !track.contains("az_deg") || !track.contains("el_deg")) {
+    return std::nullopt;
+  }
+  ScoredTrack s;
+  s.mono_ns = track["mono_ns"].get<std::int64_t>();
+  const auto it = slave_frames_.find(s.mono_ns);
+  if (it == slave_frames_.end()) return std::nullopt;
+  const TruthFrame& f = it->second;
+  const Eigen::Vector3d dir = core::direction_from_az_el(track["az_deg"].get<double>() * kDegToRad,
+                                                         track["el_deg"].get<double>() * kDegToRad);
+  const TruthTarget* best = nullptr;
+  double best_angle = kGateRad;
+  for (const auto& t : f.targets) {
+    const double a = core::angle_between(t.position_m - f.master_camera_m, dir);
+    if (a < best_angle) {
+      best_angle = a;
+      best = &t;
+    }
+  }
+  s.has_range = track.contains("range_m") && track.contains("range_sigma_m");
+  if (s.has_range) {
+    s.range_m = track["range_m"].get<double>();
+    s.range_sigma_m = track["range_sigma_m"].get<double>();
+  }
+  if (best != nullptr) {
+    s.matched = true;
+    s.target = best->name;
+    s.true_range_m = (best->position_m - f.master_camera_m).norm();
+    s.in_central_quarter = best->in_front && in_central_quarter(best->centre_px, width_, height_);
+    s.pointing_error_px = (best->centre_px - Eigen::Vector2d(0.5 * width_, 0.5 * height_)).norm();
+  }
+  return s;
+}
+
+TruthScore TruthIndex::score_run(const std::vector<nlohmann::json>& tracks) const {
+  TruthScore out;
+  std::vector<ScoredTrack> scored;
+  for (const auto& t : tracks) {
+    if (auto s = score(t)) scored.push_back(*s);
+  }
+  if (first_master_target_ns_ >= 0) {
+    out.target_first_in_master_s = 1e-9 * static_cast<double>(first_master_target_ns_ - first_frame_ns_);
+  }
+  std::int64_t acquired_ns = -1;
+  std::string followed;
+  std::vector<double> errors;
+  for (const auto& s : scored) {
+    if (acquired_ns < 0 && s.matched && s.in_central_quarter) {
+      acquired_ns = s.mono_ns;
+      followed = s.target;
+    }
+    if (acquired_ns < 0 || !s.matched) continue;
+    errors.push_back(s.pointing_error_px);
+    if (s.has_range) {
+      ++out.range_samples;
+      if (std::abs(s.range_m - s.true_range_m) <= 2.0 * s.range_sigma_m) ++out.range_within_2sigma;
+    }
+  }
+  if (acquired_ns >= 0) {
+    out.acquired_s = 1e-9 * static_cast<double>(acquired_ns - first_frame_ns_);
+    // Every slave frame after acquisition counts, also those the daemon did not report on.
+    const std::int64_t last_ns = scored.empty() ? acquired_ns : scored.back().mono_ns;
+    for (auto it = slave_frames_.lower_bound(acquired_ns); it != slave_frames_.end() && it->first <= last_ns;
+         ++it) {
+      ++out.slave_frames_after_acquisition;
+      for (const auto& t : it->second.targets) {
+        if (t.name == followed && t.in_front && in_central_quarter(t.centre_px, width_, height_)) {
+          ++out.in_central_quarter;
+        }
+      }
+    }
+  }
+  std::sort(errors.begin(), errors.end());
+  if (!errors.empty()) {
+    out.pointing_error_p50_px = errors[errors.size() / 2];
+    out.pointing_error_p95_px = errors[(errors.size() - 1) * 95 / 100];
+  }
+  return out;
+}
+
+}  // namespace ptz::daemon
