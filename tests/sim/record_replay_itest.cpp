@@ -146,6 +146,7 @@ void record_run(const std::string& dir, double seconds) {
 struct Recorded {
   std::map<size_t, std::set<std::uint64_t>> frame_hashes;  // per camera
   std::map<size_t, std::vector<double>> positions;          // per axis, in order
+  std::map<size_t, std::vector<double>> times_s;            // their measurement times
   size_t truth_lines = 0;
   std::string stop_reason;
 };
@@ -160,12 +161,24 @@ Recorded read_recording(const std::string& dir) {
           frame_hash(rec.pixels(), static_cast<size_t>(f->width) * f->height));
     } else if (const auto* a = rec.axis()) {
       r.positions[rec.header.stream].push_back(a->position_rad);
+      r.times_s[rec.header.stream].push_back(static_cast<double>(a->measured_at_ns) * 1e-9);
     } else if (rec.header.stream == 1) {
       ++r.truth_lines;
     }
   }
   r.stop_reason = reader.stop_reason();
   return r;
+}
+
+// Seconds from the first sample above `up` to the first later one below `down` (the time between
+// the two recorded master_pan moves); NaN if there is none.
+double move_interval(const std::vector<double>& t, const std::vector<double>& p, double up,
+                     double down) {
+  size_t i = 0;
+  while (i < p.size() && p[i] <= up) ++i;
+  size_t j = i;
+  while (j < p.size() && p[j] >= down) ++j;
+  return j < p.size() ? t[j] - t[i] : NAN;
 }
 
 double nearest(const std::vector<double>& v, double x) {
@@ -177,7 +190,7 @@ double nearest(const std::vector<double>& v, double x) {
 // Replays `dir` while a client streams, reads the encoders and commands a move that must not
 // happen. Returns the replay's exit status; fills `served` and `read` (per axis 0 and 2).
 int replay_run(const std::string& dir, Client* c, std::map<size_t, std::vector<double>>* read,
-               std::string* err, std::string* out) {
+               std::string* err, std::string* out, std::vector<double>* read_times = nullptr) {
   SimProcess sim({"--replay", dir}, "replay");
   EXPECT_TRUE(sim.wait_stderr("replaying " + dir, 30.0)) << sim.err();
   c->start();
@@ -185,6 +198,10 @@ int replay_run(const std::string& dir, Client* c, std::map<size_t, std::vector<d
   const auto t0 = std::chrono::steady_clock::now();
   while (!sim.exited() && std::chrono::steady_clock::now() - t0 < std::chrono::seconds(30)) {
     (*read)[0].push_back(pos(*c->master_pan));
+    if (read_times) {
+      read_times->push_back(
+          std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count());
+    }
     (*read)[2].push_back(pos(*c->slave_pan));
     if (!commanded && std::chrono::steady_clock::now() - t0 > std::chrono::seconds(1)) {
       // Accepted by the protocols, logged, not obeyed: the encoders keep showing the recording.
@@ -220,7 +237,8 @@ TEST(SimRecordReplay, ReplayServesTheRecordedFramesAndEncoders) {
   Client c;
   std::map<size_t, std::vector<double>> read;
   std::string err, out;
-  const int rc = replay_run(dir, &c, &read, &err, &out);
+  std::vector<double> read_times;
+  const int rc = replay_run(dir, &c, &read, &err, &out, &read_times);
   EXPECT_EQ(rc, 0) << err;
   EXPECT_NE(out.find("\"complete\":true"), std::string::npos) << out;
   EXPECT_NE(err.find("master_pan got"), std::string::npos) << "commands are logged\n" << err;
@@ -256,6 +274,12 @@ TEST(SimRecordReplay, ReplayServesTheRecordedFramesAndEncoders) {
     EXPECT_NEAR(*vmn, *rmn, 1e-3);
     EXPECT_LT(*vmx, 0.5) << "a command moved the replayed drive";
   }
+  // Recorded timing: the time between the two master_pan moves is the recorded one.
+  const double recorded_interval =
+      move_interval(rec.times_s.at(0), rec.positions.at(0), 0.075, 0.1);
+  const double replayed_interval = move_interval(read_times, read.at(0), 0.075, 0.1);
+  ASSERT_FALSE(std::isnan(recorded_interval));
+  EXPECT_NEAR(replayed_interval, recorded_interval, 0.05);
   fs::remove_all(dir);
 }
 
