@@ -20,6 +20,10 @@ constexpr double kSigmaFloorDn = 1.0;
 // Accepted silhouette area relative to the scaled master mask.
 constexpr double kMinAreaRatio = 0.4, kMaxAreaRatio = 2.5;
 constexpr int kSilhouetteIterations = 5;
+// A detection box this close to the master image border is taken as cut by it (the blob loses a
+// working pixel or two at the border to the clean-up).
+constexpr double kBorderTolerancePx = 6.0;
+enum : int { kLeft = 1, kRight = 2, kTop = 4, kBottom = 8 };
 constexpr double kSilhouetteConvergedPx = 0.05;
 
 // Sub-pixel offset of a peak from three samples (parabola through them), in [-0.5, 0.5].
@@ -70,6 +74,10 @@ TargetTemplate make_target_template(const cv::Mat& master_gray, const cv::Mat& m
     t.background = background_full(r).clone();
   }
   t.master_focal_px = master_focal_px;
+  if (box.x <= kBorderTolerancePx) t.truncated_sides |= kLeft;
+  if (box.x + box.width >= master_gray.cols - 1 - kBorderTolerancePx) t.truncated_sides |= kRight;
+  if (box.y <= kBorderTolerancePx) t.truncated_sides |= kTop;
+  if (box.y + box.height >= master_gray.rows - 1 - kBorderTolerancePx) t.truncated_sides |= kBottom;
   return t;
 }
 
@@ -205,18 +213,29 @@ SlaveLocation SlaveLocator::locate(const cv::Mat& slave, const core::CameraModel
     const Eigen::Vector2d previous = centre;
     const int ox = static_cast<int>(std::lround(centre.x() - mm.m10 / mm.m00));
     const int oy = static_cast<int>(std::lround(centre.y() - mm.m01 / mm.m00));
-    const cv::Rect region_full(ox - 2 * margin, oy - 2 * margin, ts.width + 4 * margin,
-                               ts.height + 4 * margin);
+    // A target cut by the master image border may continue on that side by up to the patch size.
+    const int el = (target.truncated_sides & kLeft) ? ts.width : 0;
+    const int er = (target.truncated_sides & kRight) ? ts.width : 0;
+    const int et = (target.truncated_sides & kTop) ? ts.height : 0;
+    const int eb = (target.truncated_sides & kBottom) ? ts.height : 0;
+    const cv::Rect region_full(ox - 2 * margin - el, oy - 2 * margin - et,
+                               ts.width + 4 * margin + el + er, ts.height + 4 * margin + et + eb);
     // Near the image border only the part inside the image is used.
     const cv::Rect region = region_full & cv::Rect(0, 0, slave.cols, slave.rows);
     if (region.area() > 0) {
       cv::Mat prior_full = cv::Mat::zeros(region_full.size(), CV_8UC1);
-      tmask.copyTo(prior_full(cv::Rect(2 * margin, 2 * margin, ts.width, ts.height)));
+      tmask.copyTo(prior_full(cv::Rect(2 * margin + el, 2 * margin + et, ts.width, ts.height)));
+      const cv::Mat visible_full = prior_full.clone();  // the part the master saw
+      // One-sided dilations carry the prior out to the cut sides.
+      if (el > 0) cv::dilate(prior_full, prior_full, cv::Mat::ones(1, el + 1, CV_8UC1), cv::Point(0, 0));
+      if (er > 0) cv::dilate(prior_full, prior_full, cv::Mat::ones(1, er + 1, CV_8UC1), cv::Point(er, 0));
+      if (et > 0) cv::dilate(prior_full, prior_full, cv::Mat::ones(et + 1, 1, CV_8UC1), cv::Point(0, 0));
+      if (eb > 0) cv::dilate(prior_full, prior_full, cv::Mat::ones(eb + 1, 1, CV_8UC1), cv::Point(0, eb));
       const cv::Mat prior = prior_full(region - region_full.tl());
       const cv::Mat k1 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * margin + 1, 2 * margin + 1});
       const cv::Mat k2 = cv::getStructuringElement(cv::MORPH_ELLIPSE, {4 * margin + 1, 4 * margin + 1});
       cv::Mat core_mask, near, far;
-      cv::erode(prior, core_mask, k1);
+      cv::erode(visible_full(region - region_full.tl()), core_mask, k1);
       cv::dilate(prior, near, k1);
       cv::dilate(prior, far, k2);
       const cv::Mat ring = far & ~near;
@@ -248,7 +267,11 @@ SlaveLocation SlaveLocator::locate(const cv::Mat& slave, const core::CameraModel
         // (background structure of the target's own grey level).
         cv::Mat diff = cv::Mat::zeros(region.size(), CV_8UC1);
         const cv::Rect common = region & bg_rect;
-        if (common.area() > 0) bg_diff(common - bg_rect.tl()).copyTo(diff(common - region.tl()));
+        cv::Mat known = cv::Mat::zeros(region.size(), CV_8UC1);
+        if (common.area() > 0) {
+          bg_diff(common - bg_rect.tl()).copyTo(diff(common - region.tl()));
+          known(common - region.tl()).setTo(255);
+        }
         const double in_core = cv::mean(diff, core_mask)[0];
         const double in_ring = cv::mean(diff, ring)[0];
         if (in_core > kMinDiffContrast * in_ring) {
@@ -256,6 +279,7 @@ SlaveLocation SlaveLocator::locate(const cv::Mat& slave, const core::CameraModel
           cv::compare(diff, in_ring + kBackgroundDiffFraction * (in_core - in_ring), differs,
                       cv::CMP_GT);
           cv::dilate(differs, differs, cv::Mat());
+          differs |= ~known;  // no background prediction there (beyond the master's patch)
           cls &= differs;
         }
       }
@@ -277,7 +301,8 @@ SlaveLocation SlaveLocator::locate(const cv::Mat& slave, const core::CameraModel
             }
           }
           const double prior_area = cv::countNonZero(prior);
-          if (best_label > 0 && best_area > kMinAreaRatio * prior_area &&
+          const double mask_area = std::min(prior_area, static_cast<double>(cv::countNonZero(tmask)));
+          if (best_label > 0 && best_area > kMinAreaRatio * mask_area &&
               best_area < kMaxAreaRatio * prior_area) {
             centre = Eigen::Vector2d(region.x + cents.at<double>(best_label, 0),
                                      region.y + cents.at<double>(best_label, 1));
@@ -287,6 +312,9 @@ SlaveLocation SlaveLocator::locate(const cv::Mat& slave, const core::CameraModel
         }
       }
     }
+    // A cut target: the prior stays where the visible part matched (re-centring it on the whole
+    // target's centroid would walk the one-sided extension away).
+    if (target.truncated_sides != 0) break;
     if ((centre - previous).norm() < kSilhouetteConvergedPx) break;
   }
 

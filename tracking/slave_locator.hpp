@@ -25,6 +25,10 @@ struct TargetTemplate {
   cv::Mat mask;   // CV_8UC1, 255 on the target's pixels, patch size
   cv::Mat background;  // CV_8UC1 master background estimate at the patch, or empty
   double master_focal_px = 0.0;  // full-resolution focal length of the master
+  // Sides on which the target runs out of the master image (the patch shows only part of it):
+  // bit 0 left, 1 right, 2 top, 3 bottom. The slave sees the whole target: its silhouette may
+  // extend beyond the master mask on those sides.
+  int truncated_sides = 0;
 };
 
 // Cuts a template around `box_px` (full-resolution master pixels) with `margin_fraction` of the box
