@@ -15,6 +15,11 @@ namespace {
 using core::deg_to_rad;
 
 constexpr int kWarmup = 30;
+// Targets that are in the scene from frame 0 are learnt into the background at first; their
+// "ghost" at the start position takes ~1 / learning_rate = 50 frames to fade, and the slow car
+// (0.5 px per frame here) and walker overlap it for 30+ frames. Tests about tracking those
+// targets start after this longer warm-up (the benchmark's is 100 frames too).
+constexpr int kGhostFreeWarmup = 100;
 
 // A 640x400 master (60 deg field of view) for fast tests.
 sim::SequenceSpec small_spec(const std::string& base) {
@@ -32,6 +37,15 @@ DetectorOptions ours() {
   DetectorOptions o;
   o.method = BackgroundMethod::kOurs;
   o.scale = 0.5;
+  return o;
+}
+
+// The default configuration's working-pixel geometry on the half-size test frames: the default
+// runs at scale 1/2 on the 1280-px master; on 640-px frames that is scale 1. At scale 1/2 here the
+// walker (0.5 deg) is 2.7 working px wide and the 3x3 opening erases it.
+DetectorOptions ours_full_geometry() {
+  DetectorOptions o = ours();
+  o.scale = 1.0;
   return o;
 }
 
@@ -175,22 +189,28 @@ TEST(DetectorOnSequence, TargetLeavingTheImageKeepsItsTrackForTheConfiguredTime)
   EXPECT_TRUE(deleted);
 }
 
-// DISABLED: fails on the small 640x400 test frames (target 1 not yet confirmed at frame 40); to fix.
+// DISABLED, a real detector weakness (not the test): at frame 40 (10 frames after the old 30-frame
+// warm-up) target 1 was still merged with its start-position ghost; with the ghost-free warm-up
+// and the default's working geometry the car keeps its id, but the walker (a striped 5x14 px
+// ellipse here) is lost during the 1.2 s slow pan and re-born with a new id at frame 188 (1 s
+// keep-alive). At scale 1/2 it is not tracked at all on these frames (2.7 working px wide).
 TEST(DetectorOnSequence, DISABLED_IdsStableAcrossMasterMoves) {
+  constexpr int w = kGhostFreeWarmup;
   sim::SequenceSpec s = small_spec("moving_master");
-  s.frames = 130;
-  s.moves = {{kWarmup + 20, kWarmup + 28, deg_to_rad(8.0), 0.0},
-             {kWarmup + 50, kWarmup + 80, deg_to_rad(-10.0), deg_to_rad(1.0)}};
+  s.warmup_frames = w;
+  s.frames = w + 100;
+  s.moves = {{w + 20, w + 28, deg_to_rad(8.0), 0.0},
+             {w + 50, w + 80, deg_to_rad(-10.0), deg_to_rad(1.0)}};
   s.targets.pop_back();  // the two targets that stay in view
   const sim::SyntheticSequence seq(s);
-  Detector det(seq.camera(), {s.width, s.height}, PixelFormat::kMono8, ours());
+  Detector det(seq.camera(), {s.width, s.height}, PixelFormat::kMono8, ours_full_geometry());
   Tracker tracker(TrackerOptions{});
   std::map<int, uint64_t> id_of_truth;
   for (int i = 0; i < s.frames; ++i) {
     const sim::SequenceFrame f = seq.frame(i);
     const MasterView view{&seq.camera(), f.world_from_camera};
     tracker.update(f.time_ns, det.process(master_frame(f)), &view);
-    if (i < kWarmup + 10) continue;
+    if (i < w + 10) continue;
     for (const sim::TruthTarget& t : f.targets) {
       ASSERT_TRUE(t.visible);
       const Eigen::Vector3d dir = core::direction_from_az_el(t.az_el.azimuth_rad, t.az_el.elevation_rad);
@@ -211,11 +231,20 @@ TEST(DetectorOnSequence, DISABLED_IdsStableAcrossMasterMoves) {
   EXPECT_EQ(id_of_truth.size(), 2u);
 }
 
-// DISABLED: a small target is found in Mono8 but not in Bayer at frame 35 (small frames); to fix.
+// DISABLED, a real detector weakness (not the test): at frame 35 target 1 was half merged with its
+// start-position ghost, found by one input and not the other. After the ghost-free warm-up on
+// full-size frames both inputs find every target, but the striped walker breaks into blob
+// fragments that differ between green-quad and area averaging: the nearest detections' centroids
+// differ by 4-15 px (frames 100-112). Needs fragment merging (e.g. a closing scaled to the
+// expected target size) before it can pass.
 TEST(DetectorOnSequence, DISABLED_BayerGreenChannelDetectsLikeMono) {
-  sim::SequenceSpec s = small_spec("moving_master");
-  s.frames = kWarmup + 15;
-  s.moves = {{kWarmup + 2, kWarmup + 10, deg_to_rad(5.0), 0.0}};
+  constexpr int w = kGhostFreeWarmup;
+  // Full-size frames: Bayer runs at scale 1/2 at most, and on the half-size frames the walker is
+  // then 2.7 working px wide, at the edge of the 3x3 opening (found by one input, not the other).
+  sim::SequenceSpec s = sim::standard_sequence("moving_master");
+  s.warmup_frames = w;
+  s.frames = w + 15;
+  s.moves = {{w + 2, w + 10, deg_to_rad(5.0), 0.0}};
   const sim::SyntheticSequence seq(s);
   Detector mono(seq.camera(), {s.width, s.height}, PixelFormat::kMono8, ours());
   Detector bayer(seq.camera(), {s.width, s.height}, PixelFormat::kBayerRG8, ours());
@@ -227,7 +256,7 @@ TEST(DetectorOnSequence, DISABLED_BayerGreenChannelDetectsLikeMono) {
     raw.image = sim::mosaic_bayer_rg8(f.image);
     raw.format = PixelFormat::kBayerRG8;
     const auto& db = bayer.process(raw);
-    if (i < kWarmup) continue;
+    if (i < w) continue;
     // Green-quad averaging differs slightly from area averaging of all four pixels: the same
     // targets must be found at the same places.
     for (const sim::TruthTarget& t : f.targets) {
@@ -236,7 +265,7 @@ TEST(DetectorOnSequence, DISABLED_BayerGreenChannelDetectsLikeMono) {
       const Detection* b = nearest(db, t, 0.5 * std::max(t.box_px.width, t.box_px.height) + 3);
       ASSERT_EQ(a != nullptr, b != nullptr) << "frame " << i << " target " << t.id;
       if (a == nullptr) continue;
-      EXPECT_LT((a->centroid_px - b->centroid_px).norm(), 1.5) << "frame " << i;
+      EXPECT_LT((a->centroid_px - b->centroid_px).norm(), 1.5) << "frame " << i << " target " << t.id;
       ++compared;
     }
     EXPECT_LE(std::abs(static_cast<int>(dm.size()) - static_cast<int>(db.size())), 1);
@@ -244,18 +273,26 @@ TEST(DetectorOnSequence, DISABLED_BayerGreenChannelDetectsLikeMono) {
   EXPECT_GT(compared, 10);
 }
 
-// DISABLED: no master detection of the walker on the small test frames; to fix.
-TEST(SlaveLocatorOnSequence, DISABLED_LocatesTheTargetToSubPixel) {
+// Was disabled: no master detection of the walker right after a 30-frame warm-up (still on its
+// start-position ghost, and 2.7 working px wide at scale 1/2 on these frames); then the walker's
+// template (50 % margin, x11 focal ratio) was taller than the small 320x240 / 3 deg slave. Now:
+// the ghost-free warm-up, the default's working geometry, the benchmark's slave (640x480, 5 deg).
+TEST(SlaveLocatorOnSequence, LocatesTheTargetToSubPixel) {
+  constexpr int w = kGhostFreeWarmup;
   sim::SequenceSpec s = small_spec("static_master");
-  s.frames = kWarmup + 20;
+  s.warmup_frames = w;
+  s.slave_width = 640;
+  s.slave_height = 480;
+  s.slave_hfov_rad = deg_to_rad(5.0);
+  s.frames = w + 20;
   const sim::SyntheticSequence seq(s);
-  Detector det(seq.camera(), {s.width, s.height}, PixelFormat::kMono8, ours());
+  Detector det(seq.camera(), {s.width, s.height}, PixelFormat::kMono8, ours_full_geometry());
   const SlaveLocator locator(SlaveLocatorOptions{});
   int located = 0;
   for (int i = 0; i < s.frames; ++i) {
     const sim::SequenceFrame f = seq.frame(i);
     const auto dets = det.process(master_frame(f));
-    if (i < kWarmup || i % 5 != 0) continue;
+    if (i < w || i % 5 != 0) continue;
     cv::Mat mask_full, background;
     cv::resize(det.blob_mask(), mask_full, f.image.size(), 0, 0, cv::INTER_NEAREST);
     ASSERT_TRUE(det.background_full(&background));
@@ -266,7 +303,7 @@ TEST(SlaveLocatorOnSequence, DISABLED_LocatesTheTargetToSubPixel) {
         make_target_template(f.image, mask_full, d->box_px, seq.camera().pinhole().fx, background);
     const sim::SlaveView v = seq.slave_view(i, t.id, 0.002, -0.001);
     const SlaveLocation loc = locator.locate(v.image, seq.slave_camera(), tpl, v.boresight_px);
-    ASSERT_TRUE(loc.ok()) << to_string(loc.status);
+    ASSERT_TRUE(loc.ok()) << to_string(loc.status) << " frame " << i;
     EXPECT_LT((loc.pixel - v.target_px).norm(), 1.0) << "frame " << i;
     EXPECT_GT(loc.confidence, 0.5);
     // The angular offset agrees with the pixel through the slave camera model.
