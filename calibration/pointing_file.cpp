@@ -278,11 +278,15 @@ json calibration_to_json(const PointingCalibration& cal) {
          {{"on_plane_rms_rad", m.error_model().on_plane_rms_rad},
           {"off_plane_rms_rad", m.error_model().off_plane_rms_rad}}}};
   }
-  return {{"format", kPointingFileFormat},
-          {"version", kPointingFileVersion},
-          {"model", core::to_string(cal.report.recommended)},
-          {"models", models},
-          {"report", report_to_json(cal.report)}};
+  json doc = {{"format", kPointingFileFormat},
+              {"version", kPointingFileVersion},
+              {"model", core::to_string(cal.report.recommended)},
+              {"models", models},
+              {"report", report_to_json(cal.report)}};
+  if (!cal.rig_name.empty()) {
+    doc["rig"] = {{"name", cal.rig_name}, {"created_utc", cal.created_utc}, {"source", cal.source}};
+  }
+  return doc;
 }
 
 void save_pointing_calibration(const PointingCalibration& cal, const std::string& path) {

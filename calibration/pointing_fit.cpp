@@ -264,14 +264,17 @@ FitResult<core::DirectionLut> fit_direction_lut(std::span<const Correspondence> 
 
 ResidualStats evaluate_on_correspondences(const core::PointingMap& map,
                                           std::span<const Correspondence> data,
-                                          double slave_focal_px, OffsetUse use) {
+                                          double slave_focal_px, OffsetUse use,
+                                          std::span<const double> ranges_m) {
   ResidualStats st;
   double sum_sq = 0.0;
-  for (const auto& c : data) {
+  for (size_t k = 0; k < data.size(); ++k) {
+    const auto& c = data[k];
     core::PointingQuery q;
     q.master = c.master;
     q.master_pixel = c.master_pixel;
     q.slave_current = c.slave;
+    if (k < ranges_m.size() && ranges_m[k] > 0.0) q.range = core::RangeEstimate{ranges_m[k], 0.0};
     const core::PointingResult r = map.query(q);
     if (!r.usable()) {
       ++st.failed;
@@ -322,24 +325,50 @@ std::vector<int> fold_ids(std::span<const Correspondence> data, const core::LutG
 
 template <typename FitFn>
 void cross_validate(std::span<const Correspondence> data, const std::vector<int>& fold, int folds,
-                    double slave_focal_px, OffsetUse use, FitFn&& fit, ModelCandidate* cand) {
+                    double slave_focal_px, OffsetUse use, FitFn&& fit, ModelCandidate* cand,
+                    std::span<const double> ranges) {
   double sum_sq = 0.0;
   for (int f = 0; f < folds; ++f) {
     std::vector<Correspondence> train, test;
-    for (size_t k = 0; k < data.size(); ++k) (fold[k] == f ? test : train).push_back(data[k]);
+    std::vector<double> test_ranges;
+    for (size_t k = 0; k < data.size(); ++k) {
+      (fold[k] == f ? test : train).push_back(data[k]);
+      if (fold[k] == f && k < ranges.size()) test_ranges.push_back(ranges[k]);
+    }
     auto fr = fit(std::span<const Correspondence>(train));
     if (!fr.ok()) {
       cand->error = "fold " + std::to_string(f) + ": " + fr.error;
       cand->held_out = {};
       return;
     }
-    const ResidualStats st = evaluate_on_correspondences(*fr.map, test, slave_focal_px, use);
+    const ResidualStats st =
+        evaluate_on_correspondences(*fr.map, test, slave_focal_px, use, test_ranges);
     sum_sq += st.rms_rad * st.rms_rad * st.count;
     cand->held_out.count += st.count;
     cand->held_out.failed += st.failed;
     cand->held_out.max_rad = std::max(cand->held_out.max_rad, st.max_rad);
   }
   if (cand->held_out.count > 0) cand->held_out.rms_rad = std::sqrt(sum_sq / cand->held_out.count);
+}
+
+// Range from the master camera of each correspondence's point: master ray and centred slave ray
+// triangulated (closest approach) with `rig`; 0 where they do not meet in front of both.
+std::vector<double> triangulated_ranges(std::span<const Correspondence> data, const core::RigModel& rig,
+                                        double slave_focal_px, OffsetUse use) {
+  std::vector<double> out(data.size(), 0.0);
+  for (size_t k = 0; k < data.size(); ++k) {
+    Eigen::Vector3d o1, d1;
+    if (!rig.master_ray(data[k].master, data[k].master_pixel, &o1, &d1)) continue;
+    const core::JointAngles s = centred_slave_joints(data[k], slave_focal_px, use);
+    const Eigen::Isometry3d wc = rig.rig().world_from_slave_camera(s);
+    const Eigen::Vector3d o2 = wc.translation(), d2 = wc.linear().col(2);
+    const Eigen::Vector3d w = o1 - o2;
+    const double b = d1.dot(d2), d = d1.dot(w), e = d2.dot(w), den = 1.0 - b * b;
+    if (den < 1e-12) continue;
+    const double s1 = (b * e - d) / den, s2 = (e - b * d) / den;
+    if (s1 > 0 && s2 > 0) out[k] = s1;
+  }
+  return out;
 }
 
 }  // namespace
@@ -360,6 +389,17 @@ PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
   const std::vector<int> fold =
       fold_ids(data, lut_options.grid, lut_options.node_tolerance_rad, selection.folds);
 
+  // The RigModel on all data first: with evaluate_with_range it measures every point's range.
+  auto rm_fit = [&](std::span<const Correspondence> d) {
+    RigFitResult r = fit_rig_model(d, rig_options);
+    return static_cast<FitResult<core::RigModel>>(r);
+  };
+  const auto rm_full = rm_fit(data);
+  std::vector<double> ranges;
+  if (selection.evaluate_with_range && rm_full.ok()) {
+    ranges = triangulated_ranges(data, *rm_full.map, fpx, use);
+  }
+
   auto fill = [&](ModelCandidate& cand, const auto& full, auto&& fit) {
     cand.fit_ms = full.fit_ms;
     if (!full.ok()) {
@@ -368,8 +408,8 @@ PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
     }
     cand.fitted = true;
     cand.memory_bytes = full.map->memory_bytes();
-    cand.training = evaluate_on_correspondences(*full.map, data, fpx, use);
-    cross_validate(data, fold, selection.folds, fpx, use, fit, &cand);
+    cand.training = evaluate_on_correspondences(*full.map, data, fpx, use, ranges);
+    cross_validate(data, fold, selection.folds, fpx, use, fit, &cand, ranges);
     cand.within_budget = cand.error.empty() && cand.held_out.count > 0 &&
                          cand.held_out.rms_rad <= rep.budget_rad;
   };
@@ -390,11 +430,6 @@ PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
 
   ModelCandidate rm;
   rm.kind = core::PointingModelKind::kRigModel;
-  auto rm_fit = [&](std::span<const Correspondence> d) {
-    RigFitResult r = fit_rig_model(d, rig_options);
-    return static_cast<FitResult<core::RigModel>>(r);
-  };
-  const auto rm_full = rm_fit(data);
   cal.rig_model = rm_full.map;
   fill(rm, rm_full, rm_fit);
 

@@ -105,6 +105,9 @@ struct RigFitOptions {
   Eigen::Vector3d slave_camera_offset_guess_m{0, 0, 0};
   // Huber loss scale, in sigmas.
   double huber_sigmas = 3.0;
+  // Tie the points to one calibration plane (plane_sigma_m). Off for scenes with depth (ground,
+  // buildings, trees): points are then free along their rays, fixed by the slave ray.
+  bool plane_residuals = true;
   // Fit tangential distortion p1, p2 (else fixed at the prior/zero).
   bool fit_tangential = false;
   OffsetUse offset_use = OffsetUse::kFold;
@@ -141,9 +144,12 @@ struct ResidualStats {
   double rms_rad = 0.0, max_rad = 0.0;
   int count = 0, failed = 0;
 };
+// `ranges_m` (optional, one per correspondence, <= 0: none): query with that range instead of the
+// plane (scenes with depth, see SelectionOptions::evaluate_with_range).
 ResidualStats evaluate_on_correspondences(const core::PointingMap& map,
                                           std::span<const Correspondence> data,
-                                          double slave_focal_px, OffsetUse use);
+                                          double slave_focal_px, OffsetUse use,
+                                          std::span<const double> ranges_m = {});
 
 struct ModelCandidate {
   core::PointingModelKind kind;
@@ -162,6 +168,11 @@ struct SelectionOptions {
   double budget_rad = 0.0;
   double slave_half_fov_rad = 0.0;  // used when budget_rad == 0
   double budget_fraction_of_half_fov = 0.1;
+  // Scenes with depth (not one plane): evaluate every model with each correspondence's range, as
+  // the daemon's triangulation measures it (master ray and centred slave ray triangulated with the
+  // RigModel fitted on all data), instead of intersecting the calibration plane. The LUTs ignore
+  // ranges, so only the RigModel's figures change. Off: the plane (docs/pointing-map.md).
+  bool evaluate_with_range = false;
   double budget() const {
     return budget_rad > 0.0 ? budget_rad : budget_fraction_of_half_fov * slave_half_fov_rad;
   }
@@ -178,6 +189,9 @@ struct CalibrationReport {
 };
 
 struct PointingCalibration {
+  // Which rig this calibration belongs to, when and from what (written into the file's "rig"
+  // object when rig_name is not empty).
+  std::string rig_name, created_utc, source;
   std::shared_ptr<core::HomographyLut> homography_lut;
   std::shared_ptr<core::DirectionLut> direction_lut;
   std::shared_ptr<core::RigModel> rig_model;

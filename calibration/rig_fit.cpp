@@ -9,6 +9,7 @@
 #include <ceres/ceres.h>
 
 #include <Eigen/Geometry>
+#include <Eigen/SVD>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -263,7 +264,7 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
 
   // Initial points: triangulate nominal rays, fit a plane, put the points on the plane.
   const double fpx = o.slave_focal_px;
-  std::vector<Eigen::Vector3d> master_o(data.size()), master_d(data.size());
+  std::vector<Eigen::Vector3d> master_o(data.size()), master_d(data.size()), slave_d(data.size());
   std::vector<Eigen::Vector3d> init(data.size());
   Eigen::Vector3d centroid = Eigen::Vector3d::Zero();
   int triangulated = 0;
@@ -273,9 +274,24 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
                               (c.master_pixel.y() - intr[kCy]) / intr[kFy], 1.0);
     master_o[k] = Eigen::Vector3d::Zero();
     master_d[k] = (core::nominal_base_from_camera(c.master) * ray).normalized();
-    const core::JointAngles s = centred_slave_joints(c, fpx, o.offset_use);
+    slave_d[k] = core::nominal_direction(centred_slave_joints(c, fpx, o.offset_use));
+  }
+  if (!o.plane_residuals) {
+    // Scenes with depth: start the slave base rotation from the rotation that best maps the slave
+    // directions onto the master rays (Wahba's problem, SVD; parallax ignored), so that far
+    // points triangulate from the start.
+    Eigen::Matrix3d b = Eigen::Matrix3d::Zero();
+    for (size_t k = 0; k < data.size(); ++k) b += master_d[k] * slave_d[k].transpose();
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(b, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Eigen::Matrix3d fix = Eigen::Matrix3d::Identity();
+    fix(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
+    const Eigen::Quaterniond q0(svd.matrixU() * fix * svd.matrixV().transpose());
+    slave_q[0] = q0.x(), slave_q[1] = q0.y(), slave_q[2] = q0.z(), slave_q[3] = q0.w();
+    for (auto& d : slave_d) d = q0 * d;
+  }
+  for (size_t k = 0; k < data.size(); ++k) {
     Eigen::Vector3d x;
-    if (midpoint(master_o[k], master_d[k], o.slave_base_guess_m, core::nominal_direction(s), &x)) {
+    if (midpoint(master_o[k], master_d[k], o.slave_base_guess_m, slave_d[k], &x)) {
       init[k] = x;
       centroid += x;
       ++triangulated;
@@ -307,6 +323,11 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
   for (size_t k = 0; k < data.size(); ++k) {
     const double denom = normal.dot(master_d[k]);
     points[k] = denom > 0 ? master_d[k] * (dist / denom) : centroid;
+    // Without the plane the triangulated point is the better start (scenes with depth); rays that
+    // did not triangulate start at the median depth.
+    if (!o.plane_residuals) {
+      points[k] = init[k].allFinite() ? init[k] : master_d[k] * centroid.norm();
+    }
   }
 
   // ---- problem
@@ -326,12 +347,14 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
         new ceres::AutoDiffCostFunction<SlaveCost, 2, 4, 3, kOffsets, 3>(
             new SlaveCost{c.slave, off, w / o.slave_angle_sigma_rad}),
         loss, slave_q, slave_t, slave_off, points[k].data());
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneCost, 1, 3, 3>(
-                                 new PlaneCost{1.0 / o.plane_sigma_m}),
-                             nullptr, plane_w, points[k].data());
+    if (o.plane_residuals) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneCost, 1, 3, 3>(
+                                   new PlaneCost{1.0 / o.plane_sigma_m}),
+                               nullptr, plane_w, points[k].data());
+    }
   }
   problem.SetManifold(slave_q, new ceres::EigenQuaternionManifold);
-  if (o.plane_distance_prior_m) {
+  if (o.plane_distance_prior_m && o.plane_residuals) {
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneDistancePrior, 1, 3>(
                                  new PlaneDistancePrior{*o.plane_distance_prior_m,
                                                         1.0 / o.plane_distance_sigma_m}),

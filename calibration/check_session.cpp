@@ -1,0 +1,153 @@
+#include "calibration/check_session.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "calibration/plot.hpp"
+#include "calibration/pointing_file.hpp"
+#include "calibration/session_common.hpp"
+#include "core/angles.hpp"
+
+namespace ptz::calibration {
+
+void CheckOptions::check() const {
+  if (calibration_file.empty()) throw SessionError("check: --calibration is required");
+  if (out_dir.empty()) throw SessionError("check: --out is required");
+  if (nodes < 1 || features_per_node < 1) throw SessionError("check: --nodes must be >= 1");
+  if (!(drift_threshold_mrad > 0)) throw SessionError("check: --threshold-mrad must be > 0");
+}
+
+CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal, const CheckOptions& o) {
+  o.check();
+  LoadedPointing stored;
+  try {
+    stored = load_pointing_calibration(o.calibration_file);
+  } catch (const std::exception& e) {
+    throw SessionError(std::string("check: ") + e.what());
+  }
+  PairsOptions po = o.pairs;
+  po.out_dir = o.out_dir;
+  po.check();
+  PairMeasurer measurer(devices, nominal, po);
+  ensure_directory(o.out_dir);
+  const double fpx = nominal.slave_pinhole.fx;
+  const auto* rig = dynamic_cast<const core::RigModel*>(stored.map.get());
+
+  // Nodes spread over the grid: centre first, then opposite corners.
+  const core::LutGrid& g = po.grid;
+  std::vector<std::pair<int, int>> picks = {{g.pan_count / 2, g.tilt_count / 2},
+                                            {0, 0},
+                                            {g.pan_count - 1, g.tilt_count - 1},
+                                            {g.pan_count - 1, 0},
+                                            {0, g.tilt_count - 1}};
+  picks.resize(std::min<size_t>(picks.size(), static_cast<size_t>(o.nodes)));
+  CheckResult res;
+  nlohmann::json list = nlohmann::json::array();
+  std::vector<double> errs, firsts, px, py, du, dv;
+  std::vector<std::string> warnings;
+  const double t0 = measurer.now_s();
+  for (const auto& [i, j] : picks) {
+    const core::JointAngles target{g.pan_of(i), g.tilt_of(j)};
+    cv::Mat grey;
+    core::JointAngles master;
+    measurer.master_to(target, &grey, &master);
+    std::vector<Eigen::Vector2d> feats = pick_features(grey, po);
+    // Spread: every k-th feature.
+    std::vector<Eigen::Vector2d> chosen;
+    const size_t step = std::max<size_t>(1, feats.size() / static_cast<size_t>(o.features_per_node));
+    for (size_t k = 0; k < feats.size() && chosen.size() < static_cast<size_t>(o.features_per_node); k += step)
+      chosen.push_back(feats[k]);
+    for (const auto& f : chosen) {
+      core::PointingQuery q;
+      q.master = master;
+      q.master_pixel = f;
+      const core::PointingResult first = stored.map->query(q);
+      const core::JointAngles guess = first.usable() ? first.slave : measurer.predict_nominal(master, f);
+      std::string why;
+      auto rec = measurer.measure(grey, master, f, guess, &why);
+      if (!rec) {
+        warnings.push_back(why);
+        continue;
+      }
+      // Stored model's pointing for this correspondence (with its range when it is a RigModel:
+      // the ray pair triangulated with the stored rig).
+      core::PointingQuery qq = q;
+      qq.slave_current = rec->c.slave;
+      const core::JointAngles want = centred_slave_joints(rec->c, fpx, OffsetUse::kFold);
+      if (rig) {
+        Eigen::Vector3d o1, d1;
+        if (rig->master_ray(master, f, &o1, &d1)) {
+          const Eigen::Isometry3d wc = rig->rig().world_from_slave_camera(want);
+          const Eigen::Vector3d o2 = wc.translation(), d2 = wc.linear().col(2), w = o1 - o2;
+          const double b = d1.dot(d2), d = d1.dot(w), e = d2.dot(w), den = 1.0 - b * b;
+          const double s1 = den > 1e-12 ? (b * e - d) / den : 0.0;
+          if (s1 > 0) qq.range = core::RangeEstimate{s1, 0.0};
+        }
+      }
+      const core::PointingResult r = stored.map->query(qq);
+      if (!r.usable()) {
+        warnings.push_back(std::string("stored model cannot point there: ") + core::to_string(r.status));
+        continue;
+      }
+      const double e = core::angle_between(core::nominal_direction(r.slave), core::nominal_direction(want));
+      errs.push_back(e * 1e3);
+      firsts.push_back(rec->first_offset_px);
+      px.push_back(f.x());
+      py.push_back(f.y());
+      du.push_back(core::angle_diff(r.slave.pan_rad, want.pan_rad) * std::cos(want.tilt_rad) * fpx);
+      dv.push_back(-(r.slave.tilt_rad - want.tilt_rad) * fpx);
+      list.push_back({{"master", {{"pan_rad", master.pan_rad}, {"tilt_rad", master.tilt_rad}}},
+                      {"master_pixel", {f.x(), f.y()}},
+                      {"slave", {{"pan_rad", rec->c.slave.pan_rad}, {"tilt_rad", rec->c.slave.tilt_rad}}},
+                      {"slave_offset_px", {rec->c.slave_offset_px.x(), rec->c.slave_offset_px.y()}},
+                      {"drift_mrad", e * 1e3},
+                      {"first_pointing_offset_px", rec->first_offset_px},
+                      {"quality", rec->c.quality}});
+    }
+  }
+  if (errs.size() < 3) {
+    throw SessionError("check: only " + std::to_string(errs.size()) +
+                       " correspondences could be re-measured (at least 3 needed)" +
+                       (warnings.empty() ? "" : "; last: " + warnings.back()));
+  }
+  double s2 = 0;
+  for (double e : errs) s2 += e * e;
+  res.count = static_cast<int>(errs.size());
+  res.rms_mrad = std::sqrt(s2 / errs.size());
+  res.max_mrad = *std::max_element(errs.begin(), errs.end());
+  std::vector<double> sorted = firsts;
+  std::sort(sorted.begin(), sorted.end());
+  res.first_pointing_offset_px_median = sorted[sorted.size() / 2];
+  res.drifted = res.rms_mrad > o.drift_threshold_mrad;
+  res.report = {{"session", "check"},
+                {"created_utc", utc_now_iso8601()},
+                {"rig", nominal.rig_name},
+                {"calibration_file", o.calibration_file},
+                {"model", core::to_string(stored.kind)},
+                {"count", res.count},
+                {"drift_rms_mrad", res.rms_mrad},
+                {"drift_max_mrad", res.max_mrad},
+                {"threshold_mrad", o.drift_threshold_mrad},
+                {"drifted", res.drifted},
+                {"first_pointing_offset_px_median", res.first_pointing_offset_px_median},
+                {"seconds", measurer.now_s() - t0},
+                {"correspondences", list},
+                {"warnings", warnings}};
+  Plot p;
+  p.title = "Drift of the stored calibration over the master image";
+  p.note = "arrows: stored model's pointing error in slave px x 10";
+  p.x_label = "master u (px)";
+  p.y_label = "master v (px)";
+  p.fixed_range = true;
+  p.x_min = -0.5, p.x_max = nominal.master_width - 0.5, p.y_min = -0.5, p.y_max = nominal.master_height - 0.5;
+  p.y_down = true;
+  p.vector_scale = 10.0;
+  PlotSeries s;
+  s.x = px, s.y = py, s.dx = du, s.dy = dv;
+  p.series.push_back(s);
+  p.save_png(o.out_dir + "/drift.png");
+  write_json_atomic(o.out_dir + "/report.json", res.report);
+  return res;
+}
+
+}  // namespace ptz::calibration

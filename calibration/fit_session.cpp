@@ -1,0 +1,301 @@
+#include "calibration/fit_session.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+
+#include "calibration/intrinsics_session.hpp"
+#include "calibration/plot.hpp"
+#include "calibration/pointing_file.hpp"
+#include "calibration/session_common.hpp"
+#include "core/angles.hpp"
+
+namespace ptz::calibration {
+namespace {
+
+constexpr double kDepthRatio = 1.5;  // p90/p10 of the ranges above this: the scene has depth
+
+nlohmann::json gimbal_json(const core::GimbalKinematics& g) {
+  const auto& o = g.offsets();
+  const Eigen::Quaterniond q(g.world_from_base().linear());
+  const Eigen::Vector3d t = g.world_from_base().translation();
+  return {{"world_from_base", {{"quaternion_wxyz", {q.w(), q.x(), q.y(), q.z()}},
+                               {"translation_m", {t.x(), t.y(), t.z()}}}},
+          {"pan_zero_mrad", o.pan_zero_rad * 1e3},
+          {"tilt_zero_mrad", o.tilt_zero_rad * 1e3},
+          {"pan_axis_tilt_mrad", {o.pan_axis_tilt_x_rad * 1e3, o.pan_axis_tilt_y_rad * 1e3}},
+          {"tilt_axis_skew_mrad", o.tilt_axis_skew_rad * 1e3},
+          {"camera_offset_mm", {o.camera_offset_m.x() * 1e3, o.camera_offset_m.y() * 1e3,
+                                o.camera_offset_m.z() * 1e3}},
+          {"camera_yaw_pitch_roll_mrad",
+           {o.camera_yaw_rad * 1e3, o.camera_pitch_rad * 1e3, o.camera_roll_rad * 1e3}}};
+}
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[static_cast<size_t>(std::clamp(p, 0.0, 1.0) * (v.size() - 1))];
+}
+
+// Closest-approach range from the master camera (0 if the rays do not meet in front).
+double triangulate_range(const core::RigModel& rig, const Correspondence& c, double fpx) {
+  Eigen::Vector3d o1, d1;
+  if (!rig.master_ray(c.master, c.master_pixel, &o1, &d1)) return 0.0;
+  const core::JointAngles s = centred_slave_joints(c, fpx, OffsetUse::kFold);
+  const Eigen::Isometry3d wc = rig.rig().world_from_slave_camera(s);
+  const Eigen::Vector3d o2 = wc.translation(), d2 = wc.linear().col(2), w = o1 - o2;
+  const double b = d1.dot(d2), d = d1.dot(w), e = d2.dot(w), den = 1.0 - b * b;
+  if (den < 1e-12) return 0.0;
+  const double s1 = (b * e - d) / den, s2 = (e - b * d) / den;
+  return s1 > 0 && s2 > 0 ? s1 : 0.0;
+}
+
+// Rejects data no model can use, with the reason.
+void check_geometry(const std::vector<Correspondence>& data, const std::string& where) {
+  // Master pixels on one line and the master never moving: every model is degenerate.
+  Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+  for (const auto& c : data) mean += c.master_pixel;
+  mean /= static_cast<double>(data.size());
+  Eigen::Matrix2d s = Eigen::Matrix2d::Zero();
+  double pan_min = 1e9, pan_max = -1e9, tilt_min = 1e9, tilt_max = -1e9;
+  for (const auto& c : data) {
+    s += (c.master_pixel - mean) * (c.master_pixel - mean).transpose();
+    pan_min = std::min(pan_min, c.master.pan_rad);
+    pan_max = std::max(pan_max, c.master.pan_rad);
+    tilt_min = std::min(tilt_min, c.master.tilt_rad);
+    tilt_max = std::max(tilt_max, c.master.tilt_rad);
+  }
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(s);
+  const double ratio = std::sqrt(std::max(es.eigenvalues()(0), 0.0) / std::max(es.eigenvalues()(1), 1e-12));
+  constexpr double kCollinear = 0.02;
+  if (ratio < kCollinear) {
+    char b[256];
+    std::snprintf(b, sizeof b,
+                  "%s: the %zu correspondences' master pixels are collinear (scatter axis ratio "
+                  "%.4f < %.2f); no pointing model is determined",
+                  where.c_str(), data.size(), ratio, kCollinear);
+    throw SessionError(b);
+  }
+}
+
+}  // namespace
+
+void FitSessionOptions::check() const {
+  if (pairs_file.empty()) throw SessionError("fit: --pairs is required");
+  if (out_dir.empty()) throw SessionError("fit: --out is required");
+  if (folds < 2) throw SessionError("fit: --folds must be >= 2");
+  if (scene != "auto" && scene != "plane" && scene != "depth")
+    throw SessionError("fit: --scene must be auto, plane or depth (got " + scene + ")");
+  if (budget_mrad < 0) throw SessionError("fit: --budget-mrad must be >= 0");
+}
+
+FitSessionResult run_fit_session(const FitSessionOptions& o) {
+  o.check();
+  const PairsFile pf = read_pairs_file(o.pairs_file);
+  const RigNominal& n = pf.nominal;
+  std::vector<Correspondence> data;
+  for (const auto& p : pf.pairs) data.push_back(p.c);
+  if (static_cast<int>(data.size()) < o.min_correspondences) {
+    throw SessionError("fit: " + o.pairs_file + ": " + std::to_string(data.size()) +
+                       " correspondences, at least " + std::to_string(o.min_correspondences) +
+                       " needed");
+  }
+  check_geometry(data, "fit: " + o.pairs_file);
+  const std::string calibration_file =
+      o.calibration_file.empty() ? o.out_dir + "/calibration.json" : o.calibration_file;
+  const double fpx = n.slave_pinhole.fx;
+
+  LutFitOptions lut;
+  lut.grid = pf.grid;
+  lut.offset_use = OffsetUse::kFold;
+  lut.slave_focal_px = fpx;
+  lut.baseline_m = n.slave_base_m.norm();
+
+  RigFitOptions rig;
+  rig.master_width = n.master_width;
+  rig.master_height = n.master_height;
+  rig.master_pinhole_guess = n.master_pinhole;
+  if (!o.master_intrinsics.empty()) {
+    const IntrinsicsFile f = read_intrinsics_yaml(o.master_intrinsics);
+    IntrinsicsPrior prior;
+    prior.pinhole = f.pinhole;
+    prior.distortion = f.distortion;
+    rig.intrinsics_prior = prior;
+    rig.master_pinhole_guess = f.pinhole;
+    lut.master_camera = std::make_shared<core::BrownConradyCamera>(f.width, f.height, f.pinhole, f.distortion);
+  }
+  rig.slave_base_guess_m = n.slave_base_m;
+  rig.baseline_m = n.slave_base_m.norm();
+  rig.baseline_sigma_m = o.baseline_sigma_m;
+  rig.slave_base_sigma_m = o.slave_base_sigma_m;
+  rig.master_pixel_sigma_px = 0.3;
+  rig.slave_angle_sigma_rad = 0.5 / fpx;  // template match ~0.5 slave px
+  rig.offset_use = OffsetUse::kFold;
+  rig.slave_focal_px = fpx;
+  rig.fit_tangential = true;
+  rig.max_iterations = 200;
+  rig.min_points = o.min_correspondences;
+
+  // Scene: depth or one plane, by measurement (ranges triangulated by a depth fit).
+  bool depth = o.scene == "depth";
+  std::vector<double> ranges;
+  nlohmann::json scene_json;
+  {
+    RigFitOptions probe = rig;
+    probe.plane_residuals = false;
+    const RigFitResult r = fit_rig_model(data, probe);
+    if (r.ok()) {
+      for (const auto& c : data) {
+        const double x = triangulate_range(*r.map, c, fpx);
+        if (x > 0) ranges.push_back(x);
+      }
+    }
+    const double p10 = percentile(ranges, 0.1), p90 = percentile(ranges, 0.9);
+    if (o.scene == "auto") depth = !ranges.empty() && p90 > kDepthRatio * p10;
+    scene_json = {{"mode", o.scene}, {"has_depth", depth}, {"range_p10_m", p10},
+                  {"range_median_m", percentile(ranges, 0.5)}, {"range_p90_m", p90},
+                  {"rule", "depth when p90/p10 of the triangulated ranges > 1.5"}};
+    lut.plane_range_m = percentile(ranges, 0.5);
+  }
+  rig.plane_residuals = !depth;
+  if (depth && n.master_height_above_ground_m > 0) {
+    core::Plane ground;  // z = -height in the master base frame (level mount)
+    ground.normal = Eigen::Vector3d::UnitZ();
+    ground.offset_m = -n.master_height_above_ground_m;
+    rig.ground_plane = ground;
+  }
+
+  SelectionOptions sel;
+  sel.folds = o.folds;
+  sel.budget_rad = o.budget_mrad * 1e-3;
+  sel.slave_half_fov_rad = 0.5 * std::min(n.slave_width, n.slave_height) / fpx;
+  sel.evaluate_with_range = depth;
+
+  PointingCalibration cal = calibrate_pointing(data, lut, rig, sel);
+  bool any = false;
+  std::string errors;
+  for (const auto& c : cal.report.candidates) {
+    any = any || (c.fitted && c.error.empty());
+    if (!c.error.empty()) errors += std::string("\n  ") + core::to_string(c.kind) + ": " + c.error;
+  }
+  if (!any || !cal.selected()) {
+    throw SessionError("fit: " + o.pairs_file + ": no pointing model could be fitted; " +
+                       calibration_file + " left as it was" + errors);
+  }
+  cal.rig_name = n.rig_name;
+  cal.created_utc = utc_now_iso8601();
+  cal.source = o.pairs_file;
+
+  // Per-correspondence error of the selected model (with range for scenes with depth).
+  const core::PointingMap& map = *cal.selected();
+  std::vector<double> err_mrad, du, dv, pan_deg, tilt_deg, range_m, px, py;
+  for (const auto& c : data) {
+    core::PointingQuery q;
+    q.master = c.master;
+    q.master_pixel = c.master_pixel;
+    q.slave_current = c.slave;
+    double range = cal.rig_model ? triangulate_range(*cal.rig_model, c, fpx) : 0.0;
+    if (depth && range > 0) q.range = core::RangeEstimate{range, 0.0};
+    const auto r = map.query(q);
+    if (!r.usable()) continue;
+    const core::JointAngles want = centred_slave_joints(c, fpx, OffsetUse::kFold);
+    const double e = core::angle_between(core::nominal_direction(r.slave), core::nominal_direction(want));
+    err_mrad.push_back(e * 1e3);
+    du.push_back(core::angle_diff(r.slave.pan_rad, want.pan_rad) * std::cos(want.tilt_rad) * fpx);
+    dv.push_back(-(r.slave.tilt_rad - want.tilt_rad) * fpx);
+    pan_deg.push_back(core::rad_to_deg(c.master.pan_rad));
+    tilt_deg.push_back(core::rad_to_deg(c.master.tilt_rad));
+    range_m.push_back(range);
+    px.push_back(c.master_pixel.x());
+    py.push_back(c.master_pixel.y());
+  }
+
+  FitSessionResult result;
+  result.scene_has_depth = depth;
+  nlohmann::json rep = report_to_json(cal.report);
+  nlohmann::json report = {{"session", "fit"},
+                           {"created_utc", cal.created_utc},
+                           {"rig", n.rig_name},
+                           {"pairs_file", o.pairs_file},
+                           {"calibration_file", calibration_file},
+                           {"scene", scene_json},
+                           {"selection", rep},
+                           {"selected_model", core::to_string(cal.report.recommended)},
+                           {"selected_error_mrad",
+                            {{"rms", 0.0}, {"p90", percentile(err_mrad, 0.9)},
+                             {"max", err_mrad.empty() ? 0.0 : *std::max_element(err_mrad.begin(), err_mrad.end())}}},
+                           {"outputs", {"calibration.json", "report.json", "residuals.png",
+                                        "error_vs_pan_tilt.png", "error_vs_range.png"}}};
+  double s2 = 0;
+  for (double e : err_mrad) s2 += e * e;
+  report["selected_error_mrad"]["rms"] = err_mrad.empty() ? 0.0 : std::sqrt(s2 / err_mrad.size());
+  if (cal.rig_model) {
+    const auto& m = *cal.rig_model;
+    const auto& k = m.master_camera().pinhole();
+    nlohmann::json cam = {{"fx", k.fx}, {"fy", k.fy}, {"cx", k.cx}, {"cy", k.cy}};
+    if (const auto* bc = dynamic_cast<const core::BrownConradyCamera*>(&m.master_camera())) {
+      cam["k1"] = bc->distortion().k1, cam["k2"] = bc->distortion().k2;
+      cam["p1"] = bc->distortion().p1, cam["p2"] = bc->distortion().p2;
+    }
+    report["rig_model"] = {{"master_camera", cam},
+                           {"master", gimbal_json(m.rig().master)},
+                           {"slave", gimbal_json(m.rig().slave)},
+                           {"baseline_m", m.rig().baseline_m()}};
+  }
+
+  ensure_directory(o.out_dir);
+  {
+    Plot p;
+    p.title = std::string("Residuals of ") + core::to_string(cal.report.recommended) +
+              " over the master image";
+    p.note = "arrows: slave pointing error in slave px x 10 (pan right, tilt up = arrow up)";
+    p.x_label = "master u (px)";
+    p.y_label = "master v (px)";
+    p.fixed_range = true;
+    p.x_min = -0.5, p.x_max = n.master_width - 0.5, p.y_min = -0.5, p.y_max = n.master_height - 0.5;
+    p.y_down = true;
+    p.vector_scale = 10.0;
+    PlotSeries s;
+    s.x = px, s.y = py, s.dx = du, s.dy = dv;
+    p.series.push_back(s);
+    p.save_png(o.out_dir + "/residuals.png");
+  }
+  {
+    Plot p;
+    p.title = "Pointing error against master pan and tilt";
+    p.x_label = "master encoder angle (deg)";
+    p.y_label = "error (mrad)";
+    PlotSeries a, b;
+    a.label = "vs master pan";
+    a.x = pan_deg, a.y = err_mrad;
+    b.label = "vs master tilt";
+    b.colour = 1;
+    b.x = tilt_deg, b.y = err_mrad;
+    p.series = {a, b};
+    p.save_png(o.out_dir + "/error_vs_pan_tilt.png");
+  }
+  {
+    Plot p;
+    p.title = "Pointing error against range";
+    p.note = "range triangulated with the fitted RigModel (0: not triangulated)";
+    p.x_label = "range from the master (m)";
+    p.y_label = "error (mrad)";
+    PlotSeries a;
+    a.x = range_m, a.y = err_mrad;
+    p.series = {a};
+    p.save_png(o.out_dir + "/error_vs_range.png");
+  }
+  // Only now, with everything computed, replace the calibration file (atomically).
+  try {
+    save_pointing_calibration(cal, calibration_file);
+  } catch (const std::exception& e) {
+    throw SessionError(std::string("fit: ") + e.what());
+  }
+  write_json_atomic(o.out_dir + "/report.json", report);
+  result.calibration = std::move(cal);
+  result.report = std::move(report);
+  return result;
+}
+
+}  // namespace ptz::calibration

@@ -1,0 +1,41 @@
+// `ptztrack-calib fit`: pairs.json -> the three pointing models (calibration/pointing_fit), k-fold
+// cross-validated on the scene's own data, the simplest within the error budget recommended, the
+// calibration file written atomically (versioned, naming the rig) plus report.json and plots:
+// residual vectors over the master image, error against master pan/tilt, error against range.
+// An existing calibration file is replaced only by a successful fit. docs/calibration.md.
+#pragma once
+
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+
+#include "calibration/pairs_session.hpp"
+#include "calibration/pointing_fit.hpp"
+
+namespace ptz::calibration {
+
+struct FitSessionOptions {
+  std::string pairs_file;
+  std::string out_dir;
+  std::string calibration_file;  // default: <out>/calibration.json
+  std::string master_intrinsics;  // optional intrinsics.yaml: prior on the master camera
+  double budget_mrad = 0.0;       // 0: 1/10 of the slave's half field of view
+  int folds = 3;
+  // Scene: "auto" (depth if the triangulated ranges of the pairs span more than a factor 1.5),
+  // "plane" (one calibration plane), "depth".
+  std::string scene = "auto";
+  double baseline_sigma_m = 0.01;   // survey of the slave base (length)
+  double slave_base_sigma_m = 0.05; // survey per axis
+  int min_correspondences = 12;
+  void check() const;
+};
+
+struct FitSessionResult {
+  PointingCalibration calibration;
+  nlohmann::json report;
+  bool scene_has_depth = false;
+};
+
+FitSessionResult run_fit_session(const FitSessionOptions& options);
+
+}  // namespace ptz::calibration

@@ -1,0 +1,720 @@
+#include "calibration/pairs_session.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+#include <thread>
+
+#include "calibration/plot.hpp"
+#include "calibration/session_common.hpp"
+#include "core/angles.hpp"
+
+namespace ptz::calibration {
+namespace {
+
+constexpr double kNsPerS = 1e9;
+constexpr int kFineSearchPx = 8;          // fine search half window around the coarse match (slave px)
+constexpr int kMaxFineRadiusPx = 110;     // cap of the slave-scale template half size
+constexpr int kCorrectionWindow = 40;     // pairs in the running-median model correction
+constexpr double kMaxGuessRangeM = 5000;  // ground intersections farther than this use the default
+constexpr int kPeakExclusionPx = 4;       // coarse scale: a second peak must lie farther than this
+constexpr double kAmbiguityMargin = 0.04; // ... and be this much lower in NCC
+
+std::string deg(double rad) {
+  char b[32];
+  std::snprintf(b, sizeof b, "%.3f deg", core::rad_to_deg(rad));
+  return b;
+}
+
+// Sub-pixel peak of a correlation surface by 1-D parabolas through the peak and its neighbours.
+cv::Point2d subpixel_peak(const cv::Mat& r, cv::Point p) {
+  auto parabola = [](double a, double b, double c) {
+    const double d = a - 2 * b + c;
+    return std::abs(d) < 1e-12 ? 0.0 : std::clamp(0.5 * (a - c) / d, -0.5, 0.5);
+  };
+  double dx = 0, dy = 0;
+  if (p.x > 0 && p.x < r.cols - 1)
+    dx = parabola(r.at<float>(p.y, p.x - 1), r.at<float>(p.y, p.x), r.at<float>(p.y, p.x + 1));
+  if (p.y > 0 && p.y < r.rows - 1)
+    dy = parabola(r.at<float>(p.y - 1, p.x), r.at<float>(p.y, p.x), r.at<float>(p.y + 1, p.x));
+  return {p.x + dx, p.y + dy};
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
+  return v[v.size() / 2];
+}
+
+}  // namespace
+
+void RigDevices::check() const {
+  const std::pair<const void*, const char*> need[] = {
+      {master_camera, "master camera"}, {slave_camera, "slave camera"},
+      {master_pan, "master pan axis"},  {master_tilt, "master tilt axis"},
+      {slave_pan, "slave pan axis"},    {slave_tilt, "slave tilt axis"}};
+  for (const auto& [p, name] : need) {
+    if (!p) throw SessionError(std::string("pairs: no ") + name);
+  }
+  if (!now_ns) throw SessionError("pairs: no clock");
+}
+
+void RigNominal::check() const {
+  if (master_width <= 0 || master_height <= 0 || !(master_pinhole.fx > 0) || !(master_pinhole.fy > 0))
+    throw SessionError("rig: master camera size and focal length must be > 0");
+  if (slave_width <= 0 || slave_height <= 0 || !(slave_pinhole.fx > 0) || !(slave_pinhole.fy > 0))
+    throw SessionError("rig: slave camera size and focal length must be > 0 (slave intrinsics)");
+  if (!slave_base_m.allFinite() || slave_base_m.norm() < 1e-3)
+    throw SessionError("rig: slave base position (survey) must be finite and non-zero");
+  if (!(default_range_m > 0)) throw SessionError("rig: default_range_m must be > 0");
+}
+
+namespace {
+nlohmann::json pinhole_json(const core::Pinhole& p) {
+  return {{"fx", p.fx}, {"fy", p.fy}, {"cx", p.cx}, {"cy", p.cy}, {"skew", p.skew}};
+}
+nlohmann::json distortion_json(const core::BrownConrady& d) {
+  return {{"k1", d.k1}, {"k2", d.k2}, {"k3", d.k3}, {"p1", d.p1}, {"p2", d.p2}};
+}
+double num(const nlohmann::json& j, const char* key, const std::string& where) {
+  if (!j.contains(key) || !j[key].is_number()) throw SessionError(where + ": " + key + ": missing or not a number");
+  return j[key].get<double>();
+}
+core::Pinhole pinhole_from(const nlohmann::json& j, const std::string& where) {
+  return {num(j, "fx", where), num(j, "fy", where), num(j, "cx", where), num(j, "cy", where),
+          j.value("skew", 0.0)};
+}
+core::BrownConrady distortion_from(const nlohmann::json& j) {
+  core::BrownConrady d;
+  d.k1 = j.value("k1", 0.0), d.k2 = j.value("k2", 0.0), d.k3 = j.value("k3", 0.0);
+  d.p1 = j.value("p1", 0.0), d.p2 = j.value("p2", 0.0);
+  return d;
+}
+}  // namespace
+
+nlohmann::json RigNominal::to_json() const {
+  return {{"name", rig_name},
+          {"master_camera", {{"width", master_width}, {"height", master_height},
+                             {"pinhole", pinhole_json(master_pinhole)},
+                             {"distortion", distortion_json(master_distortion)}}},
+          {"slave_camera", {{"width", slave_width}, {"height", slave_height},
+                            {"pinhole", pinhole_json(slave_pinhole)},
+                            {"distortion", distortion_json(slave_distortion)},
+                            {"zoom", slave_zoom}}},
+          {"slave_base_m", {slave_base_m.x(), slave_base_m.y(), slave_base_m.z()}},
+          {"master_height_above_ground_m", master_height_above_ground_m},
+          {"default_range_m", default_range_m}};
+}
+
+RigNominal RigNominal::from_json(const nlohmann::json& j, const std::string& where) {
+  RigNominal n;
+  try {
+    n.rig_name = j.at("name").get<std::string>();
+    const auto& m = j.at("master_camera");
+    n.master_width = m.at("width").get<int>();
+    n.master_height = m.at("height").get<int>();
+    n.master_pinhole = pinhole_from(m.at("pinhole"), where + ": rig.master_camera.pinhole");
+    n.master_distortion = distortion_from(m.at("distortion"));
+    const auto& s = j.at("slave_camera");
+    n.slave_width = s.at("width").get<int>();
+    n.slave_height = s.at("height").get<int>();
+    n.slave_pinhole = pinhole_from(s.at("pinhole"), where + ": rig.slave_camera.pinhole");
+    n.slave_distortion = distortion_from(s.at("distortion"));
+    n.slave_zoom = s.value("zoom", 0.0);
+    const auto& b = j.at("slave_base_m");
+    n.slave_base_m = {b.at(0).get<double>(), b.at(1).get<double>(), b.at(2).get<double>()};
+    n.master_height_above_ground_m = j.value("master_height_above_ground_m", 0.0);
+    n.default_range_m = j.value("default_range_m", 300.0);
+  } catch (const nlohmann::json::exception& e) {
+    throw SessionError(where + ": rig: " + e.what());
+  }
+  n.check();
+  return n;
+}
+
+void PairsOptions::check() const {
+  try {
+    grid.check();
+  } catch (const std::exception& e) {
+    throw SessionError(std::string("pairs: grid: ") + e.what());
+  }
+  if (features_per_node < 1 || cells_x * cells_y < features_per_node)
+    throw SessionError("pairs: features_per_node must be in 1..cells_x*cells_y");
+  if (template_radius_px < 4) throw SessionError("pairs: template_radius_px must be >= 4");
+  if (!(tolerance_px > 0) || max_iterations < 1) throw SessionError("pairs: tolerance/iterations");
+  if (!(slew_timeout_s > 0) || !(frame_timeout_s > 0)) throw SessionError("pairs: timeouts must be > 0");
+  if (out_dir.empty()) throw SessionError("pairs: --out is required");
+}
+
+std::vector<Correspondence> PairsResult::correspondences() const {
+  std::vector<Correspondence> out;
+  for (const auto& p : pairs) out.push_back(p.c);
+  return out;
+}
+
+std::vector<Eigen::Vector2d> pick_features(const cv::Mat& grey, const PairsOptions& o) {
+  const int w = grey.cols, h = grey.rows;
+  const int margin = std::max(static_cast<int>(o.border_fraction * std::min(w, h)),
+                              o.template_radius_px + 2);
+  const cv::Rect inner(margin, margin, w - 2 * margin, h - 2 * margin);
+  if (inner.width <= 0 || inner.height <= 0) return {};
+  // Per cell, the strongest corners *of that cell* (a global quality threshold would leave the
+  // weakly textured ground to the skyline's corners), first one with enough texture wins.
+  std::vector<Eigen::Vector2d> out;
+  const int r = o.template_radius_px;
+  for (int cy = 0; cy < o.cells_y; ++cy) {
+    for (int cx = 0; cx < o.cells_x; ++cx) {
+      const cv::Rect cell(inner.x + cx * inner.width / o.cells_x, inner.y + cy * inner.height / o.cells_y,
+                          inner.width / o.cells_x, inner.height / o.cells_y);
+      // Keep the template inside the cell's neighbourhood: shrink by a quarter template.
+      const cv::Rect roi(cell.x + r / 2, cell.y + r / 2, cell.width - r, cell.height - r);
+      if (roi.width <= 8 || roi.height <= 8) continue;
+      std::vector<cv::Point2f> corners;
+      cv::goodFeaturesToTrack(grey(roi), corners, 8, 0.05, 8.0, cv::noArray(), 7);
+      for (const auto& c0 : corners) {
+        const cv::Point2f c(c0.x + roi.x, c0.y + roi.y);
+        const cv::Rect patch(static_cast<int>(c.x) - r, static_cast<int>(c.y) - r, 2 * r + 1, 2 * r + 1);
+        if ((patch & cv::Rect(0, 0, w, h)) != patch) continue;
+        cv::Scalar mean, stddev;
+        cv::meanStdDev(grey(patch), mean, stddev);
+        if (stddev[0] < o.min_texture_stddev) continue;
+        out.emplace_back(std::round(c.x), std::round(c.y));
+        break;
+      }
+    }
+  }
+  return out;
+}
+
+// ---- measurement -----------------------------------------------------------------------------
+
+struct PairMeasurer::Impl {
+  RigDevices* d;
+  RigNominal n;
+  PairsOptions o;
+  std::unique_ptr<core::BrownConradyCamera> master_model, slave_model;
+  drivers::Frame frame;
+
+  double now_s() const { return static_cast<double>(d->now_ns()) / kNsPerS; }
+
+  void to_grey(const drivers::Frame& f, cv::Mat* grey) const {
+    cv::Mat raw(f.height, f.width, CV_8U, const_cast<std::uint8_t*>(f.data.data()));
+    if (f.format == drivers::PixelFormat::kBayerRG8) {
+      cv::cvtColor(raw, *grey, cv::COLOR_BayerBG2GRAY);  // OpenCV's BG = RGGB sensors
+    } else {
+      raw.copyTo(*grey);
+    }
+  }
+
+  void take(drivers::Camera* cam, const char* what) {
+    for (int failures = 0;;) {
+      const auto r = cam->take_latest(&frame, static_cast<drivers::TimeNs>(o.frame_timeout_s * kNsPerS));
+      if (r.is_ok() && frame.status != drivers::FrameStatus::kFailed && !frame.data.empty()) return;
+      if (++failures >= o.max_frame_failures || r.status == drivers::CycleStatus::kDeactivate) {
+        throw SessionError(std::string(what) + " (" + cam->name() + "): no frame after " +
+                           std::to_string(failures) + " tries of " +
+                           std::to_string(o.frame_timeout_s) + " s: " +
+                           (r.error.empty() ? "incomplete frames" : r.error));
+      }
+    }
+  }
+
+  drivers::AxisState read(drivers::Axis* a, const char* what) {
+    drivers::AxisState s;
+    for (int failures = 0;;) {
+      const auto r = a->read(&s);
+      if (r.is_ok()) return s;
+      if (++failures >= o.max_frame_failures || r.status == drivers::CycleStatus::kDeactivate) {
+        throw SessionError(std::string(what) + " (" + a->name() + "): does not answer: " + r.error);
+      }
+    }
+  }
+
+  // Returns false if a set-point is outside the axis's soft limits (feature unreachable).
+  bool slew(drivers::Axis* pan, drivers::Axis* tilt, drivers::Camera* cam, const char* who,
+            const core::JointAngles& target, cv::Mat* grey, core::JointAngles* measured) {
+    const std::pair<drivers::Axis*, double> cmd[] = {{pan, target.pan_rad}, {tilt, target.tilt_rad}};
+    for (const auto& [axis, value] : cmd) {
+      const auto& lim = axis->limits();
+      if (value < lim.min_rad || value > lim.max_rad) return false;
+      const auto r = axis->write_position(value);
+      if (!r.is_ok()) {
+        throw SessionError(std::string(who) + " (" + axis->name() + "): set-point " + deg(value) +
+                           " refused: " + r.error);
+      }
+    }
+    const double t0 = now_s();
+    drivers::TimeNs settled_at = 0;
+    while (true) {
+      take(cam, who);
+      const auto sp = read(pan, who), st = read(tilt, who);
+      const bool rest = std::abs(sp.velocity_rad_s) < o.settle_velocity_rad_s &&
+                        std::abs(st.velocity_rad_s) < o.settle_velocity_rad_s &&
+                        std::abs(sp.position_rad - target.pan_rad) < o.settle_position_rad &&
+                        std::abs(st.position_rad - target.tilt_rad) < o.settle_position_rad;
+      if (rest && settled_at == 0) {
+        settled_at = std::max(sp.measured_at_ns, st.measured_at_ns);
+        measured->pan_rad = sp.position_rad;
+        measured->tilt_rad = st.position_rad;
+      }
+      if (settled_at != 0 && frame.exposure_mid_ns > settled_at) break;
+      if (now_s() - t0 > o.slew_timeout_s) {
+        throw SessionError(std::string(who) + ": did not settle within " +
+                           std::to_string(o.slew_timeout_s) + " s at pan " + deg(target.pan_rad) +
+                           ", tilt " + deg(target.tilt_rad) + " (reads pan " + deg(sp.position_rad) +
+                           ", tilt " + deg(st.position_rad) + ")");
+      }
+    }
+    // Encoder reading at rest, after the frame (the drives hold position).
+    const auto sp = read(pan, who), st = read(tilt, who);
+    measured->pan_rad = sp.position_rad;
+    measured->tilt_rad = st.position_rad;
+    to_grey(frame, grey);
+    return true;
+  }
+
+  // Master pixel of a slave pixel for the current (nominal) model: rotations only.
+  bool master_pixel_of(const core::JointAngles& master, const core::JointAngles& slave,
+                       const Eigen::Vector2d& slave_px, Eigen::Vector2d* out) const {
+    const auto u = slave_model->unproject(slave_px);
+    if (!u.ok()) return false;
+    const Eigen::Vector3d dir = core::nominal_base_from_camera(master).transpose() *
+                                (core::nominal_base_from_camera(slave) * u.dir_in_camera);
+    const auto p = master_model->project(dir);
+    if (!p) return false;
+    *out = *p;
+    return true;
+  }
+
+  // d(master px) / d(slave px) at slave pixel `at`.
+  bool jacobian(const core::JointAngles& master, const core::JointAngles& slave,
+                const Eigen::Vector2d& at, Eigen::Matrix2d* j) const {
+    Eigen::Vector2d a, b, c, e;
+    const double h = 2.0;
+    if (!master_pixel_of(master, slave, at + Eigen::Vector2d(h, 0), &a) ||
+        !master_pixel_of(master, slave, at - Eigen::Vector2d(h, 0), &b) ||
+        !master_pixel_of(master, slave, at + Eigen::Vector2d(0, h), &c) ||
+        !master_pixel_of(master, slave, at - Eigen::Vector2d(0, h), &e))
+      return false;
+    j->col(0) = (a - b) / (2 * h);
+    j->col(1) = (c - e) / (2 * h);
+    return true;
+  }
+
+  // Finds the master patch at `pixel` in the slave image. Returns the slave pixel and the NCC.
+  // `expected`: where the feature should be in the slave image; `radius`: how far it may be (slave
+  // px). A second correlation peak nearly as high as the best (repeated texture: windows, rows of
+  // trees) makes the match ambiguous: rejected.
+  bool locate(const cv::Mat& master_grey, const Eigen::Vector2d& pixel, const Eigen::Matrix2d& j,
+              const cv::Mat& slave_grey, const Eigen::Vector2d& expected, double radius,
+              Eigen::Vector2d* found, double* ncc, double* coarse_ncc, bool* ambiguous) const {
+    *ambiguous = false;
+    cv::Mat mf, sf;
+    master_grey.convertTo(mf, CV_32F);
+    slave_grey.convertTo(sf, CV_32F);
+    // Coarse: slave image reduced to the master's scale, whole image.
+    const double scale = std::sqrt(std::abs(j.determinant()));  // master px per slave px
+    cv::Mat reduced;
+    cv::resize(sf, reduced, cv::Size(), scale, scale, cv::INTER_AREA);
+    const double rx = static_cast<double>(reduced.cols) / sf.cols, ry = static_cast<double>(reduced.rows) / sf.rows;
+    const int r = o.template_radius_px;
+    auto make_template = [&](const Eigen::Matrix2d& lin, int radius, cv::Mat* t) {
+      const Eigen::Vector2d off = pixel - lin * Eigen::Vector2d(radius, radius);
+      const cv::Matx23d a(lin(0, 0), lin(0, 1), off.x(), lin(1, 0), lin(1, 1), off.y());
+      cv::warpAffine(mf, *t, a, cv::Size(2 * radius + 1, 2 * radius + 1),
+                     cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_REPLICATE);
+    };
+    Eigen::Matrix2d lin_coarse = j;
+    lin_coarse.col(0) /= rx;
+    lin_coarse.col(1) /= ry;
+    cv::Mat t;
+    make_template(lin_coarse, r, &t);
+    if (reduced.cols <= t.cols || reduced.rows <= t.rows) return false;
+    cv::Mat res;
+    cv::matchTemplate(reduced, t, res, cv::TM_CCOEFF_NORMED);
+    // Search window: result index = reduced centre - r.
+    const cv::Point2d e((expected.x() + 0.5) * rx - 0.5 - r, (expected.y() + 0.5) * ry - 0.5 - r);
+    const double rr = std::max(2.0, radius * rx);
+    cv::Mat window_mask = cv::Mat::zeros(res.size(), CV_8U);
+    cv::circle(window_mask, cv::Point(static_cast<int>(std::round(e.x)), static_cast<int>(std::round(e.y))),
+               static_cast<int>(std::ceil(rr)), cv::Scalar(255), cv::FILLED);
+    double max_v;
+    cv::Point max_p;
+    cv::minMaxLoc(res, nullptr, &max_v, nullptr, &max_p, window_mask);
+    *coarse_ncc = max_v;
+    if (max_v < o.min_coarse_ncc || window_mask.at<std::uint8_t>(max_p) == 0) return false;
+    {
+      cv::Mat second = window_mask.clone();
+      cv::circle(second, max_p, kPeakExclusionPx, cv::Scalar(0), cv::FILLED);
+      double v2 = -1;
+      cv::minMaxLoc(res, nullptr, &v2, nullptr, nullptr, second);
+      if (cv::countNonZero(second) > 0 && v2 > max_v - kAmbiguityMargin) {
+        *ambiguous = true;
+        return false;
+      }
+    }
+    const cv::Point2d cp = subpixel_peak(res, max_p);
+    const Eigen::Vector2d coarse((cp.x + r + 0.5) / rx - 0.5, (cp.y + r + 0.5) / ry - 0.5);
+    // Fine: slave scale, around the coarse position.
+    const int rf = std::min(kMaxFineRadiusPx, static_cast<int>(std::round(r / scale)));
+    cv::Mat tf;
+    make_template(j, rf, &tf);
+    const int x0 = static_cast<int>(std::round(coarse.x())) - rf - kFineSearchPx;
+    const int y0 = static_cast<int>(std::round(coarse.y())) - rf - kFineSearchPx;
+    const cv::Rect roi(x0, y0, 2 * (rf + kFineSearchPx) + 1, 2 * (rf + kFineSearchPx) + 1);
+    if ((roi & cv::Rect(0, 0, sf.cols, sf.rows)) != roi) {
+      *found = coarse;  // near the border: good enough to re-point
+      *ncc = 0.0;
+      return true;
+    }
+    cv::matchTemplate(sf(roi), tf, res, cv::TM_CCOEFF_NORMED);
+    cv::minMaxLoc(res, nullptr, &max_v, nullptr, &max_p);
+    const cv::Point2d fp = subpixel_peak(res, max_p);
+    *found = Eigen::Vector2d(x0 + fp.x + rf, y0 + fp.y + rf);
+    *ncc = max_v;
+    return true;
+  }
+
+  core::JointAngles centring_joints(const core::JointAngles& slave, const Eigen::Vector2d& px) const {
+    const auto u = slave_model->unproject(px);
+    if (!u.ok()) return slave;
+    const Eigen::Vector3d dir = core::nominal_base_from_camera(slave) * u.dir_in_camera;
+    core::JointAngles j = core::nominal_joints(dir);
+    j.pan_rad = slave.pan_rad + core::angle_diff(j.pan_rad, slave.pan_rad);
+    return j;
+  }
+};
+
+PairMeasurer::PairMeasurer(RigDevices& devices, const RigNominal& nominal, const PairsOptions& options)
+    : impl_(std::make_shared<Impl>()) {
+  devices.check();
+  nominal.check();
+  impl_->d = &devices;
+  impl_->n = nominal;
+  impl_->o = options;
+  impl_->master_model = std::make_unique<core::BrownConradyCamera>(
+      nominal.master_width, nominal.master_height, nominal.master_pinhole, nominal.master_distortion);
+  impl_->slave_model = std::make_unique<core::BrownConradyCamera>(
+      nominal.slave_width, nominal.slave_height, nominal.slave_pinhole, nominal.slave_distortion);
+}
+
+double PairMeasurer::now_s() const { return impl_->now_s(); }
+
+void PairMeasurer::master_to(const core::JointAngles& target, cv::Mat* grey, core::JointAngles* measured) {
+  auto& m = *impl_;
+  if (!m.slew(m.d->master_pan, m.d->master_tilt, m.d->master_camera, "master", target, grey, measured)) {
+    throw SessionError("master: grid node pan " + deg(target.pan_rad) + ", tilt " +
+                       deg(target.tilt_rad) + " is outside the axes' soft limits");
+  }
+}
+
+core::JointAngles PairMeasurer::predict_nominal(const core::JointAngles& master,
+                                                const Eigen::Vector2d& pixel) const {
+  const auto& m = *impl_;
+  const auto u = m.master_model->unproject(pixel);
+  const Eigen::Vector3d dir = core::nominal_base_from_camera(master) * u.dir_in_camera;
+  double range = m.n.default_range_m;
+  if (m.n.master_height_above_ground_m > 0 && dir.z() < -1e-3) {
+    const double g = m.n.master_height_above_ground_m / -dir.z();
+    if (g < kMaxGuessRangeM) range = g;
+  }
+  return core::nominal_joints(dir * range - m.n.slave_base_m);
+}
+
+std::optional<PairRecord> PairMeasurer::measure(const cv::Mat& master_grey,
+                                                const core::JointAngles& master,
+                                                const Eigen::Vector2d& pixel,
+                                                const core::JointAngles& slave_guess,
+                                                std::string* why) {
+  auto& m = *impl_;
+  const double t0 = m.now_s();
+  const Eigen::Vector2d pp(m.n.slave_pinhole.cx, m.n.slave_pinhole.cy);
+  core::JointAngles target = slave_guess, measured;
+  cv::Mat slave_grey;
+  PairRecord rec;
+  for (int it = 1; it <= m.o.max_iterations; ++it) {
+    if (!m.slew(m.d->slave_pan, m.d->slave_tilt, m.d->slave_camera, "slave", target, &slave_grey,
+                &measured)) {
+      *why = "slave set-point outside its soft limits";
+      return std::nullopt;
+    }
+    Eigen::Matrix2d j;
+    if (!m.jacobian(master, measured, pp, &j)) {
+      *why = "master/slave pixel map not computable (lens model)";
+      return std::nullopt;
+    }
+    Eigen::Vector2d found;
+    double ncc = 0, coarse = 0;
+    bool ambiguous = false;
+    const double radius = it == 1 ? m.o.first_search_radius_px : m.o.search_radius_px;
+    if (!m.locate(master_grey, pixel, j, slave_grey, pp, radius, &found, &ncc, &coarse, &ambiguous)) {
+      char b[128];
+      std::snprintf(b, sizeof b, "%s (best NCC %.2f, pointing %d)",
+                    ambiguous ? "ambiguous match (repeated texture)" : "not found in the slave image",
+                    coarse, it);
+      *why = b;
+      return std::nullopt;
+    }
+    const Eigen::Vector2d offset = found - pp;
+    if (it == 1) rec.first_offset_px = offset.norm();
+    if (offset.norm() < m.o.tolerance_px && ncc > 0) {
+      if (ncc < m.o.min_quality) {
+        char b[96];
+        std::snprintf(b, sizeof b, "match too weak: NCC %.2f < %.2f", ncc, m.o.min_quality);
+        *why = b;
+        return std::nullopt;
+      }
+      rec.c.master = master;
+      rec.c.master_pixel = pixel;
+      rec.c.slave = measured;
+      rec.c.slave_offset_px = offset;
+      rec.c.zoom = m.n.slave_zoom;
+      rec.c.quality = std::clamp(ncc, 1e-3, 1.0);
+      rec.iterations = it;
+      rec.seconds = m.now_s() - t0;
+      return rec;
+    }
+    target = m.centring_joints(measured, found);
+  }
+  *why = "offset still above " + std::to_string(m.o.tolerance_px) + " px after " +
+         std::to_string(m.o.max_iterations) + " pointings";
+  return std::nullopt;
+}
+
+// ---- files -----------------------------------------------------------------------------------
+
+nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNominal& nominal,
+                             const core::LutGrid& g) {
+  nlohmann::json list = nlohmann::json::array();
+  for (const auto& p : pairs) {
+    list.push_back({{"node", p.node},
+                    {"master", {{"pan_rad", p.c.master.pan_rad}, {"tilt_rad", p.c.master.tilt_rad}}},
+                    {"master_pixel", {p.c.master_pixel.x(), p.c.master_pixel.y()}},
+                    {"slave", {{"pan_rad", p.c.slave.pan_rad}, {"tilt_rad", p.c.slave.tilt_rad}}},
+                    {"slave_offset_px", {p.c.slave_offset_px.x(), p.c.slave_offset_px.y()}},
+                    {"zoom", p.c.zoom},
+                    {"quality", p.c.quality},
+                    {"iterations", p.iterations},
+                    {"first_offset_px", p.first_offset_px},
+                    {"seconds", p.seconds}});
+  }
+  return {{"format", "ptztrack-calibration-pairs"},
+          {"version", 1},
+          {"created_utc", utc_now_iso8601()},
+          {"rig", nominal.to_json()},
+          {"grid", {{"pan_min_rad", g.pan_min_rad}, {"pan_step_rad", g.pan_step_rad},
+                    {"pan_count", g.pan_count}, {"tilt_min_rad", g.tilt_min_rad},
+                    {"tilt_step_rad", g.tilt_step_rad}, {"tilt_count", g.tilt_count}}},
+          {"pairs", list}};
+}
+
+PairsFile read_pairs_file(const std::string& path) {
+  const nlohmann::json doc = read_json_file(path);
+  PairsFile f;
+  if (doc.value("format", "") != "ptztrack-calibration-pairs")
+    throw SessionError(path + ": format: not ptztrack-calibration-pairs");
+  if (doc.value("version", 0) > 1) throw SessionError(path + ": version: newer than 1");
+  if (!doc.contains("rig")) throw SessionError(path + ": rig: missing");
+  f.nominal = RigNominal::from_json(doc["rig"], path);
+  try {
+    const auto& g = doc.at("grid");
+    f.grid.pan_min_rad = g.at("pan_min_rad").get<double>();
+    f.grid.pan_step_rad = g.at("pan_step_rad").get<double>();
+    f.grid.pan_count = g.at("pan_count").get<int>();
+    f.grid.tilt_min_rad = g.at("tilt_min_rad").get<double>();
+    f.grid.tilt_step_rad = g.at("tilt_step_rad").get<double>();
+    f.grid.tilt_count = g.at("tilt_count").get<int>();
+    size_t k = 0;
+    for (const auto& p : doc.at("pairs")) {
+      PairRecord r;
+      const std::string where = path + ": pairs[" + std::to_string(k++) + "]";
+      r.node = p.value("node", 0);
+      r.c.master = {p.at("master").at("pan_rad").get<double>(), p.at("master").at("tilt_rad").get<double>()};
+      r.c.master_pixel = {p.at("master_pixel").at(0).get<double>(), p.at("master_pixel").at(1).get<double>()};
+      r.c.slave = {p.at("slave").at("pan_rad").get<double>(), p.at("slave").at("tilt_rad").get<double>()};
+      r.c.slave_offset_px = {p.at("slave_offset_px").at(0).get<double>(),
+                             p.at("slave_offset_px").at(1).get<double>()};
+      r.c.zoom = p.value("zoom", 0.0);
+      r.c.quality = p.value("quality", 1.0);
+      r.iterations = p.value("iterations", 0);
+      r.first_offset_px = p.value("first_offset_px", 0.0);
+      r.seconds = p.value("seconds", 0.0);
+      if (!r.c.master_pixel.allFinite() || !r.c.slave_offset_px.allFinite() ||
+          !std::isfinite(r.c.master.pan_rad) || !std::isfinite(r.c.slave.pan_rad))
+        throw SessionError(where + ": not finite");
+      f.pairs.push_back(r);
+    }
+  } catch (const nlohmann::json::exception& e) {
+    throw SessionError(path + ": " + e.what());
+  }
+  return f;
+}
+
+// ---- the session -------------------------------------------------------------------------------
+
+PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, const PairsOptions& o) {
+  o.check();
+  PairMeasurer measurer(devices, nominal, o);
+  ensure_directory(o.out_dir);
+  const auto wall0 = std::chrono::steady_clock::now();
+  PairsResult result;
+  const double t0 = measurer.now_s();
+  std::vector<double> corr_pan, corr_tilt;  // running model correction (measured - nominal)
+  int nodes_done = 0;
+  std::vector<int> order;
+  for (int j = 0; j < o.grid.tilt_count; ++j) {
+    for (int i = 0; i < o.grid.pan_count; ++i) {
+      const int ii = (j % 2 == 0) ? i : o.grid.pan_count - 1 - i;  // serpentine
+      order.push_back(o.grid.index(ii, j));
+    }
+  }
+  for (int node : order) {
+    if (o.max_nodes > 0 && nodes_done >= o.max_nodes) break;
+    ++nodes_done;
+    const int i = node % o.grid.pan_count, j = node / o.grid.pan_count;
+    const core::JointAngles target{o.grid.pan_of(i), o.grid.tilt_of(j)};
+    cv::Mat grey;
+    core::JointAngles master;
+    measurer.master_to(target, &grey, &master);
+    std::vector<Eigen::Vector2d> features = pick_features(grey, o);
+    if (nodes_done == 1) {
+      cv::Mat shown;
+      cv::cvtColor(grey, shown, cv::COLOR_GRAY2BGR);
+      for (const auto& f : features) {
+        cv::rectangle(shown, cv::Rect(static_cast<int>(f.x()) - o.template_radius_px,
+                                      static_cast<int>(f.y()) - o.template_radius_px,
+                                      2 * o.template_radius_px + 1, 2 * o.template_radius_px + 1),
+                      cv::Scalar(0, 0, 255), 1);
+      }
+      cv::imwrite(o.out_dir + "/first_node_features.png", shown);
+    }
+    if (static_cast<int>(features.size()) < o.features_per_node) {
+      result.warnings.push_back("node " + std::to_string(node) + " (pan " + deg(target.pan_rad) +
+                                ", tilt " + deg(target.tilt_rad) + "): only " +
+                                std::to_string(features.size()) + " textured features");
+    }
+    // Visit in rows, serpentine, to keep slave slews short.
+    std::sort(features.begin(), features.end(), [&](const auto& a, const auto& b) {
+      const int ra = static_cast<int>(a.y() / (grey.rows / o.cells_y));
+      const int rb = static_cast<int>(b.y() / (grey.rows / o.cells_y));
+      if (ra != rb) return ra < rb;
+      return (ra % 2 == 0) ? a.x() < b.x() : a.x() > b.x();
+    });
+    for (const auto& f : features) {
+      ++result.features_tried;
+      core::JointAngles guess = measurer.predict_nominal(master, f);
+      const core::JointAngles nominal_guess = guess;
+      guess.pan_rad += median(corr_pan);
+      guess.tilt_rad += median(corr_tilt);
+      std::string why;
+      auto rec = measurer.measure(grey, master, f, guess, &why);
+      if (!rec) {
+        ++result.features_rejected;
+        char b[64];
+        std::snprintf(b, sizeof b, " pixel (%.0f, %.0f): ", f.x(), f.y());
+        result.warnings.push_back("node " + std::to_string(node) + b + why);
+        continue;
+      }
+      rec->node = node;
+      const core::JointAngles centred =
+          centred_slave_joints(rec->c, nominal.slave_pinhole.fx, OffsetUse::kFold);
+      corr_pan.push_back(core::angle_diff(centred.pan_rad, nominal_guess.pan_rad));
+      corr_tilt.push_back(centred.tilt_rad - nominal_guess.tilt_rad);
+      if (corr_pan.size() > kCorrectionWindow) {
+        corr_pan.erase(corr_pan.begin());
+        corr_tilt.erase(corr_tilt.begin());
+      }
+      result.pairs.push_back(*rec);
+    }
+  }
+  result.total_seconds = measurer.now_s() - t0;
+  result.compute_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
+  if (result.pairs.empty() && result.features_tried == 0) {
+    throw SessionError("pairs: no textured features found in any master image (" +
+                       std::to_string(nodes_done) + " nodes)");
+  }
+  if (result.pairs.size() < 4) {
+    throw SessionError("pairs: only " + std::to_string(result.pairs.size()) + " correspondences of " +
+                       std::to_string(result.features_tried) + " features (at least 4 needed)" +
+                       (result.warnings.empty() ? "" : "; last: " + result.warnings.back()));
+  }
+  result.seconds_per_correspondence = result.total_seconds / result.pairs.size();
+
+  // ---- report and plots
+  std::vector<double> iters, first, final_off, quality;
+  for (const auto& p : result.pairs) {
+    iters.push_back(p.iterations);
+    first.push_back(p.first_offset_px);
+    final_off.push_back(p.c.slave_offset_px.norm());
+    quality.push_back(p.c.quality);
+  }
+  auto mean = [](const std::vector<double>& v) {
+    double s = 0;
+    for (double x : v) s += x;
+    return v.empty() ? 0.0 : s / v.size();
+  };
+  result.report = {{"session", "pairs"},
+                   {"created_utc", utc_now_iso8601()},
+                   {"rig", nominal.rig_name},
+                   {"nodes", nodes_done},
+                   {"features_tried", result.features_tried},
+                   {"features_rejected", result.features_rejected},
+                   {"correspondences", result.pairs.size()},
+                   {"seconds_total", result.total_seconds},
+                   {"seconds_per_correspondence", result.seconds_per_correspondence},
+                   {"seconds_goal", 2.0},
+                   {"compute_seconds", result.compute_seconds},
+                   {"iterations_mean", mean(iters)},
+                   {"iterations_max", iters.empty() ? 0.0 : *std::max_element(iters.begin(), iters.end())},
+                   {"first_offset_px_median", median(first)},
+                   {"final_offset_px_mean", mean(final_off)},
+                   {"quality_mean", mean(quality)},
+                   {"tolerance_px", o.tolerance_px},
+                   {"warnings", result.warnings},
+                   {"outputs", {"pairs.json", "report.json", "master_pixels.png", "offsets.png", "first_node_features.png"}}};
+  {
+    Plot p;
+    p.title = "Correspondences over the master image";
+    p.note = std::to_string(result.pairs.size()) + " pairs at " + std::to_string(nodes_done) + " nodes";
+    p.x_label = "master u (px)";
+    p.y_label = "master v (px)";
+    p.fixed_range = true;
+    p.x_min = -0.5, p.x_max = nominal.master_width - 0.5;
+    p.y_min = -0.5, p.y_max = nominal.master_height - 0.5;
+    p.y_down = true;
+    PlotSeries s;
+    for (const auto& r : result.pairs) {
+      s.x.push_back(r.c.master_pixel.x());
+      s.y.push_back(r.c.master_pixel.y());
+    }
+    p.series.push_back(s);
+    p.save_png(o.out_dir + "/master_pixels.png");
+  }
+  {
+    Plot p;
+    p.title = "Slave offset: after the model's first pointing vs recorded";
+    p.x_label = "correspondence";
+    p.y_label = "|offset| from the slave principal point (px)";
+    PlotSeries a, b;
+    a.label = "first pointing";
+    b.label = "recorded (residual)";
+    b.colour = 1;
+    for (size_t k = 0; k < result.pairs.size(); ++k) {
+      a.x.push_back(k);
+      a.y.push_back(first[k]);
+      b.x.push_back(k);
+      b.y.push_back(final_off[k]);
+    }
+    p.series = {a, b};
+    p.save_png(o.out_dir + "/offsets.png");
+  }
+  write_json_atomic(o.out_dir + "/pairs.json", pairs_to_json(result.pairs, nominal, o.grid));
+  write_json_atomic(o.out_dir + "/report.json", result.report);
+  return result;
+}
+
+}  // namespace ptz::calibration

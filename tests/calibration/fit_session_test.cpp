@@ -1,0 +1,150 @@
+// The fit session on the synthetic rig's correspondences (one plane), and its bad-input paths: too
+// few and collinear correspondences end with a clear SessionError and leave an existing
+// calibration file byte-for-byte intact.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "calibration/fit_session.hpp"
+#include "calibration/pairs_session.hpp"
+#include "calibration/pointing_file.hpp"
+#include "calibration/session_common.hpp"
+#include "calibration/synthetic_rig.hpp"
+
+namespace ptz::calibration {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("ptz_fit_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p.string();
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+struct Data {
+  RigNominal nominal;
+  core::LutGrid grid;
+  std::vector<PairRecord> pairs;
+};
+
+Data synthetic() {
+  SyntheticRig rig;
+  Data d;
+  d.grid = rig.grid(5.0);
+  std::mt19937_64 rng(7);
+  for (const auto& c : rig.record(d.grid, rng)) {
+    PairRecord r;
+    r.c = c;
+    d.pairs.push_back(r);
+  }
+  const auto& o = rig.options();
+  d.nominal.rig_name = "synthetic test rig";
+  d.nominal.master_width = o.master_width;
+  d.nominal.master_height = o.master_height;
+  d.nominal.master_pinhole = {rig.master_focal_px(), rig.master_focal_px(), 0.5 * (o.master_width - 1),
+                              0.5 * (o.master_height - 1), 0};
+  d.nominal.slave_width = o.slave_width;
+  d.nominal.slave_height = o.slave_height;
+  d.nominal.slave_pinhole = {rig.slave_focal_px(), rig.slave_focal_px(), 0.5 * (o.slave_width - 1),
+                             0.5 * (o.slave_height - 1), 0};
+  d.nominal.slave_base_m = {o.baseline_m, 0, 0};
+  return d;
+}
+
+std::string write_pairs(const Data& d, const std::string& dir) {
+  const std::string path = dir + "/pairs.json";
+  write_json_atomic(path, pairs_to_json(d.pairs, d.nominal, d.grid));
+  return path;
+}
+
+TEST(FitSession, FitsSelectsAndWritesAVersionedCalibrationNamingTheRig) {
+  const Data d = synthetic();
+  const std::string dir = temp_dir("ok");
+  FitSessionOptions o;
+  o.pairs_file = write_pairs(d, dir);
+  o.out_dir = dir + "/out";
+  const FitSessionResult r = run_fit_session(o);
+  EXPECT_FALSE(r.scene_has_depth);  // a wall at 150 m
+  const LoadedPointing loaded = load_pointing_calibration(o.out_dir + "/calibration.json");
+  ASSERT_TRUE(loaded.map);
+  const nlohmann::json doc = read_json_file(o.out_dir + "/calibration.json");
+  EXPECT_EQ(doc["format"], "ptztrack-pointing-calibration");
+  EXPECT_EQ(doc["version"], 1);
+  EXPECT_EQ(doc["rig"]["name"], "synthetic test rig");
+  EXPECT_TRUE(r.report["selection"]["recommended_within_budget"].get<bool>());
+  for (const char* f : {"report.json", "residuals.png", "error_vs_pan_tilt.png", "error_vs_range.png"}) {
+    EXPECT_TRUE(fs::is_regular_file(o.out_dir + "/" + f)) << f;
+  }
+}
+
+TEST(FitSession, TooFewCorrespondencesLeaveTheCalibrationFileIntact) {
+  Data d = synthetic();
+  d.pairs.resize(8);
+  const std::string dir = temp_dir("few");
+  const std::string cal = dir + "/calibration.json";
+  { std::ofstream(cal) << "{\"format\": \"ptztrack-pointing-calibration\", \"previous\": true}\n"; }
+  const std::string before = slurp(cal);
+  FitSessionOptions o;
+  o.pairs_file = write_pairs(d, dir);
+  o.out_dir = dir;
+  o.calibration_file = cal;
+  try {
+    run_fit_session(o);
+    FAIL() << "expected SessionError";
+  } catch (const SessionError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("8 correspondences, at least 12 needed"), std::string::npos) << m;
+    EXPECT_NE(m.find(o.pairs_file), std::string::npos) << m;
+  }
+  EXPECT_EQ(slurp(cal), before);
+}
+
+TEST(FitSession, CollinearCorrespondencesAreRejected) {
+  Data d = synthetic();
+  for (auto& p : d.pairs) p.c.master_pixel.y() = 384.0;  // every point on one image row
+  const std::string dir = temp_dir("collinear");
+  const std::string cal = dir + "/calibration.json";
+  { std::ofstream(cal) << "previous\n"; }
+  FitSessionOptions o;
+  o.pairs_file = write_pairs(d, dir);
+  o.out_dir = dir;
+  o.calibration_file = cal;
+  try {
+    run_fit_session(o);
+    FAIL() << "expected SessionError";
+  } catch (const SessionError& e) {
+    EXPECT_NE(std::string(e.what()).find("collinear"), std::string::npos) << e.what();
+  }
+  EXPECT_EQ(slurp(cal), "previous\n");
+}
+
+TEST(FitSession, BadPairsFilesNameTheKey) {
+  const std::string dir = temp_dir("bad");
+  FitSessionOptions o;
+  o.out_dir = dir;
+  o.pairs_file = dir + "/missing.json";
+  EXPECT_THROW(run_fit_session(o), SessionError);
+  { std::ofstream(dir + "/wrong.json") << "{\"format\": \"something else\"}"; }
+  o.pairs_file = dir + "/wrong.json";
+  try {
+    run_fit_session(o);
+    FAIL();
+  } catch (const SessionError& e) {
+    EXPECT_NE(std::string(e.what()).find("format"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace ptz::calibration

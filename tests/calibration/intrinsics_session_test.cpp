@@ -1,0 +1,145 @@
+// The intrinsics session on real images (OpenCV's 13 chessboard views, 9x6, square 1), side by side
+// with a plain cv::calibrateCamera on the same views; and its bad-input paths.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <opencv2/calib3d.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "calibration/intrinsics_session.hpp"
+#include "calibration/session_common.hpp"
+
+namespace ptz::calibration {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string chessboard_dir() { return std::string(PTZ_SHARED_DATA_DIR) + "/opencv-chessboard"; }
+
+std::string temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("ptz_calib_test_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p.string();
+}
+
+TEST(IntrinsicsSession, MatchesPlainOpenCvOnTheRealChessboardViews) {
+  if (!fs::is_directory(chessboard_dir())) GTEST_SKIP() << chessboard_dir() << " absent";
+  IntrinsicsOptions o;
+  o.images_dir = chessboard_dir();
+  o.board_cols = 9;
+  o.board_rows = 6;
+  o.square_size = 1.0;
+  o.out_dir = temp_dir("intrinsics");
+  const IntrinsicsResult r = run_intrinsics_session(o);
+  ASSERT_GE(r.used_files.size(), 10u);
+
+  // Plain OpenCV on the same views: default detection flags, the usual 11x11 cornerSubPix.
+  std::vector<std::vector<cv::Point2f>> image_points;
+  std::vector<std::vector<cv::Point3f>> object_points;
+  std::vector<cv::Point3f> board;
+  for (int y = 0; y < 6; ++y)
+    for (int x = 0; x < 9; ++x) board.emplace_back(static_cast<float>(x), static_cast<float>(y), 0.f);
+  cv::Size size;
+  for (const auto& f : r.used_files) {
+    const cv::Mat g = cv::imread(chessboard_dir() + "/" + f, cv::IMREAD_GRAYSCALE);
+    size = g.size();
+    std::vector<cv::Point2f> c;
+    ASSERT_TRUE(cv::findChessboardCorners(g, cv::Size(9, 6), c)) << f;
+    cv::cornerSubPix(g, c, cv::Size(11, 11), cv::Size(-1, -1),
+                     cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT, 30, 0.01));
+    image_points.push_back(c);
+    object_points.push_back(board);
+  }
+  cv::Mat k, d;
+  std::vector<cv::Mat> rv, tv;
+  const double rms = cv::calibrateCamera(object_points, image_points, size, k, d, rv, tv);
+
+  const auto& j = r.report;
+  std::printf("ours:   fx %.3f fy %.3f cx %.3f cy %.3f rms %.4f (views %d)\n", j["fx"].get<double>(),
+              j["fy"].get<double>(), j["cx"].get<double>(), j["cy"].get<double>(), j["rms_px"].get<double>(),
+              j["views_used"].get<int>());
+  std::printf("opencv: fx %.3f fy %.3f cx %.3f cy %.3f rms %.4f\n", k.at<double>(0, 0), k.at<double>(1, 1),
+              k.at<double>(0, 2), k.at<double>(1, 2), rms);
+  std::printf("sigma:  fx %.3f fy %.3f cx %.3f cy %.3f k1 %.5f\n", j["sigma"]["fx"].get<double>(),
+              j["sigma"]["fy"].get<double>(), j["sigma"]["cx"].get<double>(), j["sigma"]["cy"].get<double>(),
+              j["sigma"]["k1"].get<double>());
+  EXPECT_NEAR(j["fx"].get<double>() / k.at<double>(0, 0), 1.0, 0.005);
+  EXPECT_NEAR(j["fy"].get<double>() / k.at<double>(1, 1), 1.0, 0.005);
+  EXPECT_NEAR(j["cx"].get<double>(), k.at<double>(0, 2), 2.0);
+  EXPECT_NEAR(j["cy"].get<double>(), k.at<double>(1, 2), 2.0);
+  EXPECT_NEAR(j["rms_px"].get<double>(), rms, 0.05);
+  for (const char* p : {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3"}) {
+    ASSERT_TRUE(j["sigma"].contains(p)) << p;
+    EXPECT_GT(j["sigma"][p].get<double>(), 0.0) << p;
+  }
+  EXPECT_TRUE(j["views_rejected"].is_array());
+  EXPECT_EQ(j["views_used"].get<int>() + static_cast<int>(j["views_rejected"].size()), 13);
+  EXPECT_GT(j["coverage_fraction"].get<double>(), 0.3);
+  ASSERT_EQ(j["views"].size(), r.used_files.size());
+
+  // The YAML other tools read.
+  const IntrinsicsFile f = read_intrinsics_yaml(o.out_dir + "/intrinsics.yaml");
+  EXPECT_EQ(f.width, 640);
+  EXPECT_EQ(f.height, 480);
+  EXPECT_DOUBLE_EQ(f.pinhole.fx, j["fx"].get<double>());
+  for (const char* out : {"report.json", "coverage.png", "per_view_error.png"}) {
+    EXPECT_TRUE(fs::is_regular_file(o.out_dir + "/" + out)) << out;
+  }
+}
+
+TEST(IntrinsicsSession, TooFewViewsFailsNamingTheFolder) {
+  if (!fs::is_directory(chessboard_dir())) GTEST_SKIP() << chessboard_dir() << " absent";
+  const std::string in = temp_dir("two_views");
+  fs::copy_file(chessboard_dir() + "/left01.jpg", in + "/left01.jpg");
+  fs::copy_file(chessboard_dir() + "/left02.jpg", in + "/left02.jpg");
+  IntrinsicsOptions o;
+  o.images_dir = in;
+  o.out_dir = temp_dir("two_views_out");
+  try {
+    run_intrinsics_session(o);
+    FAIL() << "expected SessionError";
+  } catch (const SessionError& e) {
+    EXPECT_NE(std::string(e.what()).find(in), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("2 usable views"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(o.out_dir + "/intrinsics.yaml"));
+}
+
+TEST(IntrinsicsSession, NoBoardFoundListsEveryViewWithItsReason) {
+  const std::string in = temp_dir("no_board");
+  for (int i = 0; i < 4; ++i) {
+    cv::Mat noise(480, 640, CV_8U);
+    cv::randu(noise, 0, 255);
+    cv::imwrite(in + "/v" + std::to_string(i) + ".png", noise);
+  }
+  IntrinsicsOptions o;
+  o.images_dir = in;
+  o.out_dir = temp_dir("no_board_out");
+  try {
+    run_intrinsics_session(o);
+    FAIL() << "expected SessionError";
+  } catch (const SessionError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("0 usable views of 4"), std::string::npos) << m;
+    EXPECT_NE(m.find("v3.png: no 9x6 chessboard found"), std::string::npos) << m;
+  }
+}
+
+TEST(IntrinsicsSession, MissingFolderAndEmptyFolderAreReported) {
+  IntrinsicsOptions o;
+  o.images_dir = "/nonexistent/views";
+  o.out_dir = temp_dir("missing_out");
+  EXPECT_THROW(run_intrinsics_session(o), SessionError);
+  o.images_dir = temp_dir("empty");
+  try {
+    run_intrinsics_session(o);
+    FAIL();
+  } catch (const SessionError& e) {
+    EXPECT_NE(std::string(e.what()).find("no image files"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace ptz::calibration

@@ -1,0 +1,189 @@
+// Full calibration sessions against the simulator in process (default scenario, virtual clock):
+// `pairs` then `fit` recovers the scenario's true rig; `check` sees a drifted encoder; a rig that
+// does not answer ends the session with a message naming the device.
+#include <gtest/gtest.h>
+
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <sys/wait.h>
+
+#include "calibration/app_sim_devices.hpp"
+#include "calibration/check_session.hpp"
+#include "calibration/fit_session.hpp"
+#include "calibration/pairs_session.hpp"
+#include "calibration/session_common.hpp"
+#include "core/angles.hpp"
+
+namespace ptz::calibration {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("ptz_sim_calib_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p.string();
+}
+
+sim::Scenario default_scenario() { return sim::load_scenario(std::string(PTZ_SIM_SCENARIO_DIR) + "/default.toml"); }
+
+core::LutGrid session_grid() {
+  core::LutGrid g;
+  g.pan_min_rad = core::deg_to_rad(-40);
+  g.pan_step_rad = core::deg_to_rad(20);
+  g.pan_count = 5;
+  g.tilt_min_rad = core::deg_to_rad(-8);
+  g.tilt_step_rad = core::deg_to_rad(5);
+  g.tilt_count = 3;
+  return g;
+}
+
+// An axis that stops answering after `good_reads` reads (a drive off the bus).
+class DeadAxis final : public drivers::Axis {
+ public:
+  DeadAxis(drivers::Axis* inner, int good_reads) : inner_(inner), left_(good_reads) {}
+  const std::string& name() const override { return inner_->name(); }
+  void configure() override {}
+  void activate() override {}
+  void deactivate() override {}
+  drivers::CycleResult read(drivers::AxisState* s) override {
+    if (left_-- > 0) return inner_->read(s);
+    return drivers::CycleResult::fail(name() + ": SDO timeout after 50 ms");
+  }
+  drivers::CycleResult write_position(double p) override { return inner_->write_position(p); }
+  drivers::CycleResult set_mode(drivers::AxisMode m) override { return inner_->set_mode(m); }
+  drivers::CycleResult home() override { return inner_->home(); }
+  drivers::CycleResult quick_stop() override { return inner_->quick_stop(); }
+  drivers::CycleResult fault_reset() override { return inner_->fault_reset(); }
+  const drivers::AxisLimits& limits() const override { return inner_->limits(); }
+
+ private:
+  drivers::Axis* inner_;
+  int left_;
+};
+
+TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
+  const sim::Scenario scenario = default_scenario();
+  SimRigDevices sim(scenario);
+  RigDevices devices = sim.devices();
+  SimNominalOptions no;
+  no.survey_error_m = {0.004, -0.006, 0.003};  // tape survey of the slave position, a few mm off
+  const RigNominal nominal = sim_nominal(scenario, no);
+  PairsOptions po;
+  po.grid = session_grid();
+  po.out_dir = temp_dir("pairs");
+  const PairsResult pr = run_pairs_session(devices, nominal, po);
+  std::printf("pairs: %zu correspondences (%d features, %d rejected), %.3f s per correspondence "
+              "(virtual clock, slews included), compute %.1f s, iterations mean %.2f\n",
+              pr.pairs.size(), pr.features_tried, pr.features_rejected, pr.seconds_per_correspondence,
+              pr.compute_seconds, pr.report["iterations_mean"].get<double>());
+  for (const auto& w : pr.warnings) std::printf("  warning: %s\n", w.c_str());
+  EXPECT_GE(pr.pairs.size(), 100u);
+  EXPECT_LE(pr.seconds_per_correspondence, 2.0);
+
+  FitSessionOptions fo;
+  fo.pairs_file = po.out_dir + "/pairs.json";
+  fo.out_dir = temp_dir("fit");
+  const FitSessionResult fr = run_fit_session(fo);
+  ASSERT_TRUE(fr.calibration.rig_model) << fr.report.dump(1);
+  EXPECT_TRUE(fr.scene_has_depth);
+  const nlohmann::json t = compare_with_scenario(*fr.calibration.rig_model, scenario);
+  std::printf("selection: %s\n", fr.report["selection"]["reason"].get<std::string>().c_str());
+  std::printf("truth: %s\n", t.dump(1).c_str());
+  EXPECT_LT(std::abs(t["master_focal_px"]["error_fraction_fx"].get<double>()), 0.002);
+  EXPECT_LT(std::abs(t["master_focal_px"]["error_fraction_fy"].get<double>()), 0.002);
+  EXPECT_LT(std::abs(t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>()), 0.1);
+  EXPECT_LT(std::abs(t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>()), 0.1);
+  EXPECT_LT(std::abs(t["encoder_zeros_mrad"]["slave_pan_zero_error"].get<double>()), 0.1);
+  EXPECT_LT(t["slave_base_position_error_norm_mm"].get<double>(), 5.0);
+  EXPECT_LT(t["camera_offsets_mm"]["master_error_norm_mm"].get<double>(), 5.0);
+  EXPECT_LT(t["camera_offsets_mm"]["slave_error_norm_mm"].get<double>(), 5.0);
+
+  // check: the stored calibration on the same rig shows no drift; after the slave pan encoder
+  // slips by 1 mrad it does.
+  CheckOptions co;
+  co.calibration_file = fo.out_dir + "/calibration.json";
+  co.out_dir = temp_dir("check");
+  co.pairs = po;
+  const CheckResult ok = run_check_session(devices, nominal, co);
+  std::printf("check (no drift): rms %.3f mrad over %d\n", ok.rms_mrad, ok.count);
+  EXPECT_FALSE(ok.drifted);
+  sim::DriveDynamics* pan = sim.rig().drive("slave_pan");
+  {
+    std::lock_guard lock(sim.rig().mutex());
+    pan->set_encoder_position(pan->measured_position_rad() + 1e-3);
+  }
+  co.out_dir = temp_dir("check_drift");
+  const CheckResult drift = run_check_session(devices, nominal, co);
+  std::printf("check (1 mrad slip): rms %.3f mrad over %d\n", drift.rms_mrad, drift.count);
+  EXPECT_TRUE(drift.drifted);
+  EXPECT_NEAR(drift.rms_mrad, 1.0, 0.3);
+}
+
+TEST(SimCalibration, ACameraThatDoesNotAnswerEndsTheSessionNamingIt) {
+  const sim::Scenario scenario = default_scenario();
+  SimRigDevices sim(scenario);
+  RigDevices devices = sim.devices();
+  sim.slave_camera().set_dead(true);
+  PairsOptions po;
+  po.grid = session_grid();
+  po.out_dir = temp_dir("dead_camera");
+  try {
+    run_pairs_session(devices, sim_nominal(scenario), po);
+    FAIL() << "expected SessionError";
+  } catch (const SessionError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("slave"), std::string::npos) << m;
+    EXPECT_NE(m.find("no frame"), std::string::npos) << m;
+  }
+  EXPECT_FALSE(fs::exists(po.out_dir + "/pairs.json"));
+}
+
+TEST(SimCalibration, AnAxisThatStopsAnsweringEndsTheSessionNamingIt) {
+  const sim::Scenario scenario = default_scenario();
+  SimRigDevices sim(scenario);
+  RigDevices devices = sim.devices();
+  DeadAxis dead(devices.master_tilt, 3);
+  devices.master_tilt = &dead;
+  PairsOptions po;
+  po.grid = session_grid();
+  po.out_dir = temp_dir("dead_axis");
+  try {
+    run_pairs_session(devices, sim_nominal(scenario), po);
+    FAIL() << "expected SessionError";
+  } catch (const SessionError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find("master_tilt"), std::string::npos) << m;
+    EXPECT_NE(m.find("does not answer"), std::string::npos) << m;
+  }
+}
+
+int run(const std::string& args, std::string* output) {
+  const std::string out = temp_dir("cli") + "/out.txt";
+  const std::string cmd = std::string(PTZ_BINARY_DIR) + "/bin/ptztrack-calib " + args + " > " + out + " 2>&1";
+  const int status = std::system(cmd.c_str());
+  std::ifstream in(out);
+  std::stringstream s;
+  s << in.rdbuf();
+  *output = s.str();
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+TEST(CalibCli, BadInputExitsNonZeroWithAMessage) {
+  std::string out;
+  EXPECT_EQ(run("fit --pairs /nonexistent/pairs.json --out " + temp_dir("cli_fit"), &out), 2);
+  EXPECT_NE(out.find("/nonexistent/pairs.json: cannot open"), std::string::npos) << out;
+  EXPECT_EQ(run("intrinsics --images /nonexistent --out " + temp_dir("cli_i"), &out), 2);
+  EXPECT_NE(out.find("--images /nonexistent: not a folder"), std::string::npos) << out;
+  EXPECT_EQ(run("zoom --step 0=/x --out " + temp_dir("cli_z"), &out), 2);
+  EXPECT_NE(out.find("at least 2 zoom steps"), std::string::npos) << out;
+  EXPECT_EQ(run("pairs --sim /nonexistent.toml --out " + temp_dir("cli_p"), &out), 2);
+  EXPECT_NE(out.find("/nonexistent.toml"), std::string::npos) << out;
+  EXPECT_EQ(run("frobnicate", &out), 2);
+}
+
+}  // namespace
+}  // namespace ptz::calibration
