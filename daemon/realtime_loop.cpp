@@ -10,6 +10,7 @@
 #include <cmath>
 #include <condition_variable>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <mutex>
 #include <optional>
@@ -179,9 +180,9 @@ struct RealtimeDaemon::Impl {
                                    "camera=\"slave\"");
     m_fps_master = &metrics.gauge("ptztrack_fps", "Frames processed per second", "camera=\"master\"");
     m_fps_slave = &metrics.gauge("ptztrack_fps", "Frames processed per second", "camera=\"slave\"");
-    m_pointing_error = &metrics.gauge("ptztrack_pointing_error_slave_px",
+    m_pointing_error = &metrics.gauge("ptztrack_pointing_error_slave_pixels",
                                       "Selected target's offset from the slave image centre");
-    m_range_sigma = &metrics.gauge("ptztrack_range_sigma_m", "1-sigma of the last range");
+    m_range_sigma = &metrics.gauge("ptztrack_range_sigma_meters", "1-sigma of the last range");
     m_overruns = &metrics.counter("ptztrack_control_overruns_total", "Control cycles that overran");
     m_cycles = &metrics.counter("ptztrack_control_cycles_total", "Control cycles run");
     m_limit_refusals = &metrics.counter("ptztrack_setpoints_outside_limits_total",
@@ -312,6 +313,10 @@ struct RealtimeDaemon::Impl {
       }
       m_cycles->add();
       monitor.check_in(slot, t);
+      if (stall.loop == "control" && !stall.done && t - start_ns >= stall.at_ns) {
+        stall.done = true;  // fault injection for the watchdog test (docs/daemon.md)
+        std::this_thread::sleep_for(std::chrono::nanoseconds(stall.for_ns));
+      }
 
       bool drive_fault = false;
       for (int i = 0; i < 4; ++i) {
@@ -407,6 +412,13 @@ struct RealtimeDaemon::Impl {
             last_master_seen = master_seen;
           }
         }
+      }
+      if (std::getenv("PTZ_DEBUG_CONTROL") && m_cycles->value() % 100 == 0) {
+        std::fprintf(stderr, "ctl mode=%d cam=%d fault=%d status=%d sp=(%.4f %.4f) enc=(%.4f %.4f | %.4f %.4f) drv=(%d %d %d %d) goal=%d\n",
+                     static_cast<int>(m), cameras_ok, drive_fault_latched.load(), static_cast<int>(cmd.status),
+                     pan, tilt, states[0].position_rad, states[1].position_rad, states[2].position_rad,
+                     states[3].position_rad, static_cast<int>(states[0].drive_state), static_cast<int>(states[1].drive_state),
+                     static_cast<int>(states[2].drive_state), static_cast<int>(states[3].drive_state), master_goal.has_value());
       }
       if (m == Mode::kTracking && master_goal && cameras_ok && t >= next_master_move_ns) {
         const double gp = master_goal->pan_rad, gt = master_goal->tilt_rad;
@@ -674,6 +686,17 @@ struct RealtimeDaemon::Impl {
     metrics_server->start();
 
     const std::int64_t t = now_ns();
+    start_ns = t;
+    if (const char* spec = std::getenv("PTZ_TEST_STALL")) {
+      char loop[32] = {};
+      double at = 0, len = 0;
+      if (std::sscanf(spec, "%31[a-z.]:%lf:%lf", loop, &at, &len) == 3) {
+        stall.loop = loop;
+        stall.at_ns = static_cast<std::int64_t>(at * 1e9);
+        stall.for_ns = static_cast<std::int64_t>(len * 1e9);
+        std::fprintf(stderr, "ptztrackd: PTZ_TEST_STALL: loop %s stalls %.1f s at %.1f s\n", loop, len, at);
+      }
+    }
     last_master_frame_ns = t;
     last_slave_frame_ns = t;
     const auto gap = static_cast<std::int64_t>(0.5e9);
@@ -734,6 +757,16 @@ struct RealtimeDaemon::Impl {
       std::lock_guard lock(faults_mutex);
       summary.faults = all_faults;
     }
+    for (const auto* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) {
+      const drivers::CameraCounters k = c->counters();
+      std::fprintf(stderr,
+                   "ptztrackd: camera %s: delivered %llu, completed %llu, failed %llu, incomplete "
+                   "%llu, missing frames %llu, dropped by us %llu, reconnects %llu\n",
+                   c->name().c_str(), (unsigned long long)k.delivered, (unsigned long long)k.completed,
+                   (unsigned long long)k.failed, (unsigned long long)k.incomplete,
+                   (unsigned long long)k.missing_frames, (unsigned long long)k.dropped_by_us,
+                   (unsigned long long)k.reconnects);
+    }
     shutdown();
     return summary;
   }
@@ -769,6 +802,14 @@ struct RealtimeDaemon::Impl {
   }
 
   static constexpr int kNoRequest = -1000;
+
+  // PTZ_TEST_STALL=LOOP:AT_S:FOR_S stalls one loop once (fault injection for the watchdog test).
+  struct StallInjection {
+    std::string loop;
+    std::int64_t at_ns = 0, for_ns = 0;
+    bool done = false;
+  } stall;
+  std::int64_t start_ns = 0;
 
   Config config;
   RigHardware hardware;

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <iterator>
 #include <stdexcept>
 
 #include "core/angles.hpp"
@@ -85,8 +86,15 @@ std::optional<ScoredTrack> TruthIndex::score(const nlohmann::json& track) const 
   }
   ScoredTrack s;
   s.mono_ns = track["mono_ns"].get<std::int64_t>();
-  const auto it = slave_frames_.find(s.mono_ns);
-  if (it == slave_frames_.end()) return std::nullopt;
+  // The daemon's exposure time comes from the camera timestamp through a clock conversion: the
+  // nearest truth frame within 2 ms (a third of a 30 fps period would still be unambiguous).
+  constexpr std::int64_t kMatchNs = 2'000'000;
+  auto it = slave_frames_.lower_bound(s.mono_ns - kMatchNs);
+  if (it == slave_frames_.end() || std::abs(it->first - s.mono_ns) > kMatchNs) return std::nullopt;
+  if (auto next = std::next(it);
+      next != slave_frames_.end() && std::abs(next->first - s.mono_ns) < std::abs(it->first - s.mono_ns)) {
+    it = next;
+  }
   const TruthFrame& f = it->second;
   const Eigen::Vector3d dir = core::direction_from_az_el(track["az_deg"].get<double>() * kDegToRad,
                                                          track["el_deg"].get<double>() * kDegToRad);

@@ -95,6 +95,13 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
   if (!data) return;
 
   const drivers::TimeNs now = steady_ns();
+  // GigE Vision timestamps mark the exposure start (what the drivers assume); the exposure being
+  // simulated ends now.
+  const auto realtime_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
+                               std::chrono::system_clock::now().time_since_epoch())
+                               .count();
+  arv_buffer_set_timestamp(buffer, static_cast<guint64>(
+                                       realtime_ns - static_cast<std::int64_t>(spec_.exposure_s * 1e9)));
   if (source_) {  // replay: the recorded frame, as it was served
     const bool have = source_(data, static_cast<int>(width), static_cast<int>(height));
     if (have) frames_.fetch_add(1);

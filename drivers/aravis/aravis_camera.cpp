@@ -303,7 +303,21 @@ struct StreamHooks {
     if (buffer == nullptr) return;
     const TimeNs now = steady_now_ns();
     s->last_buffer_ns.store(now);
-    const std::uint64_t unwrapped = s->unwrapper.unwrap(arv_buffer_get_frame_id(buffer));
+    const ArvBufferStatus status = arv_buffer_get_status(buffer);
+    const bool incomplete =
+        status == ARV_BUFFER_STATUS_MISSING_PACKETS || status == ARV_BUFFER_STATUS_TIMEOUT;
+    // A failed buffer's frame id is not trustworthy (0 or stale): counting it would look like a
+    // 16-bit wrap and count ~65 000 missing frames. Its frame shows up as a gap instead.
+    if (status != ARV_BUFFER_STATUS_SUCCESS && !incomplete) {
+      arv_stream_push_buffer(stream, buffer);
+      return;
+    }
+    const std::uint64_t raw_id = arv_buffer_get_frame_id(buffer);
+    if (raw_id == 0) {  // GigE Vision block id 0 is invalid: no id to count gaps with
+      arv_stream_push_buffer(stream, buffer);
+      return;
+    }
+    const std::uint64_t unwrapped = s->unwrapper.unwrap(raw_id);
     if (!s->have_first) {
       s->have_first = true;
       s->first_unwrapped = unwrapped;
@@ -315,10 +329,7 @@ struct StreamHooks {
     }
     s->last_unwrapped = unwrapped;
 
-    const ArvBufferStatus status = arv_buffer_get_status(buffer);
-    const bool incomplete =
-        status == ARV_BUFFER_STATUS_MISSING_PACKETS || status == ARV_BUFFER_STATUS_TIMEOUT;
-    if (status != ARV_BUFFER_STATUS_SUCCESS && !(incomplete && s->deliver_incomplete)) {
+    if (status != ARV_BUFFER_STATUS_SUCCESS && !s->deliver_incomplete) {
       arv_stream_push_buffer(stream, buffer);
       return;
     }
