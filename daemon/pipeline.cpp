@@ -79,7 +79,8 @@ TrackingPipeline::TrackingPipeline(PipelineModels models, const PipelineOptions&
       selector_(options.selection),
       locator_(options.locator),
       controller_(options.pointing),
-      aim_(std::make_unique<Aim>(*this)) {
+      aim_(std::make_unique<Aim>(*this)),
+      master_format_(master_format) {
   if (!models_.master_camera || !models_.slave_camera || !models_.pointing_map) {
     throw std::invalid_argument("pipeline: master camera, slave camera and pointing map are required");
   }
@@ -121,13 +122,22 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
   selector_.update(tracker_.tracks());
 
   // Keep the frame (and its full pose) for the cross-view match of the slave frames around it.
+  const cv::Mat* grey_full = &image;
   if (const auto joints = master_poses_.joints_at(exposure_ns)) {
     MasterSnapshot& snap = snapshots_[next_snapshot_];
     next_snapshot_ = (next_snapshot_ + 1) % snapshots_.size();
-    image.copyTo(snap.image);
+    // Grey at full resolution (raw Bayer demosaiced; OpenCV names the pattern by the second row).
+    switch (master_format_) {
+      case tracking::PixelFormat::kMono8: image.copyTo(snap.image); break;
+      case tracking::PixelFormat::kBayerRG8: cv::cvtColor(image, snap.image, cv::COLOR_BayerBG2GRAY); break;
+      case tracking::PixelFormat::kBayerGR8: cv::cvtColor(image, snap.image, cv::COLOR_BayerGB2GRAY); break;
+      case tracking::PixelFormat::kBayerGB8: cv::cvtColor(image, snap.image, cv::COLOR_BayerGR2GRAY); break;
+      case tracking::PixelFormat::kBayerBG8: cv::cvtColor(image, snap.image, cv::COLOR_BayerRG2GRAY); break;
+    }
     snap.exposure_ns = exposure_ns;
     snap.world_from_camera = models_.master_gimbal.world_from_camera(*joints);
-    snap.valid = image.type() == CV_8UC1;
+    snap.valid = snap.image.type() == CV_8UC1;
+    if (snap.valid) grey_full = &snap.image;
     // A slave frame waiting for this master frame (or one that will not get a nearer one).
     if (pending_.valid && snap.valid &&
         static_cast<double>(exposure_ns - pending_.exposure_ns) / kNsPerS >= -options_.pair_max_dt_s) {
@@ -143,7 +153,7 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
     // A fresh template of the target for the slave locator, from this frame.
     const tracking::Detection& d = (*detections_)[static_cast<size_t>(track->detection_index)];
     cv::resize(detector_.blob_mask(), mask_full_, image.size(), 0, 0, cv::INTER_NEAREST);
-    template_ = tracking::make_target_template(image, mask_full_, d.box_px,
+    template_ = tracking::make_target_template(*grey_full, mask_full_, d.box_px,
                                                models_.master_camera->pinhole().fx);
     template_track_ = track->id;
   }

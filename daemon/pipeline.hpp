@@ -172,6 +172,7 @@ class TrackingPipeline {
   bool have_offset_ = false;
   bool controller_started_ = false;
   cv::Mat mask_full_;
+  tracking::PixelFormat master_format_ = tracking::PixelFormat::kMono8;
   std::array<MasterSnapshot, 2> snapshots_;
   size_t next_snapshot_ = 0;
   PendingSlave pending_;
