@@ -13,6 +13,7 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
 #include <random>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -173,6 +174,7 @@ SuiteResult run(const SuiteArgs& args) {
   nlohmann::json cases = nlohmann::json::array();
   double worst_speedup = std::numeric_limits<double>::infinity();
   double worst_speedup_batch = worst_speedup, worst_speedup_batch_no_cov = worst_speedup;
+  double worst_speedup_single_vs_batch = worst_speedup;
   double worst_rmse_ratio_dev = 0, worst_bias_ratio = 0, min_cov = 1, max_cov = 0;
   double min_cov_all = 1, max_cov_all = 0;
   size_t total_false_valid = 0, opencv_false_valid = 0;
@@ -189,7 +191,7 @@ SuiteResult run(const SuiteArgs& args) {
         const std::string label = "R=" + std::to_string(static_cast<int>(range)) +
                                   " B=" + std::to_string(baseline).substr(0, 3) +
                                   " s=" + std::to_string(sigma * 1e3).substr(0, 4);
-        double mid2_ns = 0, mid2_ns_no_cov = 0;
+        double mid2_ns = 0, mid2_ns_no_cov = 0, mid2_batch_ns = 0, mid2_batch_ns_no_cov = 0;
 
         for (const auto method : {TriangulationMethod::kMid2, TriangulationMethod::kMidpoint,
                                   TriangulationMethod::kDlt}) {
@@ -208,6 +210,22 @@ SuiteResult run(const SuiteArgs& args) {
             const Triangulation t = core::triangulate(s.a[k], s.b[k], opt_no_cov);
             do_not_optimize(t.point);
           });
+          // One triangulate_batch() call over the same points / N: the same accounting as
+          // OpenCV's batch call below (out[] preallocated, as OpenCV's output after pass 1).
+          std::vector<Triangulation> out(timed);
+          const auto batch_ns = [&](const TriangulationOptions& o) {
+            std::vector<double> per_pass;
+            for (int rep = 0; rep < kTimingRepeats; ++rep) {
+              const double start = thread_cpu_ns();
+              core::triangulate_batch<double>(std::span(s.a.data(), timed),
+                                              std::span(s.b.data(), timed), out, o);
+              do_not_optimize(out.back().point);
+              per_pass.push_back((thread_cpu_ns() - start) / static_cast<double>(timed));
+            }
+            return median(per_pass);
+          };
+          const double ns_batch = batch_ns(opt);
+          const double ns_batch_no_cov = batch_ns(opt_no_cov);
           Stats st;
           for (size_t k = 0; k < n; ++k) {
             const Triangulation t = core::triangulate(s.a[k], s.b[k], opt);
@@ -215,10 +233,14 @@ SuiteResult run(const SuiteArgs& args) {
           }
           nlohmann::json j =
               method_json(core::to_string(method), ns, ns_no_cov, c, first_order, st);
+          j["ns_per_call_batch"] = ns_batch;
+          j["ns_per_call_batch_without_covariance"] = ns_batch_no_cov;
           if (method == TriangulationMethod::kMid2) {
             j["default"] = true;
             mid2_ns = ns;
             mid2_ns_no_cov = ns_no_cov;
+            mid2_batch_ns = ns_batch;
+            mid2_batch_ns_no_cov = ns_batch_no_cov;
             if (st.valid) {
               const double cov = st.in_1sigma / static_cast<double>(st.valid);
               min_cov_all = std::min(min_cov_all, cov);
@@ -291,16 +313,20 @@ SuiteResult run(const SuiteArgs& args) {
               {"opencv_triangulatePoints", label, cv_ns,
                std::sqrt(cv_st.sum_err2 / static_cast<double>(cv_st.valid)) / first_order});
         }
-        // Speed-ups of the default method: per single call against OpenCV's single call, and
-        // against OpenCV's batch per-point cost (its most favourable use), each with and without
-        // our covariance.
+        // Speed-ups of the default method, like against like: one call per point against
+        // OpenCV's one call per point, and one batch call against OpenCV's one batch call (per
+        // point), each with and without our covariance (OpenCV computes none). Also our single
+        // call against OpenCV's batch (the most favourable comparison for OpenCV).
         methods[0]["speedup_vs_opencv_single"] = cv_single_ns / mid2_ns;
-        methods[0]["speedup_vs_opencv_batch"] = cv_ns / mid2_ns;
+        methods[0]["speedup_vs_opencv_batch"] = cv_ns / mid2_batch_ns;
+        methods[0]["speedup_single_vs_opencv_batch"] = cv_ns / mid2_ns;
         methods[0]["speedup_vs_opencv_single_without_covariance"] = cv_single_ns / mid2_ns_no_cov;
-        methods[0]["speedup_vs_opencv_batch_without_covariance"] = cv_ns / mid2_ns_no_cov;
+        methods[0]["speedup_vs_opencv_batch_without_covariance"] = cv_ns / mid2_batch_ns_no_cov;
         worst_speedup = std::min(worst_speedup, cv_single_ns / mid2_ns);
-        worst_speedup_batch = std::min(worst_speedup_batch, cv_ns / mid2_ns);
-        worst_speedup_batch_no_cov = std::min(worst_speedup_batch_no_cov, cv_ns / mid2_ns_no_cov);
+        worst_speedup_batch = std::min(worst_speedup_batch, cv_ns / mid2_batch_ns);
+        worst_speedup_batch_no_cov =
+            std::min(worst_speedup_batch_no_cov, cv_ns / mid2_batch_ns_no_cov);
+        worst_speedup_single_vs_batch = std::min(worst_speedup_single_vs_batch, cv_ns / mid2_ns);
 
         nlohmann::json cj;
         cj["range_m"] = range;
@@ -321,10 +347,13 @@ SuiteResult run(const SuiteArgs& args) {
   summary["min_speedup_vs_opencv_single"] = worst_speedup;
   summary["min_speedup_vs_opencv_batch"] = worst_speedup_batch;
   summary["min_speedup_vs_opencv_batch_without_covariance"] = worst_speedup_batch_no_cov;
+  summary["min_speedup_single_vs_opencv_batch"] = worst_speedup_single_vs_batch;
   summary["timing"] =
-      "thread CPU time, median of 3 passes; ours: one triangulate() call per point (with "
-      "covariance unless said); opencv ns_per_call: one batch call over all points / N, "
-      "ns_per_call_single_point: one call per point";
+      "thread CPU time, median of 3 passes; ours ns_per_call: one triangulate() call per point "
+      "(with covariance unless said), ns_per_call_batch: one triangulate_batch() call over all "
+      "points / N; opencv ns_per_call: one batch call over all points / N, "
+      "ns_per_call_single_point: one call per point. speedup_vs_opencv_single: single against "
+      "single; speedup_vs_opencv_batch: batch against batch";
   summary["goal_cases"] = "parallax > 0.5 deg";
   summary["max_abs_rmse_over_first_order_minus_1"] = worst_rmse_ratio_dev;
   summary["max_abs_bias_over_first_order_sigma"] = worst_bias_ratio;

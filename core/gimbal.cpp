@@ -28,30 +28,57 @@ constexpr double kPointAtToleranceM = 1e-12;
 
 bool finite(const Eigen::Vector3d& v) { return v.allFinite(); }
 
+// The joint-independent part of the inverse problem, computed once per point_along/point_at:
+// with m' = Ry(-s) m (m the boresight in the head frame) and A = Ry(s), the boresight in the
+// pan-axis frame is f(pan, tilt) = Rz(-pan) A Rx(tilt) m', and the tilt axis is Rz(-pan) A x.
+// Each Gauss-Newton step then costs one sin/cos pair per joint instead of rebuilding the four
+// rotation matrices of pan_axis_from_head().
+struct InverseModel {
+  GimbalOffsetsT<double> o;
+  Eigen::Matrix3d pan_axis_from_world;
+  Eigen::Vector3d m;          // boresight in the head frame
+  Eigen::Vector3d m_skewed;   // Ry(-s) m
+  Eigen::Matrix3d skew;       // Ry(s)
+  Eigen::Vector3d tilt_axis;  // Ry(s) x: the tilt axis at pan = 0
+
+  InverseModel(const Eigen::Isometry3d& world_from_base, const GimbalOffsets& offsets)
+      : o(GimbalOffsetsT<double>::from(offsets)) {
+    pan_axis_from_world = base_from_pan_axis(o).transpose() * world_from_base.linear().transpose();
+    m = head_from_camera(o).col(2);
+    skew = gimbal_detail::rot_y(o.tilt_axis_skew_rad);
+    m_skewed = skew.transpose() * m;
+    tilt_axis = skew.col(0);
+  }
+};
+
 // Boresight in the pan-axis frame for true joint angles, with d/dpan and d/dtilt.
 struct Boresight {
   Eigen::Vector3d f, df_dpan, df_dtilt;
 };
 
-Boresight boresight_in_pan_axis(const GimbalOffsetsT<double>& o, const Eigen::Vector3d& m_in_head,
-                                double pan, double tilt) {
+Boresight boresight_in_pan_axis(const InverseModel& im, double pan, double tilt) {
+  const double ct = std::cos(tilt), st = std::sin(tilt);
+  const double cp = std::cos(pan), sp = std::sin(pan);
+  const Eigen::Vector3d& mp = im.m_skewed;
+  const Eigen::Vector3d g(mp.x(), ct * mp.y() - st * mp.z(), st * mp.y() + ct * mp.z());
+  const Eigen::Vector3d h = im.skew * g;
+  // Rz(-pan) = [[cp, sp, 0], [-sp, cp, 0], [0, 0, 1]].
   Boresight b;
-  b.f = pan_axis_from_head(o, pan, tilt) * m_in_head;
-  // Rz(-pan) is a rotation by pan about -z; the tilt axis is Rz(-pan) Ry(s) x.
-  b.df_dpan = Eigen::Vector3d(0, 0, -1).cross(b.f);
-  const Eigen::Vector3d tilt_axis = gimbal_detail::rot_z(-pan) *
-                                    gimbal_detail::rot_y(o.tilt_axis_skew_rad) *
-                                    Eigen::Vector3d::UnitX();
+  b.f = Eigen::Vector3d(cp * h.x() + sp * h.y(), -sp * h.x() + cp * h.y(), h.z());
+  // Rz(-pan) is a rotation by pan about -z: d f / d pan = -z x f.
+  b.df_dpan = Eigen::Vector3d(b.f.y(), -b.f.x(), 0.0);
+  const Eigen::Vector3d& a = im.tilt_axis;
+  const Eigen::Vector3d tilt_axis(cp * a.x() + sp * a.y(), -sp * a.x() + cp * a.y(), a.z());
   b.df_dtilt = tilt_axis.cross(b.f);
   return b;
 }
 
 // Gauss-Newton on (pan, tilt) (or tilt alone when `hold_pan`) so that the boresight f equals the
 // unit direction d (both in the pan-axis frame). Returns the final pointing error.
-double refine(const GimbalOffsetsT<double>& o, const Eigen::Vector3d& m_in_head,
-              const Eigen::Vector3d& d, bool hold_pan, double* pan, double* tilt) {
+double refine(const InverseModel& im, const Eigen::Vector3d& d, bool hold_pan, double* pan,
+              double* tilt) {
+  Boresight b = boresight_in_pan_axis(im, *pan, *tilt);
   for (int step = 0; step < kMaxNewtonSteps; ++step) {
-    const Boresight b = boresight_in_pan_axis(o, m_in_head, *pan, *tilt);
     const Eigen::Vector3d r = b.f - d;
     double dp = 0.0, dt = 0.0;
     if (hold_pan) {
@@ -59,19 +86,21 @@ double refine(const GimbalOffsetsT<double>& o, const Eigen::Vector3d& m_in_head,
       if (jj <= 0.0) break;
       dt = -b.df_dtilt.dot(r) / jj;
     } else {
-      Eigen::Matrix<double, 3, 2> j;
-      j << b.df_dpan, b.df_dtilt;
-      const Eigen::Matrix2d jtj = j.transpose() * j;
-      if (std::abs(jtj.determinant()) <= std::numeric_limits<double>::min()) break;
-      const Eigen::Vector2d delta = -jtj.ldlt().solve(j.transpose() * r);
-      dp = delta.x();
-      dt = delta.y();
+      // 2x2 normal equations J^T J delta = -J^T r, J = [df/dpan, df/dtilt], by Cramer's rule.
+      const double a00 = b.df_dpan.squaredNorm(), a01 = b.df_dpan.dot(b.df_dtilt);
+      const double a11 = b.df_dtilt.squaredNorm();
+      const double det = a00 * a11 - a01 * a01;
+      if (std::abs(det) <= std::numeric_limits<double>::min()) break;
+      const double g0 = -b.df_dpan.dot(r), g1 = -b.df_dtilt.dot(r);
+      dp = (a11 * g0 - a01 * g1) / det;
+      dt = (a00 * g1 - a01 * g0) / det;
     }
     *pan += dp;
     *tilt += dt;
+    b = boresight_in_pan_axis(im, *pan, *tilt);
     if (std::abs(dp) + std::abs(dt) < kJointStepToleranceRad) break;
   }
-  return angle_between(boresight_in_pan_axis(o, m_in_head, *pan, *tilt).f, d);
+  return angle_between(b.f, d);
 }
 
 // Distance in joint space used to choose between candidate solutions.
@@ -151,8 +180,20 @@ Eigen::Vector3d GimbalKinematics::boresight_in_world(const JointAngles& joints) 
   return world_from_camera(joints).linear().col(2);
 }
 
-InverseResult GimbalKinematics::point_along(const Eigen::Vector3d& dir_in_world,
-                                            const JointAngles& current) const {
+namespace {
+
+// Per-branch solutions (true joint angles before branch choice and zero offsets) of the last
+// point_along_impl() call: point_at() starts the next iteration's Newton steps there.
+struct WarmStart {
+  bool valid = false;
+  double pan[2] = {0.0, 0.0}, tilt[2] = {0.0, 0.0};
+};
+
+InverseResult point_along_impl(const GimbalKinematics& g, const InverseModel& im,
+                               const Eigen::Vector3d& dir_in_world, const JointAngles& current,
+                               WarmStart* warm) {
+  const GimbalOffsets& offsets = g.offsets();
+  const JointLimits& limits = g.limits();
   InverseResult result;
   result.joints = current;
   result.pointing_error_rad = std::numeric_limits<double>::quiet_NaN();
@@ -162,22 +203,24 @@ InverseResult GimbalKinematics::point_along(const Eigen::Vector3d& dir_in_world,
     result.status = InverseStatus::kInvalidInput;
     return result;
   }
-  const GimbalOffsetsT<double> o = GimbalOffsetsT<double>::from(offsets_);
   // Requested direction in the pan-axis frame, and the boresight in the head frame.
-  const Eigen::Vector3d d =
-      (base_from_pan_axis(o).transpose() * world_from_base_.linear().transpose() * dir_in_world) /
-      norm;
-  const Eigen::Vector3d m = head_from_camera(o).col(2);
+  const Eigen::Vector3d d = (im.pan_axis_from_world * dir_in_world) / norm;
+  const Eigen::Vector3d& m = im.m;
 
   const double off_axis = std::atan2(std::hypot(d.x(), d.y()), d.z());  // angle from pan axis +z
   const bool pan_undefined = off_axis < kPanSingularityRad || kPi - off_axis < kPanSingularityRad;
 
-  // Closed form for the ideal gimbal, corrected for the mount's yaw and pitch, then Newton.
-  const double az = std::atan2(d.x(), d.y());
-  const double el = std::atan2(d.z(), std::hypot(d.x(), d.y()));
-  const double m_az = std::atan2(m.x(), m.y());
-  const double m_el = std::atan2(m.z(), std::hypot(m.x(), m.y()));
-  const double current_pan_true = current.pan_rad - offsets_.pan_zero_rad;
+  // Closed form for the ideal gimbal, corrected for the mount's yaw and pitch, then Newton
+  // (or, inside point_at, Newton from the previous iteration's solution of the same branch).
+  const bool warm_ok = warm != nullptr && warm->valid;
+  double az = 0.0, el = 0.0, m_az = 0.0, m_el = 0.0;
+  if (!warm_ok || pan_undefined) {
+    az = std::atan2(d.x(), d.y());
+    el = std::atan2(d.z(), std::hypot(d.x(), d.y()));
+    m_az = std::atan2(m.x(), m.y());
+    m_el = std::atan2(m.z(), std::hypot(m.x(), m.y()));
+  }
+  const double current_pan_true = current.pan_rad - offsets.pan_zero_rad;
 
   struct Candidate {
     JointAngles joints;
@@ -186,27 +229,38 @@ InverseResult GimbalKinematics::point_along(const Eigen::Vector3d& dir_in_world,
   };
   std::array<Candidate, 2> candidates;
   for (int branch = 0; branch < 2; ++branch) {
-    double pan = pan_undefined ? current_pan_true : az - m_az;
-    double tilt = el - m_el;
-    if (branch == 1) {
-      // The flipped solution: pan + pi, tilt mirrored about the zenith/nadir.
-      if (!pan_undefined) pan += kPi;
-      tilt = (el >= 0 ? kPi : -kPi) - el - m_el;
+    double pan = 0.0, tilt = 0.0;
+    if (warm_ok && !pan_undefined) {
+      pan = warm->pan[branch];
+      tilt = warm->tilt[branch];
+    } else {
+      pan = pan_undefined ? current_pan_true : az - m_az;
+      tilt = el - m_el;
+      if (branch == 1) {
+        // The flipped solution: pan + pi, tilt mirrored about the zenith/nadir.
+        if (!pan_undefined) pan += kPi;
+        tilt = (el >= 0 ? kPi : -kPi) - el - m_el;
+      }
     }
-    const double error = refine(o, m, d, pan_undefined, &pan, &tilt);
-    JointAngles j{pan + offsets_.pan_zero_rad, wrap_pi(tilt) + offsets_.tilt_zero_rad};
+    const double error = refine(im, d, pan_undefined, &pan, &tilt);
+    if (warm != nullptr) {
+      warm->pan[branch] = pan;
+      warm->tilt[branch] = tilt;
+    }
+    JointAngles j{pan + offsets.pan_zero_rad, wrap_pi(tilt) + offsets.tilt_zero_rad};
     bool in_limits = true;
     if (pan_undefined) {
       j.pan_rad = current.pan_rad;
     } else {
-      in_limits = choose_pan_branch(limits_, current.pan_rad, &j.pan_rad);
+      in_limits = choose_pan_branch(limits, current.pan_rad, &j.pan_rad);
     }
-    if (j.tilt_rad < limits_.tilt_min_rad || j.tilt_rad > limits_.tilt_max_rad) {
+    if (j.tilt_rad < limits.tilt_min_rad || j.tilt_rad > limits.tilt_max_rad) {
       in_limits = false;
-      j.tilt_rad = std::clamp(j.tilt_rad, limits_.tilt_min_rad, limits_.tilt_max_rad);
+      j.tilt_rad = std::clamp(j.tilt_rad, limits.tilt_min_rad, limits.tilt_max_rad);
     }
     candidates[branch] = {j, error, in_limits};
   }
+  if (warm != nullptr) warm->valid = !pan_undefined;
   auto better = [&](const Candidate& a, const Candidate& b) {
     const bool a_good = a.error <= kConvergedPointingRad, b_good = b.error <= kConvergedPointingRad;
     if (a_good != b_good) return a_good;
@@ -215,7 +269,7 @@ InverseResult GimbalKinematics::point_along(const Eigen::Vector3d& dir_in_world,
   };
   const Candidate& best = better(candidates[0], candidates[1]) ? candidates[0] : candidates[1];
   result.joints = best.joints;
-  result.pointing_error_rad = angle_between(boresight_in_world(best.joints), dir_in_world);
+  result.pointing_error_rad = angle_between(g.boresight_in_world(best.joints), dir_in_world);
   if (best.error > kConvergedPointingRad && !pan_undefined) {
     result.status = InverseStatus::kNoConvergence;
   } else if (!best.in_limits) {
@@ -226,6 +280,14 @@ InverseResult GimbalKinematics::point_along(const Eigen::Vector3d& dir_in_world,
     result.status = InverseStatus::kOk;
   }
   return result;
+}
+
+}  // namespace
+
+InverseResult GimbalKinematics::point_along(const Eigen::Vector3d& dir_in_world,
+                                            const JointAngles& current) const {
+  return point_along_impl(*this, InverseModel(world_from_base_, offsets_), dir_in_world, current,
+                          nullptr);
 }
 
 InverseResult GimbalKinematics::point_at(const Eigen::Vector3d& point_in_world,
@@ -239,9 +301,11 @@ InverseResult GimbalKinematics::point_at(const Eigen::Vector3d& point_in_world,
   // Fixed point over the camera centre: aim from where the camera centre will be. Converges
   // geometrically with ratio ~ |camera offset| / range.
   Eigen::Vector3d centre = world_from_base_.translation();
+  const InverseModel im(world_from_base_, offsets_);
+  WarmStart warm;
   InverseResult result;
   for (int it = 0; it < kMaxPointAtIterations; ++it) {
-    result = point_along(point_in_world - centre, current);
+    result = point_along_impl(*this, im, point_in_world - centre, current, &warm);
     if (result.status == InverseStatus::kInvalidInput ||
         result.status == InverseStatus::kNoConvergence) {
       return result;

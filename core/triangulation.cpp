@@ -8,6 +8,7 @@
 #include <cmath>
 #include <stdexcept>
 #include <string>
+#include <type_traits>
 
 #if defined(__GNUC__)
 #define PTZ_FLATTEN __attribute__((flatten))
@@ -133,50 +134,79 @@ void finish_range(const Vec3<T>& point_in_a, TriangulationT<T>* r) {
   }
 }
 
-// First-order covariance of the closed-form methods, out of line so the point-only path stays
-// small. Inputs are the intermediate values of triangulate() (frame centred at ray a).
+// Symmetric rank-4 sum C = w0 w0^T + w1 w1^T + w2 w2^T + w3 w3^T (6 unique entries), and
+// sqrt(sum (u.w_k)^2) = sqrt(u^T C u) for the range direction u.
 template <typename T>
-PTZ_NOINLINE void closed_form_covariance(TriangulationMethod method, const Vec3<T>& v0,
-                                         const Vec3<T>& v1, const Vec3<T>& t, const Vec3<T>& c,
-                                         T cn, T inv_c2, T d, T lambda0, T lambda1,
-                                         const Vec3<T>& t_x_v1, const Vec3<T>& t_x_v0,
-                                         const Vec3<T>& x, T sa, T sb, TriangulationT<T>* r) {
-  // Both closed-form methods have the form x = (l0 v0 + t + l1 v1) / 2, so a tangent
-  // perturbation e of ray i moves x by J_i e = (l_i e + v0 (g_i.e) + v1 (h_i.e)) / 2 with
-  // g_i = d l0 / d v_i and h_i = d l1 / d v_i (docs/geometry.md). Tangent bases: c_hat (normal
-  // to the epipolar plane, perpendicular to both rays) and v_i x c_hat.
+inline void sum_outer4(const Vec3<T>& w0, const Vec3<T>& w1, const Vec3<T>& w2, const Vec3<T>& w3,
+                       const Vec3<T>& u, TriangulationT<T>* r) {
+  Mat3<T>& cv = r->covariance;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = i; j < 3; ++j) {
+      const T v = w0[i] * w0[j] + w1[i] * w1[j] + w2[i] * w2[j] + w3[i] * w3[j];
+      cv(i, j) = v;
+      cv(j, i) = v;
+    }
+  }
+  const T p0 = u.dot(w0), p1 = u.dot(w1), p2 = u.dot(w2), p3 = u.dot(w3);
+  r->range_sigma_m = sqrt_nonneg(p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3);
+}
+
+// First-order covariance of Mid2 in closed form (docs/geometry.md, "Covariance"). With
+// x = (l0 v0 + t + l1 v1) / 2, a tangent perturbation e of ray i moves x by
+// J_i e = (l_i e + v0 (g_i.e) + v1 (h_i.e)) / 2, g_i = d l0 / d v_i, h_i = d l1 / d v_i. On the
+// tangent bases {c_hat, e0 = v0 x c_hat} (ray a) and {c_hat, e1 = v1 x c_hat} (ray b) every dot
+// product g_i.e, h_i.e reduces to scalars (vector identities; derivation in docs/geometry.md):
+//   g0.c_hat = 0,   g0.e0 = -l0 k / |c|,   h0.c_hat = -(t.c_hat)(t.v0) / (l1 |c|^2),
+//   h0.e0 = -((t.e0)(t.v0) / (l1 |c|) + l1 k) / |c|,
+//   h1.c_hat = 0,   h1.e1 = l1 k / |c|,    g1.c_hat = -(t.c_hat)(t.v1) / (l0 |c|^2),
+//   g1.e1 = (l0 k - (t.e1)(t.v1) / (l0 |c|)) / |c|,     k = v0.v1,
+// with t.e0 = u_num / |c| and t.e1 = s_num / |c| (the signed closest-point numerators), so no
+// Jacobian matrix is formed. Inputs are triangulate()'s intermediates (frame centred at ray a);
+// l0, l1 > 0 (the result is valid).
+template <typename T>
+inline void mid2_covariance(const Vec3<T>& v0, const Vec3<T>& v1, const Vec3<T>& t,
+                            const Vec3<T>& c, T inv_cn, T d, T l0, T l1, T s_num, T u_num,
+                            const Vec3<T>& x, T sa, T sb, TriangulationT<T>* r) {
+  const Vec3<T> c_hat = c * inv_cn;
+  const Vec3<T> e0 = v0.cross(c_hat), e1 = v1.cross(c_hat);
+  const T tc = t.dot(c_hat), tv0 = t.dot(v0), tv1 = t.dot(v1);
+  const T inv_l0 = T(1) / l0, inv_l1 = T(1) / l1;
+  const T te0 = u_num * inv_cn, te1 = s_num * inv_cn;
+  const T inv_c2 = inv_cn * inv_cn;
+  const T h0c = -tc * tv0 * inv_l1 * inv_c2;
+  const T g0e = -l0 * d * inv_cn;
+  const T h0e = -(te0 * tv0 * inv_l1 * inv_cn + l1 * d) * inv_cn;
+  const T g1c = -tc * tv1 * inv_l0 * inv_c2;
+  const T g1e = (l0 * d - te1 * tv1 * inv_l0 * inv_cn) * inv_cn;
+  const T h1e = l1 * d * inv_cn;
+  const T ha = T(0.5) * sa, hb = T(0.5) * sb;
+  const Vec3<T> w00 = ha * (l0 * c_hat + h0c * v1);
+  const Vec3<T> w01 = ha * (l0 * e0 + g0e * v0 + h0e * v1);
+  const Vec3<T> w10 = hb * (l1 * c_hat + g1c * v0);
+  const Vec3<T> w11 = hb * (l1 * e1 + g1e * v0 + h1e * v1);
+  sum_outer4(w00, w01, w10, w11, Vec3<T>(x / r->range_m), r);
+}
+
+// First-order covariance of the classic midpoint, out of line (not the default method).
+template <typename T>
+PTZ_NOINLINE void midpoint_covariance(const Vec3<T>& v0, const Vec3<T>& v1, const Vec3<T>& t,
+                                      const Vec3<T>& c, T cn, T inv_c2, T d, T lambda0, T lambda1,
+                                      const Vec3<T>& x, T sa, T sb, TriangulationT<T>* r) {
+  // Same form as Mid2: J_i e = (l_i e + v0 (g_i.e) + v1 (h_i.e)) / 2 (docs/geometry.md), with
+  // l0 = (v0.t - k v1.t) / D, l1 = (k v0.t - v1.t) / D, k = v0.v1, D = 1 - k^2 = |c|^2.
   const T inv_cn = T(1) / cn;
   const Vec3<T> c_hat = c * inv_cn;
-  Vec3<T> g0, h0, g1, h1;
-  if (method == TriangulationMethod::kMid2) {
-    // l0 = |v1 x t| / |c|, l1 = |v0 x t| / |c|.
-    const Vec3<T> a_hat = t_x_v1 / (-lambda0 * cn);  // (v1 x t) / |v1 x t|
-    const Vec3<T> b_hat = t_x_v0 / (-lambda1 * cn);  // (v0 x t) / |v0 x t|
-    const Vec3<T> v1_x_c = v1.cross(c_hat), c_x_v0 = c_hat.cross(v0);
-    g0 = -(lambda0 * inv_cn) * v1_x_c;
-    h0 = (t.cross(b_hat) - lambda1 * v1_x_c) * inv_cn;
-    g1 = (t.cross(a_hat) - lambda0 * c_x_v0) * inv_cn;
-    h1 = -(lambda1 * inv_cn) * c_x_v0;
-  } else {
-    // l0 = (v0.t - k v1.t) / D, l1 = (k v0.t - v1.t) / D, k = v0.v1, D = 1 - k^2 = |c|^2.
-    const T v0t = v0.dot(t), v1t = v1.dot(t);
-    g0 = (t - v1t * v1 + T(2) * d * lambda0 * v1) * inv_c2;
-    h0 = (v0t * v1 + d * t + T(2) * d * lambda1 * v1) * inv_c2;
-    g1 = (-v1t * v0 - d * t + T(2) * d * lambda0 * v0) * inv_c2;
-    h1 = (v0t * v0 - t + T(2) * d * lambda1 * v0) * inv_c2;
-  }
+  const T v0t = v0.dot(t), v1t = v1.dot(t);
+  const Vec3<T> g0 = (t - v1t * v1 + T(2) * d * lambda0 * v1) * inv_c2;
+  const Vec3<T> h0 = (v0t * v1 + d * t + T(2) * d * lambda1 * v1) * inv_c2;
+  const Vec3<T> g1 = (-v1t * v0 - d * t + T(2) * d * lambda0 * v0) * inv_c2;
+  const Vec3<T> h1 = (v0t * v0 - t + T(2) * d * lambda1 * v0) * inv_c2;
   const Vec3<T> e01 = v0.cross(c_hat), e11 = v1.cross(c_hat);
   const Vec3<T> w00 = sa * T(0.5) * (lambda0 * c_hat + v0 * g0.dot(c_hat) + v1 * h0.dot(c_hat));
   const Vec3<T> w01 = sa * T(0.5) * (lambda0 * e01 + v0 * g0.dot(e01) + v1 * h0.dot(e01));
   const Vec3<T> w10 = sb * T(0.5) * (lambda1 * c_hat + v0 * g1.dot(c_hat) + v1 * h1.dot(c_hat));
   const Vec3<T> w11 = sb * T(0.5) * (lambda1 * e11 + v0 * g1.dot(e11) + v1 * h1.dot(e11));
-  r->covariance.noalias() = w00 * w00.transpose();
-  r->covariance.noalias() += w01 * w01.transpose();
-  r->covariance.noalias() += w10 * w10.transpose();
-  r->covariance.noalias() += w11 * w11.transpose();
-  const Vec3<T> u = x / r->range_m;
-  const T p00 = u.dot(w00), p01 = u.dot(w01), p10 = u.dot(w10), p11 = u.dot(w11);
-  r->range_sigma_m = sqrt_nonneg(p00 * p00 + p01 * p01 + p10 * p10 + p11 * p11);
+  sum_outer4(w00, w01, w10, w11, Vec3<T>(x / r->range_m), r);
 }
 
 }  // namespace
@@ -313,8 +343,11 @@ inline TriangulationT<T> triangulate_impl(const RayT<T>& ray_a, const RayT<T>& r
     finish_range(x, &r);
     return r;
   }
-  closed_form_covariance(options.method, v0, v1, t, c, cn, inv_c2, d, lambda0, lambda1, t_x_v1,
-                         t_x_v0, x, sa, sb, &r);
+  if (options.method == TriangulationMethod::kMid2) {
+    mid2_covariance(v0, v1, t, c, T(1) / cn, d, lambda0, lambda1, s_num, u_num, x, sa, sb, &r);
+  } else {
+    midpoint_covariance(v0, v1, t, c, cn, inv_c2, d, lambda0, lambda1, x, sa, sb, &r);
+  }
   return r;
 }
 
@@ -324,6 +357,211 @@ template <typename T>
 PTZ_FLATTEN TriangulationT<T> triangulate(const RayT<T>& a, const RayT<T>& b,
                                           const TriangulationOptions& options) {
   return triangulate_impl(a, b, options);
+}
+
+#if defined(__GNUC__) && defined(__x86_64__)
+#define PTZ_TRIANGULATION_LANES 1
+namespace {
+// Mid2 over kLanes pairs at once (structure of arrays in GCC vector registers): the same formulas,
+// in the same order, as triangulate_impl() + mid2_covariance(), evaluated branch-free for every
+// lane, then each lane's status picked in the same order of checks. Independent pairs fill the
+// pipeline instead of waiting on one pair's divide/sqrt chain; with AVX2 (runtime-dispatched) four
+// doubles per instruction.
+constexpr int kLanes = 4;
+typedef double V4 __attribute__((vector_size(32)));
+typedef long long M4 __attribute__((vector_size(32)));
+
+// Helpers by reference: AVX-sized vectors by value would change the ABI of non-AVX code.
+__attribute__((always_inline)) inline void lanes_sqrt(const V4& x, V4* r) {
+  for (int l = 0; l < kLanes; ++l) (*r)[l] = sqrt_nonneg(x[l]);
+}
+
+__attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* rb,
+                                                      Triangulation* out,
+                                                      const TriangulationOptions& options) {
+  V4 oa[3], da[3], ob[3], db[3], sa, sb;
+  for (int l = 0; l < kLanes; ++l) {
+    for (int k = 0; k < 3; ++k) {
+      oa[k][l] = ra[l].origin[k];
+      da[k][l] = ra[l].direction[k];
+      ob[k][l] = rb[l].origin[k];
+      db[k][l] = rb[l].direction[k];
+    }
+    sa[l] = ra[l].sigma_rad;
+    sb[l] = rb[l].sigma_rad;
+  }
+  const V4 zero = {0.0, 0.0, 0.0, 0.0};
+  const V4 one = zero + 1.0, half = zero + 0.5;
+  const double eps = std::numeric_limits<double>::epsilon();
+  // ray_ok(): finite (x - x == 0), sigma >= 0, non-zero direction; then non-coincident origins.
+  V4 fin_a = (oa[0] - oa[0]) + (oa[1] - oa[1]) + (oa[2] - oa[2]);
+  fin_a += (da[0] - da[0]) + (da[1] - da[1]) + (da[2] - da[2]);
+  fin_a += sa - sa;
+  V4 fin_b = (ob[0] - ob[0]) + (ob[1] - ob[1]) + (ob[2] - ob[2]);
+  fin_b += (db[0] - db[0]) + (db[1] - db[1]) + (db[2] - db[2]);
+  fin_b += sb - sb;
+  const V4 na2 = da[0] * da[0] + da[1] * da[1] + da[2] * da[2];
+  const V4 nb2 = db[0] * db[0] + db[1] * db[1] + db[2] * db[2];
+  const V4 t[3] = {ob[0] - oa[0], ob[1] - oa[1], ob[2] - oa[2]};
+  const V4 t2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2];
+  const M4 input_ok = (fin_a == zero) & (fin_b == zero) & (sa >= zero) & (sb >= zero) &
+                      (na2 > zero) & (nb2 > zero) & (t2 > zero) & ((t2 - t2) == zero);
+  // unit(): directions within 4 eps of unit length are used as they are.
+  const V4 tol = zero + 4.0 * eps;
+  const M4 a_unit = ~((na2 - one > tol) | (one - na2 > tol));
+  const M4 b_unit = ~((nb2 - one > tol) | (one - nb2 > tol));
+  V4 na, nb;
+  lanes_sqrt(na2, &na);
+  lanes_sqrt(nb2, &nb);
+  V4 v0[3], v1[3];
+  for (int k = 0; k < 3; ++k) {
+    v0[k] = a_unit ? da[k] : da[k] / na;
+    v1[k] = b_unit ? db[k] : db[k] / nb;
+  }
+  const V4 c[3] = {v0[1] * v1[2] - v0[2] * v1[1], v0[2] * v1[0] - v0[0] * v1[2],
+                   v0[0] * v1[1] - v0[1] * v1[0]};
+  const V4 c2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
+  const V4 d = v0[0] * v1[0] + v0[1] * v1[1] + v0[2] * v1[2];
+  V4 cn;
+  lanes_sqrt(c2, &cn);
+  const M4 not_parallel = c2 > zero + kParallelEps * kParallelEps * eps * eps;
+  const V4 inv_c2 = one / c2;
+  const V4 txv1[3] = {t[1] * v1[2] - t[2] * v1[1], t[2] * v1[0] - t[0] * v1[2],
+                      t[0] * v1[1] - t[1] * v1[0]};
+  const V4 txv0[3] = {t[1] * v0[2] - t[2] * v0[1], t[2] * v0[0] - t[0] * v0[2],
+                      t[0] * v0[1] - t[1] * v0[0]};
+  const V4 s_num = txv1[0] * c[0] + txv1[1] * c[1] + txv1[2] * c[2];
+  const V4 u_num = txv0[0] * c[0] + txv0[1] * c[1] + txv0[2] * c[2];
+  V4 l0, l1;
+  lanes_sqrt((txv1[0] * txv1[0] + txv1[1] * txv1[1] + txv1[2] * txv1[2]) * inv_c2, &l0);
+  lanes_sqrt((txv0[0] * txv0[0] + txv0[1] * txv0[1] + txv0[2] * txv0[2]) * inv_c2, &l1);
+  V4 x[3];
+  for (int k = 0; k < 3; ++k) x[k] = half * (l0 * v0[k] + t[k] + l1 * v1[k]);
+  const V4 xv0 = x[0] * v0[0] + x[1] * v0[1] + x[2] * v0[2];
+  const V4 xtv1 = (x[0] - t[0]) * v1[0] + (x[1] - t[1]) * v1[1] + (x[2] - t[2]) * v1[2];
+  const M4 in_front = (s_num > zero) & (u_num > zero) & (xv0 > zero) & (xtv1 > zero);
+  const V4 sigma_p2 = sa * sa + sb * sb;
+  // Thresholds in double, as in triangulate_impl().
+  const V4 min_rad2 = zero + options.min_parallax_rad * options.min_parallax_rad;
+  const V4 sig_thr2 = (zero + options.min_parallax_sigmas * options.min_parallax_sigmas) * sigma_p2;
+  const V4 tan_min2 = min_rad2 > sig_thr2 ? min_rad2 : sig_thr2;
+  const M4 low = ~(c2 >= zero + kPrecisionParallaxEps * kPrecisionParallaxEps * eps * eps) |
+                 ((d > zero) & (c2 < d * d * tan_min2));
+  V4 range;
+  lanes_sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2], &range);
+
+  // mid2_covariance(), lane-wise (garbage in lanes that are not valid; never stored there).
+  V4 cov[6] = {};
+  V4 range_sigma = zero + std::numeric_limits<double>::quiet_NaN();
+  if (options.compute_covariance) {
+    const V4 inv_cn = one / cn;
+    const V4 ch[3] = {c[0] * inv_cn, c[1] * inv_cn, c[2] * inv_cn};
+    const V4 e0[3] = {v0[1] * ch[2] - v0[2] * ch[1], v0[2] * ch[0] - v0[0] * ch[2],
+                      v0[0] * ch[1] - v0[1] * ch[0]};
+    const V4 e1[3] = {v1[1] * ch[2] - v1[2] * ch[1], v1[2] * ch[0] - v1[0] * ch[2],
+                      v1[0] * ch[1] - v1[1] * ch[0]};
+    const V4 tc = t[0] * ch[0] + t[1] * ch[1] + t[2] * ch[2];
+    const V4 tv0 = t[0] * v0[0] + t[1] * v0[1] + t[2] * v0[2];
+    const V4 tv1 = t[0] * v1[0] + t[1] * v1[1] + t[2] * v1[2];
+    const V4 inv_l0 = one / l0, inv_l1 = one / l1;
+    const V4 te0 = u_num * inv_cn, te1 = s_num * inv_cn;
+    const V4 icn2 = inv_cn * inv_cn;
+    const V4 h0c = -tc * tv0 * inv_l1 * icn2;
+    const V4 g0e = -l0 * d * inv_cn;
+    const V4 h0e = -(te0 * tv0 * inv_l1 * inv_cn + l1 * d) * inv_cn;
+    const V4 g1c = -tc * tv1 * inv_l0 * icn2;
+    const V4 g1e = (l0 * d - te1 * tv1 * inv_l0 * inv_cn) * inv_cn;
+    const V4 h1e = l1 * d * inv_cn;
+    const V4 ha = half * sa, hb = half * sb;
+    V4 w[4][3];
+    for (int k = 0; k < 3; ++k) {
+      w[0][k] = ha * (l0 * ch[k] + h0c * v1[k]);
+      w[1][k] = ha * (l0 * e0[k] + g0e * v0[k] + h0e * v1[k]);
+      w[2][k] = hb * (l1 * ch[k] + g1c * v0[k]);
+      w[3][k] = hb * (l1 * e1[k] + g1e * v0[k] + h1e * v1[k]);
+    }
+    int e = 0;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = i; j < 3; ++j) {
+        cov[e++] = w[0][i] * w[0][j] + w[1][i] * w[1][j] + w[2][i] * w[2][j] + w[3][i] * w[3][j];
+      }
+    }
+    const V4 u[3] = {x[0] / range, x[1] / range, x[2] / range};
+    V4 p2 = zero;
+    for (int q = 0; q < 4; ++q) {
+      const V4 p = u[0] * w[q][0] + u[1] * w[q][1] + u[2] * w[q][2];
+      p2 += p * p;
+    }
+    lanes_sqrt(p2, &range_sigma);
+  }
+
+  constexpr int kCovIndex[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
+  for (int l = 0; l < kLanes; ++l) {
+    Triangulation r;
+    if (input_ok[l] != 0) {
+      r.sin_parallax = cn[l];
+      r.cos_parallax = d[l];
+      if (not_parallel[l] == 0) {
+        r.status = TriangulationStatus::kParallel;
+      } else {
+        r.point = ra[l].origin + Eigen::Vector3d(x[0][l], x[1][l], x[2][l]);
+        if (in_front[l] == 0) {
+          r.status = TriangulationStatus::kBehindCamera;
+        } else if (low[l] != 0) {
+          r.status = TriangulationStatus::kLowParallax;
+        } else {
+          r.status = TriangulationStatus::kValid;
+          r.range_m = range[l];
+          if (options.compute_covariance) {
+            for (int i = 0; i < 3; ++i) {
+              for (int j = 0; j < 3; ++j) r.covariance(i, j) = cov[kCovIndex[i][j]][l];
+            }
+            r.range_sigma_m = range_sigma[l];
+          }
+        }
+      }
+    }
+    out[l] = r;
+  }
+}
+
+__attribute__((target("avx2,fma"))) void mid2_batch_avx2(const Ray* a, const Ray* b,
+                                                          Triangulation* out, size_t blocks,
+                                                          const TriangulationOptions& options) {
+  for (size_t k = 0; k < blocks; ++k) {
+    mid2_block(a + k * kLanes, b + k * kLanes, out + k * kLanes, options);
+  }
+}
+void mid2_batch_generic(const Ray* a, const Ray* b, Triangulation* out, size_t blocks,
+                        const TriangulationOptions& options) {
+  for (size_t k = 0; k < blocks; ++k) {
+    mid2_block(a + k * kLanes, b + k * kLanes, out + k * kLanes, options);
+  }
+}
+}  // namespace
+#endif
+
+template <typename T>
+PTZ_FLATTEN void triangulate_batch(std::span<const RayT<T>> a, std::span<const RayT<T>> b,
+                                   std::span<TriangulationT<T>> out,
+                                   const TriangulationOptions& options) {
+  const size_t n = std::min({a.size(), b.size(), out.size()});
+  size_t done = 0;
+#if defined(PTZ_TRIANGULATION_LANES)
+  if constexpr (std::is_same_v<T, double>) {
+    if (options.method == TriangulationMethod::kMid2) {
+      static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+      const size_t blocks = n / kLanes;
+      if (avx2) {
+        mid2_batch_avx2(a.data(), b.data(), out.data(), blocks, options);
+      } else {
+        mid2_batch_generic(a.data(), b.data(), out.data(), blocks, options);
+      }
+      done = blocks * kLanes;
+    }
+  }
+#endif
+  for (size_t i = done; i < n; ++i) out[i] = triangulate_impl(a[i], b[i], options);
 }
 
 template <typename T>
@@ -370,6 +608,10 @@ template TriangulationT<double> triangulate(const RayT<double>&, const RayT<doub
                                             const TriangulationOptions&);
 template TriangulationT<float> triangulate(const RayT<float>&, const RayT<float>&,
                                            const TriangulationOptions&);
+template void triangulate_batch(std::span<const RayT<double>>, std::span<const RayT<double>>,
+                                std::span<TriangulationT<double>>, const TriangulationOptions&);
+template void triangulate_batch(std::span<const RayT<float>>, std::span<const RayT<float>>,
+                                std::span<TriangulationT<float>>, const TriangulationOptions&);
 template TriangulationT<double> intersect_plane(const RayT<double>&, const PlaneT<double>&,
                                                 const RayPlaneOptions&);
 template TriangulationT<float> intersect_plane(const RayT<float>&, const PlaneT<float>&,

@@ -13,6 +13,7 @@
 #include <Eigen/Core>
 #include <cmath>
 #include <limits>
+#include <span>
 
 namespace ptz::core {
 
@@ -93,6 +94,13 @@ using Triangulation = TriangulationT<double>;
 template <typename T>
 TriangulationT<T> triangulate(const RayT<T>& a, const RayT<T>& b,
                               const TriangulationOptions& options = {});
+
+// Triangulates a[i] with b[i] into out[i] for i < min(a.size(), b.size(), out.size()): the same
+// results as triangulate() per pair, without the per-call overhead (one call for a batch of
+// tracks or Monte-Carlo trials). Never throws, never allocates.
+template <typename T>
+void triangulate_batch(std::span<const RayT<T>> a, std::span<const RayT<T>> b,
+                       std::span<TriangulationT<T>> out, const TriangulationOptions& options = {});
 
 // Plane n . x = offset (n unit length after normalisation), with a 1-sigma uncertainty of the
 // offset (e.g. the ground height), in the rays' frame.

@@ -390,5 +390,64 @@ TEST(Triangulation, FloatAgreesWithDouble) {
   EXPECT_NEAR(f.range_sigma_m, d.range_sigma_m, 1e-3 * d.range_sigma_m);
 }
 
+// triangulate_batch() (vectorised Mid2 blocks plus a scalar tail) gives what triangulate() gives
+// pair by pair: the same status, and the same numbers to rounding, including every invalid case.
+TEST(Triangulation, BatchMatchesSingleCalls) {
+  std::mt19937_64 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<Ray> a, b;
+  const Eigen::Vector3d o0(1000.0, -2000.0, 50.0);
+  for (int i = 0; i < 403; ++i) {  // not a multiple of the block size
+    const Eigen::Vector3d target = o0 + Eigen::Vector3d(u(rng), u(rng) + 2.0, u(rng)) * 500.0;
+    const Eigen::Vector3d o1 = o0 + Eigen::Vector3d(u(rng), u(rng), u(rng)) * 3.0;
+    Ray ra = ray_to(o0, target, 1e-4 * (1.0 + u(rng)));
+    Ray rb = ray_to(o1, target, 2e-4);
+    rb.direction = perturb(rb.direction, 1e-3, rng) * (i % 3 == 0 ? 2.5 : 1.0);  // not unit
+    switch (i % 11) {
+      case 1: ra.origin.x() = kNan; break;
+      case 2: rb.direction.y() = kInf; break;
+      case 3: rb.direction = ra.direction; break;   // parallel
+      case 4: rb.direction = -ra.direction; break;  // antiparallel
+      case 5: rb.origin = ra.origin; break;          // coincident origins
+      case 6: rb.direction = (rb.origin - target).normalized(); break;  // behind
+      case 7: rb.sigma_rad = -1.0; break;
+      case 8: rb.direction = (ra.direction + 1e-7 * perpendicular(ra.direction)).normalized(); break;
+      default: break;
+    }
+    a.push_back(ra);
+    b.push_back(rb);
+  }
+  for (const bool covariance : {true, false}) {
+    for (const TriangulationMethod m : kAllMethods) {
+      TriangulationOptions o = with(m);
+      o.compute_covariance = covariance;
+      std::vector<Triangulation> out(a.size());
+      triangulate_batch<double>(a, b, out, o);
+      for (size_t i = 0; i < a.size(); ++i) {
+        const Triangulation one = triangulate(a[i], b[i], o);
+        SCOPED_TRACE(testing::Message() << "pair " << i << " method " << to_string(m));
+        ASSERT_EQ(out[i].status, one.status);
+        // Rounding only (the vector code may fuse multiply-adds); a diagnostic point of an
+        // invalid result can be arbitrarily ill-conditioned, so only valid points are compared.
+        const auto same = [](double x, double y) {
+          return (std::isnan(x) && std::isnan(y)) ||
+                 std::abs(x - y) <= 1e-9 * std::max({1.0, std::abs(x), std::abs(y)});
+        };
+        EXPECT_TRUE(same(out[i].sin_parallax, one.sin_parallax));
+        EXPECT_TRUE(same(out[i].cos_parallax, one.cos_parallax));
+        if (!one.valid()) {
+          EXPECT_EQ(out[i].point.allFinite(), one.point.allFinite());
+          continue;
+        }
+        for (int k = 0; k < 3; ++k) EXPECT_TRUE(same(out[i].point[k], one.point[k]));
+        EXPECT_TRUE(same(out[i].range_m, one.range_m));
+        EXPECT_TRUE(same(out[i].range_sigma_m, one.range_sigma_m));
+        const double scale = std::max(1e-30, one.covariance.cwiseAbs().maxCoeff());
+        EXPECT_LE((out[i].covariance - one.covariance).cwiseAbs().maxCoeff(), 1e-9 * scale);
+      }
+    }
+  }
+}
+
 }  // namespace
 }  // namespace ptz::core
