@@ -142,7 +142,7 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
     if (pending_.valid && snap.valid &&
         static_cast<double>(exposure_ns - pending_.exposure_ns) / kNsPerS >= -options_.pair_max_dt_s) {
       const MasterSnapshot* nearest = nearest_snapshot(pending_.exposure_ns);
-      if (nearest != nullptr) triangulate_pending(*nearest);
+      if (nearest != nullptr) triangulate_pending(*nearest, true);
     }
   }
 
@@ -236,11 +236,13 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
       std::sqrt(std::pow(options_.slave_locate_sigma_px / models_.slave_camera->pinhole().fx, 2) +
                 std::pow(options_.encoder_sigma_rad, 2) +
                 std::pow(angular_rate * options_.timestamp_sigma_s, 2))};
+  // Paired now when the master frame is there; otherwise a provisional range with the nearest kept
+  // master frame (moved by the track's rate, its uncertainty in sigma), refined when it arrives.
   const MasterSnapshot* snapshot = nearest_snapshot(exposure_ns);
-  if (snapshot != nullptr &&
-      std::abs(static_cast<double>(snapshot->exposure_ns - exposure_ns)) / kNsPerS <=
-          options_.pair_max_dt_s) {
-    triangulate_pending(*snapshot);
+  if (snapshot != nullptr) {
+    triangulate_pending(*snapshot,
+                        std::abs(static_cast<double>(snapshot->exposure_ns - exposure_ns)) / kNsPerS <=
+                            options_.pair_max_dt_s);
   }
   return true;
 }
@@ -256,8 +258,8 @@ const TrackingPipeline::MasterSnapshot* TrackingPipeline::nearest_snapshot(std::
   return best;
 }
 
-void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot) {
-  pending_.valid = false;
+void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot, bool final) {
+  if (final) pending_.valid = false;
   const tracking::Track* track = selected_track();
   if (track == nullptr || track->id != pending_.track_id) return;
   const double f_master = models_.master_camera->pinhole().fx;
@@ -277,27 +279,26 @@ void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot) {
   double variance = std::pow(options_.encoder_sigma_rad, 2) +
                     std::pow(angular_rate * options_.timestamp_sigma_s, 2) +
                     std::pow(rate_sigma * dt_s, 2);
-  report_.master_matched = false;
-  report_.master_match_score = 0.0;
+  bool matched = false;
+  double score = 0.0;
   const Eigen::Matrix3d camera_from_world = snapshot.world_from_camera.rotation().transpose();
   const auto expected_px = models_.master_camera->project(camera_from_world * dir_at_master);
   tracking::CrossViewMatch match;
   if (expected_px && pending_.view.ok()) {
     match = tracking::match_slave_view(pending_.view, snapshot.image, *expected_px,
                                        options_.cross_view);
-    report_.master_match_score = match.score;
+    score = match.score;
   }
   const core::UnprojectResult ray =
       match.ok ? models_.master_camera->unproject(match.master_px) : core::UnprojectResult{};
   if (ray.ok()) {
     dir_at_master = snapshot.world_from_camera.rotation() * ray.dir_in_camera;
     variance += std::pow(options_.master_match_sigma_px / f_master, 2);
-    report_.master_matched = true;
+    matched = true;
   } else {
     const double s = track->filter.position_sigma_rad();
     variance += s * s + std::pow(options_.master_centroid_sigma_px / f_master, 2);
   }
-  report_.master_prediction_s = dt_s;
   // ... moved to the slave exposure by the track's rate.
   const core::AzEl ae = core::az_el_from_direction(dir_at_master);
   const Eigen::Vector3d master_dir = core::direction_from_az_el(
@@ -305,33 +306,51 @@ void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot) {
 
   const core::Ray master_ray{snapshot.world_from_camera.translation(), master_dir,
                              std::sqrt(variance)};
-  report_.master_ray = master_ray;
-  report_.slave_ray = pending_.ray;
-  ++report_.range_serial;
   // Epipolar test: the slave ray's angle out of the plane of the baseline and the master ray.
   const Eigen::Vector3d baseline = pending_.ray.origin - master_ray.origin;
   const Eigen::Vector3d plane_normal = baseline.cross(master_dir).normalized();
   const double miss_rad = pending_.ray.direction.normalized().dot(plane_normal);
-  report_.epipolar_miss_sigmas =
+  const double miss_sigmas =
       std::abs(miss_rad) / std::hypot(master_ray.sigma_rad, pending_.ray.sigma_rad);
-  report_.epipolar_rejected = report_.epipolar_miss_sigmas > options_.epipolar_gate_sigmas;
-  if (report_.epipolar_rejected || (!report_.master_matched && !options_.range_without_match)) {
-    // No range from this frame; the last one stays usable for pointing while it is recent.
+  const bool rejected = miss_sigmas > options_.epipolar_gate_sigmas;
+  const bool have_this = report_.has_range() && report_.range_time_ns == pending_.exposure_ns;
+  core::Triangulation t;
+  if (!rejected && (matched || options_.range_without_match)) {
+    t = core::triangulate(master_ray, pending_.ray, options_.triangulation);
+  }
+  if (!t.valid()) {
+    // No range from this pairing. A provisional range of this same exposure stays; otherwise the
+    // last one stays usable for pointing while it is recent.
+    if (have_this) return;
     const bool recent = report_.has_range() && report_.track_id == track->id &&
                         static_cast<double>(pending_.exposure_ns - report_.range_time_ns) / kNsPerS <
                             options_.range_max_age_s;
-    if (!recent) report_.triangulation = core::TriangulationStatus::kInvalidInput;
+    report_.epipolar_rejected = rejected;
+    report_.epipolar_miss_sigmas = miss_sigmas;
+    if (!recent) {
+      report_.triangulation =
+          t.status == core::TriangulationStatus::kValid ? core::TriangulationStatus::kInvalidInput
+                                                        : t.status;
+      report_.range_time_ns = pending_.exposure_ns;
+      ++report_.range_serial;
+    }
     return;
   }
-  const core::Triangulation t = core::triangulate(master_ray, pending_.ray, options_.triangulation);
   report_.triangulation = t.status;
   report_.range_time_ns = pending_.exposure_ns;
-  if (t.valid()) {
-    report_.range_m = t.range_m;
-    report_.range_sigma_m = t.range_sigma_m;
-    report_.position_in_world = t.point;
-    report_.covariance = t.covariance;
-  }
+  report_.range_provisional = !final;
+  report_.range_m = t.range_m;
+  report_.range_sigma_m = t.range_sigma_m;
+  report_.position_in_world = t.point;
+  report_.covariance = t.covariance;
+  report_.master_ray = master_ray;
+  report_.slave_ray = pending_.ray;
+  report_.master_matched = matched;
+  report_.master_match_score = score;
+  report_.master_prediction_s = dt_s;
+  report_.epipolar_rejected = false;
+  report_.epipolar_miss_sigmas = miss_sigmas;
+  ++report_.range_serial;
 }
 
 control::PointingCommand TrackingPipeline::control_step(std::int64_t now_ns, double dt_s) {

@@ -95,7 +95,10 @@ struct TargetReport {
   double epipolar_miss_sigmas = 0.0; // miss angle across the epipolar plane / its sigma
   double master_match_score = 0.0;
   std::int64_t range_time_ns = 0;    // slave exposure the range belongs to
-  std::uint64_t range_serial = 0;    // incremented at every triangulation attempt
+  std::uint64_t range_serial = 0;    // incremented whenever the range fields change
+  // The range was paired with an older master frame (the one exposed nearest the slave frame had
+  // not arrived yet); it is replaced (same range_time_ns, range_serial + 1) when that one arrives.
+  bool range_provisional = false;
   bool has_range() const { return triangulation == core::TriangulationStatus::kValid; }
 };
 
@@ -149,7 +152,9 @@ class TrackingPipeline {
     core::Ray ray;
   };
   const MasterSnapshot* nearest_snapshot(std::int64_t t_ns) const;
-  void triangulate_pending(const MasterSnapshot& snapshot);
+  // `final`: the best pairing this slave frame gets (else provisional: the observation stays
+  // pending for the master frame exposed nearer to it).
+  void triangulate_pending(const MasterSnapshot& snapshot, bool final);
 
   PipelineModels models_;
   PipelineOptions options_;

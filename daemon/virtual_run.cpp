@@ -118,12 +118,15 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
     }
   }
   std::vector<double> pointing_errors;
-  // The sample of the last slave frame stays open until its range arrives (the pipeline pairs it
-  // with the master frame exposed nearest in time, which may be processed after it).
+  // The sample of the last slave frame stays open until the next slave frame: the pipeline pairs it
+  // with the master frame exposed nearest in time, which may be processed after it (until then its
+  // range is provisional, from the previous master frame).
   struct OpenSample {
     bool active = false;
     std::int64_t exposure_ns = 0;
     bool has_truth = false, after_acquisition = false;
+    bool matched = false;
+    double score = 0.0;
     sim::TargetTruth truth;
     VirtualSample sample;
   } open;
@@ -147,7 +150,7 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
                    1e3 * sample.slave_err_across_rad, 1e3 * sample.master_prediction_s,
                    sample.slave_locate_err_px.x(), sample.slave_locate_err_px.y(),
                    sample.master_centroid_err_px, sample.master_centroid_err_y_px,
-                   pipeline.report().master_matched ? 1 : 0, pipeline.report().master_match_score);
+                   open.matched ? 1 : 0, open.score);
     }
     if (on_sample) on_sample(sample);
   };
@@ -174,7 +177,9 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       sample.slave_err_across_rad = es.y();
       sample.slave_locate_err_px = report.slave_pixel - open.truth.centre_px;
     }
-    finish_open();
+    open.matched = report.master_matched;
+    open.score = report.master_match_score;
+    // Kept open: a provisional range is replaced when the nearer master frame arrives.
   };
   drivers::Frame frame;
   std::int64_t tick = 0;
@@ -246,7 +251,7 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       continue;
     }
     ++summary.slave_frames;
-    finish_open();  // the previous slave frame's sample, if its range never came
+    finish_open();  // the previous slave frame's sample, with its final range (or none)
     if (!pipeline.on_slave_frame(image, frame.exposure_mid_ns) || !pipeline.selected()) continue;
     const tracking::Track* selected = nullptr;
     for (const auto& track : pipeline.tracks()) {
