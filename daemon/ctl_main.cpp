@@ -137,6 +137,7 @@ int watch(Connection& c, double duration_s, bool raw_json, const std::string& tr
   const auto end = duration_s > 0 ? Clock::now() + std::chrono::milliseconds(static_cast<int>(duration_s * 1e3))
                                   : Clock::time_point::max();
   auto last_print = Clock::now() - std::chrono::seconds(1);
+  std::vector<std::pair<Clock::time_point, json>> pending;
   while (Clock::now() < end) {
     const auto line = c.read_line(200);
     if (!line) {
@@ -162,18 +163,25 @@ int watch(Connection& c, double duration_s, bool raw_json, const std::string& tr
     if (cls != "TRACK") continue;
     tracks.push_back(j);
     if (raw_json) continue;
-    // Two lines a second; the truth file trails the daemon by a few frames.
-    if (Clock::now() - last_print < std::chrono::milliseconds(500)) continue;
-    last_print = Clock::now();
-    std::optional<ptz::daemon::ScoredTrack> scored;
-    if (truth) {
-      truth->refresh();
-      scored = truth->score(j);
+    // Two lines a second. The truth file trails the daemon (the simulator writes it in blocks):
+    // a line waits until the truth of its frame has been read, at most 3 s.
+    if (Clock::now() - last_print >= std::chrono::milliseconds(500)) {
+      last_print = Clock::now();
+      pending.push_back({Clock::now(), j});
     }
-    std::printf("%s\n", format_track(j, truth ? std::optional(scored.value_or(ptz::daemon::ScoredTrack{}))
-                                              : std::nullopt)
-                            .c_str());
-    std::fflush(stdout);
+    if (truth) truth->refresh();
+    while (!pending.empty()) {
+      const json& p = pending.front().second;
+      const bool truth_ready = !truth || truth->latest_slave_ns() >= p.value("mono_ns", 0LL);
+      if (!truth_ready && Clock::now() - pending.front().first < std::chrono::seconds(3)) break;
+      std::optional<ptz::daemon::ScoredTrack> scored;
+      if (truth) scored = truth->score(p);
+      std::printf("%s\n", format_track(p, truth ? std::optional(scored.value_or(ptz::daemon::ScoredTrack{}))
+                                                : std::nullopt)
+                              .c_str());
+      std::fflush(stdout);
+      pending.erase(pending.begin());
+    }
   }
   if (truth) {
     truth->refresh();

@@ -143,6 +143,7 @@ enum class Mode : int { kTracking, kManual, kPark, kIdle };
 
 // One selected-target sample from slave vision, for the I/O thread.
 struct TrackSample {
+  bool active = false;  // the open sample (pipeline lock)
   std::uint64_t seq = 0;
   std::uint64_t track_id = 0;
   std::int64_t exposure_ns = 0;
@@ -245,7 +246,34 @@ struct RealtimeDaemon::Impl {
         master_processed.fetch_add(1);
         pending_master_received_ns.store(frame.received_ns);
       }
+      take_range();  // this master frame may complete the open slave sample's range
     }
+  }
+
+  // The open sample's range: the pipeline pairs a slave frame with the master frame exposed
+  // nearest it, which may be processed after the slave frame (a provisional range until then).
+  // Pipeline lock held.
+  void take_range() {
+    const TargetReport& report = pipeline->report();
+    if (!open.active || report.range_serial == open_serial) return;
+    open_serial = report.range_serial;
+    if (report.range_time_ns != open.exposure_ns || report.track_id != open.track_id) return;
+    open.report = report;
+    open_has_range = report.has_range();
+  }
+
+  void publish(TrackSample sample, bool has_range) {
+    if (!has_range) sample.report.triangulation = core::TriangulationStatus::kInvalidInput;
+    if (has_range) {
+      sample.direction = core::az_el_from_direction(
+          sample.report.position_in_world - models.master_gimbal.world_from_base().translation());
+    }
+    {
+      std::lock_guard lock(sample_mutex);
+      sample.seq = ++sample_seq;
+      latest_sample = sample;
+    }
+    sample_ready.notify_one();
   }
 
   void slave_vision_loop(int slot) {
@@ -254,29 +282,41 @@ struct RealtimeDaemon::Impl {
       monitor.check_in(slot, now_ns());
       if (!slave_box.take(&frame, std::chrono::milliseconds(100))) continue;
       const cv::Mat image(frame.height, frame.width, CV_8UC1, frame.data.data());
-      TrackSample sample;
+      TrackSample finished;
+      bool finished_has_range = false, have_finished = false;
       {
         std::lock_guard lock(pipeline_mutex);
         slave_processed.fetch_add(1);
-        if (!pipeline->on_slave_frame(image, frame.exposure_mid_ns) || !pipeline->selected()) continue;
-        const tracking::Track* selected = nullptr;
-        for (const auto& t : pipeline->tracks()) {
-          if (t.id == *pipeline->selected()) selected = &t;
+        // A new slave frame closes the previous sample: its range is final now.
+        if (open.active) {
+          finished = open;
+          finished_has_range = open_has_range;
+          have_finished = true;
+          open.active = false;
         }
-        if (selected == nullptr) continue;
-        sample.track_id = selected->id;
-        sample.direction = selected->filter.position();
-        sample.report = pipeline->report();
-        sample.quality = std::clamp(sample.report.confidence, 0.0, 1.0);
+        const tracking::Track* selected = nullptr;
+        if (pipeline->on_slave_frame(image, frame.exposure_mid_ns) && pipeline->selected()) {
+          for (const auto& t : pipeline->tracks()) {
+            if (t.id == *pipeline->selected()) selected = &t;
+          }
+        }
+        if (selected != nullptr) {
+          open = TrackSample{};
+          open.active = true;
+          open.track_id = selected->id;
+          open.exposure_ns = frame.exposure_mid_ns;
+          open.unix_ns = unix_now_ns() - (now_ns() - frame.exposure_mid_ns);
+          // Without a range: the track predicted to the exposure (the car moves ~85 mrad/s).
+          open.direction = selected->filter.position_at(
+              static_cast<double>(frame.exposure_mid_ns - selected->last_seen_ns) * 1e-9);
+          open.report = pipeline->report();
+          open.quality = std::clamp(open.report.confidence, 0.0, 1.0);
+          open_has_range = false;
+          open_serial = 0;
+          take_range();
+        }
       }
-      sample.exposure_ns = frame.exposure_mid_ns;
-      sample.unix_ns = unix_now_ns() - (now_ns() - frame.exposure_mid_ns);
-      {
-        std::lock_guard lock(sample_mutex);
-        sample.seq = ++sample_seq;
-        latest_sample = sample;
-      }
-      sample_ready.notify_one();
+      if (have_finished) publish(finished, finished_has_range);
     }
   }
 
@@ -444,7 +484,7 @@ struct RealtimeDaemon::Impl {
               {"quality", s.quality},
               {"selected", true}};
     const TargetReport& r = s.report;
-    if (r.has_range() && r.time_ns == s.exposure_ns) {
+    if (r.has_range() && r.range_time_ns == s.exposure_ns) {
       j["range_m"] = r.range_m;
       j["range_sigma_m"] = r.range_sigma_m;
       const Eigen::Vector3d& p = r.position_in_world;
@@ -835,6 +875,9 @@ struct RealtimeDaemon::Impl {
   bool realtime_granted = false;
   bool parked_ok = false;
 
+  TrackSample open;  // the last slave frame's sample, until its range is final (pipeline lock)
+  bool open_has_range = false;
+  std::uint64_t open_serial = 0;
   std::mutex sample_mutex;
   std::condition_variable sample_ready;
   TrackSample latest_sample;

@@ -74,6 +74,10 @@ class TruthIndex {
   // Scores a whole run: TRACK lines in order.
   TruthScore score_run(const std::vector<nlohmann::json>& tracks) const;
   size_t skipped_lines() const { return skipped_; }
+  // Exposure time of the newest slave frame read so far (-1: none).
+  std::int64_t latest_slave_ns() const {
+    return slave_frames_.empty() ? -1 : slave_frames_.rbegin()->first;
+  }
 
  private:
   void parse_line(const std::string& line);
