@@ -5,6 +5,9 @@
 #include <limits>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 #include "core/angles.hpp"
 
@@ -19,6 +22,18 @@ constexpr int kNoiseLevels = 256;          // normals quantised to this many lev
 constexpr double kNoiseStepSigma = 1.0 / 32.0;  // ... of this width: +-4 sigma
 constexpr int kMaxPanoramaCols = 32000;    // remap maps are int16
 constexpr double kMinDepthM = 0.05;        // ray hits nearer than this are ignored
+
+// Nearest integer (ties to even, the default rounding mode) without a libm call.
+inline std::int32_t round_to_int(float x) {
+#if defined(__SSE2__)
+  return _mm_cvtss_si32(_mm_set_ss(x));
+#else
+  return static_cast<std::int32_t>(std::lrint(x));
+#endif
+}
+
+// Nearest integer of a value in [0, 255] (halves up, as lround there), without a libm call.
+inline std::uint8_t round_u8(float x) { return static_cast<std::uint8_t>(x + 0.5f); }
 
 struct Hit {
   bool hit = false;
@@ -83,7 +98,7 @@ template <>
 struct PixelOps<std::uint8_t> {
   static void blend(std::uint8_t* p, const Rgb& c, float a) {
     const float v = static_cast<float>(std::clamp(c.luma() * 255.0, 0.0, 255.0));
-    *p = static_cast<std::uint8_t>(std::lround(*p * (1.0f - a) + v * a));
+    *p = round_u8(*p * (1.0f - a) + v * a);
   }
 };
 template <>
@@ -92,7 +107,7 @@ struct PixelOps<cv::Vec3b> {
     const double bgr[3] = {c.b, c.g, c.r};
     for (int k = 0; k < 3; ++k) {
       const float v = static_cast<float>(std::clamp(bgr[k] * 255.0, 0.0, 255.0));
-      (*p)[k] = static_cast<std::uint8_t>(std::lround((*p)[k] * (1.0f - a) + v * a));
+      (*p)[k] = round_u8((*p)[k] * (1.0f - a) + v * a);
     }
   }
 };
@@ -197,6 +212,103 @@ Eigen::Vector3f CameraRenderer::grid_dir(double x, double y) const {
   return (a * (1 - fx) + b * fx) * (1 - fy) + (c * (1 - fx) + d * fx) * fy;
 }
 
+namespace {
+
+// Fixed point of the per-pixel panorama coordinates: kSubBits fraction bits below the remap's
+// 1/32 px at the grid nodes, 4 more for the slope per pixel (kGridStepPx = 16 = 2^4, exact).
+// Pixel x of segment i: c(x) = (16 node_i + k (node_i+1 - node_i)) >> (kSubBits + 4), k = x - 16 i;
+// no loop-carried state. |16 node| < 32000 * 32 * 2^8 < 2^31.
+constexpr int kSubBits = 4;
+constexpr float kSubScale = static_cast<float>(1 << kSubBits);
+static_assert(static_cast<double>(kMaxPanoramaCols + 2 * CameraRenderer::kGridStepPx) * kTabSize *
+                  (1 << (kSubBits + 4)) < 2147483647.0,
+              "remap fixed point overflows int32");
+static_assert(CameraRenderer::kGridStepPx == 16, "segment slope assumes 16-pixel grid steps");
+
+// Grid columns of the panorama coordinates (1/32 px units) interpolated to image row y, rounded
+// to the fixed point above (with the +1/2 of the final rounding folded in).
+void row_nodes(const std::vector<float>& grid_u, const std::vector<float>& grid_v, int grid_w,
+               int y, std::int32_t* su, std::int32_t* sv) {
+  const int step = CameraRenderer::kGridStepPx;
+  const int j = y / step;
+  const float fy = static_cast<float>(y - j * step) / step;
+  const float* u0 = &grid_u[static_cast<size_t>(j * grid_w)];
+  const float* v0 = &grid_v[static_cast<size_t>(j * grid_w)];
+  for (int i = 0; i < grid_w; ++i) {
+    su[i] = round_to_int((u0[i] + (u0[i + grid_w] - u0[i]) * fy) * kSubScale);
+    sv[i] = round_to_int((v0[i] + (v0[i + grid_w] - v0[i]) * fy) * kSubScale);
+  }
+}
+
+// Panorama coordinate (1/32 px units) of image column x from a row's nodes.
+inline void coord_at(const std::int32_t* su, const std::int32_t* sv, int x, std::int32_t* iu,
+                     std::int32_t* iv) {
+  const int i = x >> 4, k = x & 15;
+  constexpr std::int32_t kHalf = 1 << (kSubBits - 1);
+  *iu = (16 * (su[i] + kHalf) + k * (su[i + 1] - su[i])) >> (kSubBits + 4);
+  *iv = (16 * (sv[i] + kHalf) + k * (sv[i + 1] - sv[i])) >> (kSubBits + 4);
+}
+
+// Bilinear warp of an 8-bit panorama into `dst` at the coordinates above, 5-bit fractions
+// (the remap's cv::INTER_LINEAR fixed point), border replicated: the same image cv::remap makes
+// from the tables build_maps() writes, up to the rounding of the weights, without writing and
+// reading the tables.
+void warp_gray(const cv::Mat& src, const std::vector<float>& grid_u,
+               const std::vector<float>& grid_v, int grid_w, cv::Mat* dst) {
+  const int w = dst->cols, h = dst->rows;
+  const int max_c = src.cols - 1, max_r = src.rows - 1;
+  std::vector<std::int32_t> su(static_cast<size_t>(grid_w)), sv(static_cast<size_t>(grid_w));
+  constexpr std::int32_t kHalf = 1 << (kSubBits - 1);
+  constexpr int kShift = kSubBits + 4;
+  for (int y = 0; y < h; ++y) {
+    row_nodes(grid_u, grid_v, grid_w, y, su.data(), sv.data());
+    std::uint8_t* out = dst->ptr<std::uint8_t>(y);
+    for (int i = 0; i + 1 < grid_w; ++i) {
+      const int x0 = i * 16, n = std::min(16, w - x0);
+      if (n <= 0) break;
+      const std::int32_t ua = 16 * (su[i] + kHalf), du = su[i + 1] - su[i];
+      const std::int32_t va = 16 * (sv[i] + kHalf), dv = sv[i + 1] - sv[i];
+      // Segments well inside the panorama need no clamping (the usual case).
+      const std::int32_t u_lo = std::min(ua, ua + 15 * du) >> kShift;
+      const std::int32_t u_hi = std::max(ua, ua + 15 * du) >> kShift;
+      const std::int32_t v_lo = std::min(va, va + 15 * dv) >> kShift;
+      const std::int32_t v_hi = std::max(va, va + 15 * dv) >> kShift;
+      const bool inside = u_lo >= 0 && (u_hi >> kTabBits) + 1 <= max_c && v_lo >= 0 &&
+                          (v_hi >> kTabBits) + 1 <= max_r;
+      std::uint8_t* o = out + x0;
+      if (inside) {
+        for (int k = 0; k < n; ++k) {
+          const std::int32_t iu = (ua + k * du) >> kShift, iv = (va + k * dv) >> kShift;
+          const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
+          const std::uint8_t* p = src.ptr<std::uint8_t>(iv >> kTabBits) + (iu >> kTabBits);
+          const std::uint8_t* q = p + src.step[0];
+          const int top = p[0] * (kTabSize - fx) + p[1] * fx;
+          const int bottom = q[0] * (kTabSize - fx) + q[1] * fx;
+          o[k] = static_cast<std::uint8_t>(
+              (top * (kTabSize - fy) + bottom * fy + (1 << (2 * kTabBits - 1))) >> (2 * kTabBits));
+        }
+      } else {
+        for (int k = 0; k < n; ++k) {
+          const std::int32_t iu = (ua + k * du) >> kShift, iv = (va + k * dv) >> kShift;
+          const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
+          const int c0 = std::clamp(iu >> kTabBits, 0, max_c);
+          const int c1 = std::clamp((iu >> kTabBits) + 1, 0, max_c);
+          const std::uint8_t* p = src.ptr<std::uint8_t>(std::clamp(iv >> kTabBits, 0, max_r));
+          const std::uint8_t* q = src.ptr<std::uint8_t>(std::clamp((iv >> kTabBits) + 1, 0, max_r));
+          const int top = p[c0] * (kTabSize - fx) + p[c1] * fx;
+          const int bottom = q[c0] * (kTabSize - fx) + q[c1] * fx;
+          o[k] = static_cast<std::uint8_t>(
+              (top * (kTabSize - fy) + bottom * fy + (1 << (2 * kTabBits - 1))) >> (2 * kTabBits));
+        }
+      }
+    }
+  }
+}
+
+}  // namespace
+
+// Grid nodes' panorama coordinates for a camera rotation; for colour (cv::remap of the BGR
+// panorama) also the per-pixel remap tables. Mono frames are warped by warp_gray() directly.
 void CameraRenderer::build_maps(const Eigen::Matrix3d& rot) {
   const Eigen::Matrix3f r = rot.cast<float>();
   const Eigen::Vector3d axis = rot.col(2);
@@ -209,37 +321,20 @@ void CameraRenderer::build_maps(const Eigen::Matrix3d& rot) {
     grid_u_[n] = static_cast<float>(pano_->column(az_unwrapped) * kTabSize);
     grid_v_[n] = static_cast<float>(pano_->row(el) * kTabSize);
   }
+  if (spec_.pixel_format != drivers::PixelFormat::kBayerRG8) return;
   const int w = spec_.width, h = spec_.height;
-  std::vector<float> ru(static_cast<size_t>(grid_w_)), rv(static_cast<size_t>(grid_w_));
+  std::vector<std::int32_t> su(static_cast<size_t>(grid_w_)), sv(static_cast<size_t>(grid_w_));
   for (int y = 0; y < h; ++y) {
-    const int j = y / kGridStepPx;
-    const float fy = static_cast<float>(y - j * kGridStepPx) / kGridStepPx;
-    const float* u0 = &grid_u_[static_cast<size_t>(j * grid_w_)];
-    const float* v0 = &grid_v_[static_cast<size_t>(j * grid_w_)];
-    for (int i = 0; i < grid_w_; ++i) {
-      ru[static_cast<size_t>(i)] = u0[i] + (u0[i + grid_w_] - u0[i]) * fy;
-      rv[static_cast<size_t>(i)] = v0[i] + (v0[i + grid_w_] - v0[i]) * fy;
-    }
+    row_nodes(grid_u_, grid_v_, grid_w_, y, su.data(), sv.data());
     auto* xy = map_xy_.ptr<std::int16_t>(y);
     auto* frac = map_frac_.ptr<std::uint16_t>(y);
-    constexpr int kSubBits = 16;  // extra fraction bits of the incremental interpolation
-    constexpr float kSubScale = static_cast<float>(1 << kSubBits);
-    for (int i = 0; i + 1 < grid_w_; ++i) {
-      const int x0 = i * kGridStepPx, x1 = std::min(x0 + kGridStepPx, w);
-      if (x0 >= w) break;
-      const float ua = ru[static_cast<size_t>(i)], ub = ru[static_cast<size_t>(i + 1)];
-      const float va = rv[static_cast<size_t>(i)], vb = rv[static_cast<size_t>(i + 1)];
-      std::int64_t u = std::llrint(static_cast<double>(ua) * kSubScale) + (1 << (kSubBits - 1));
-      std::int64_t v = std::llrint(static_cast<double>(va) * kSubScale) + (1 << (kSubBits - 1));
-      const std::int64_t du = std::llrint(static_cast<double>(ub - ua) * kSubScale / kGridStepPx);
-      const std::int64_t dv = std::llrint(static_cast<double>(vb - va) * kSubScale / kGridStepPx);
-      for (int x = x0; x < x1; ++x, u += du, v += dv) {
-        const int iu = static_cast<int>(u >> kSubBits), iv = static_cast<int>(v >> kSubBits);
-        xy[2 * x] = static_cast<std::int16_t>(iu >> kTabBits);
-        xy[2 * x + 1] = static_cast<std::int16_t>(iv >> kTabBits);
-        frac[x] = static_cast<std::uint16_t>(((iv & (kTabSize - 1)) << kTabBits) |
-                                             (iu & (kTabSize - 1)));
-      }
+    for (int x = 0; x < w; ++x) {
+      std::int32_t iu, iv;
+      coord_at(su.data(), sv.data(), x, &iu, &iv);
+      xy[2 * x] = static_cast<std::int16_t>(iu >> kTabBits);
+      xy[2 * x + 1] = static_cast<std::int16_t>(iv >> kTabBits);
+      frac[x] = static_cast<std::uint16_t>(((iv & (kTabSize - 1)) << kTabBits) |
+                                           (iu & (kTabSize - 1)));
     }
   }
 }
@@ -254,8 +349,13 @@ void CameraRenderer::render_sample(const Eigen::Isometry3d& world_from_camera, d
   constexpr double kSamePoseTolerance = 1e-9;  // rotation-matrix entries; << 1e-6 px
   if (!backdrop_valid_ || (rotation - backdrop_rotation_).cwiseAbs().maxCoeff() > kSamePoseTolerance) {
     build_maps(rotation);
-    const cv::Mat& src = colour ? pano_->bgr : pano_->gray;
-    cv::remap(src, backdrop_, map_xy_, map_frac_, cv::INTER_LINEAR, cv::BORDER_REPLICATE);
+    if (colour) {
+      cv::remap(pano_->bgr, backdrop_, map_xy_, map_frac_, cv::INTER_LINEAR,
+                cv::BORDER_REPLICATE);
+    } else {
+      backdrop_.create(spec_.height, spec_.width, CV_8UC1);
+      warp_gray(pano_->gray, grid_u_, grid_v_, grid_w_, &backdrop_);
+    }
     backdrop_rotation_ = rotation;
     backdrop_valid_ = true;
   }
@@ -294,22 +394,32 @@ void CameraRenderer::render_sample(const Eigen::Isometry3d& world_from_camera, d
     const Eigen::Matrix3f m = (q.transpose() * rot).cast<float>();
     const Eigen::Vector3f origin_local = (q.transpose() * (cam_pos - o.centre_m)).cast<float>();
     const Eigen::Vector3f half = o.half_size_m.cast<float>();
+    // A box's hit normal is one of its 6 faces: their sun light once per object, not per sample.
+    double face_light[6] = {};
+    if (o.shape == ObjectShape::kBox) {
+      for (int f = 0; f < 6; ++f) {
+        face_light[f] = world_->sun_light(q.col(f / 2) * (f % 2 ? 1.0 : -1.0));
+      }
+    }
     TargetTruth* tt = nullptr;
     if (record && o.target_index >= 0 && truth) {
       for (auto& t : *truth) {
         if (t.target_index == o.target_index) tt = &t;
       }
     }
+    std::vector<std::int32_t> su(static_cast<size_t>(grid_w_)), sv(static_cast<size_t>(grid_w_));
     for (int y = iy0; y <= iy1; ++y) {
       Pixel* row = image->ptr<Pixel>(y);
-      const auto* xy = map_xy_.ptr<std::int16_t>(y);
+      row_nodes(grid_u_, grid_v_, grid_w_, y, su.data(), sv.data());
       int run_start = -1;
       for (int x = ix0; x <= ix1 + 1; ++x) {
         float coverage = 0.0f;
         Rgb acc;
         if (x <= ix1) {
-          const int pu = std::clamp<int>(xy[2 * x], 0, pano_->depth.cols - 1);
-          const int pv = std::clamp<int>(xy[2 * x + 1], 0, pano_->depth.rows - 1);
+          std::int32_t iu, iv;  // the backdrop's panorama pixel here (as the warp samples it)
+          coord_at(su.data(), sv.data(), x, &iu, &iv);
+          const int pu = std::clamp<int>(iu >> kTabBits, 0, pano_->depth.cols - 1);
+          const int pv = std::clamp<int>(iv >> kTabBits, 0, pano_->depth.rows - 1);
           const float backdrop_depth = pano_->depth.at<float>(pv, pu);
           constexpr float kSub[2] = {-0.25f, 0.25f};
           for (float sy : kSub) {
@@ -319,8 +429,14 @@ void CameraRenderer::render_sample(const Eigen::Isometry3d& world_from_camera, d
               const Hit hit = o.shape == ObjectShape::kBox ? hit_box(origin_local, d, half)
                                                            : hit_ellipsoid(origin_local, d, half);
               if (!hit.hit || hit.t * d.norm() >= backdrop_depth) continue;
-              const Eigen::Vector3d n = q * hit.normal_local.cast<double>();
-              const double light = world_->sun_light(n);
+              double light;
+              if (o.shape == ObjectShape::kBox) {
+                int axis = 0;
+                while (axis < 2 && hit.normal_local[axis] == 0.0f) ++axis;
+                light = face_light[2 * axis + (hit.normal_local[axis] > 0.0f ? 1 : 0)];
+              } else {
+                light = world_->sun_light(q * hit.normal_local.cast<double>());
+              }
               acc.r += o.albedo.r * light;
               acc.g += o.albedo.g * light;
               acc.b += o.albedo.b * light;

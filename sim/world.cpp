@@ -97,6 +97,7 @@ World::World(const Scenario& scenario) : scenario_(&scenario) {
   const WorldSpec& w = scenario.world;
   Rng rng(hash64(scenario.seed, 0xB0));
   texture_seed_ = hash64(scenario.seed, 0x7E);
+  sun_dir_ = core::direction_from_az_el(w.sun_azimuth_rad, w.sun_elevation_rad);
   ridge_range_m_ = std::max(kRidgeRangeM, 2.0 * w.backdrop_max_range_m);
   auto near_road = [&](const Eigen::Vector2d& p, double radius) {
     return w.road && std::abs(p.y() - w.road_distance_m) < 0.5 * w.road_width_m + radius +
@@ -397,9 +398,7 @@ void World::objects_at(double t, std::vector<ObjectState>* objects) const {
 
 double World::sun_light(const Eigen::Vector3d& n) const {
   constexpr double kAmbient = 0.45;
-  const WorldSpec& w = scenario_->world;
-  const Eigen::Vector3d sun = core::direction_from_az_el(w.sun_azimuth_rad, w.sun_elevation_rad);
-  return kAmbient + (1.0 - kAmbient) * std::max(0.0, n.dot(sun));
+  return kAmbient + (1.0 - kAmbient) * std::max(0.0, n.dot(sun_dir_));
 }
 
 double World::illumination(double t) const {

@@ -129,6 +129,7 @@ class World {
   std::vector<Bush> bushes_;
   std::uint64_t texture_seed_ = 0;
   double ridge_range_m_ = 4000.0;
+  Eigen::Vector3d sun_dir_ = Eigen::Vector3d::UnitZ();  // unit, towards the sun (ENU)
 };
 
 }  // namespace ptz::sim
