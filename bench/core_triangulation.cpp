@@ -340,8 +340,59 @@ SuiteResult run(const SuiteArgs& args) {
       }
     }
   }
+  // Gimbal inverse kinematics (used by the benchmark geometry above and by the 100 Hz control
+  // cycle): point_along / point_at per call, on a gimbal with realistic offsets and a 0.2 m camera
+  // offset, towards targets 20 m .. 2 km away in every direction, `current` a few degrees off.
+  nlohmann::json gimbal;
+  {
+    core::GimbalOffsets o;
+    o.pan_zero_rad = 0.014;
+    o.tilt_zero_rad = -0.005;
+    o.pan_axis_tilt_x_rad = 0.001;
+    o.pan_axis_tilt_y_rad = -0.0007;
+    o.tilt_axis_skew_rad = 0.0005;
+    o.camera_offset_m = Eigen::Vector3d(0.05, 0.2, 0.1);
+    o.camera_roll_rad = 0.0035;
+    o.camera_pitch_rad = 0.002;
+    o.camera_yaw_rad = -0.003;
+    Eigen::Isometry3d base = Eigen::Isometry3d::Identity();
+    base.translation() = Eigen::Vector3d(3.0, -1.0, 8.0);
+    const core::GimbalKinematics g(base, o);
+    constexpr size_t kGimbalCalls = 2000;
+    std::mt19937_64 rng(99);
+    std::uniform_real_distribution<double> az(-3.1, 3.1), el(-0.7, 0.7), lr(std::log(20.0),
+                                                                            std::log(2000.0));
+    std::vector<Eigen::Vector3d> points(kGimbalCalls);
+    std::vector<core::JointAngles> currents(kGimbalCalls);
+    for (size_t k = 0; k < kGimbalCalls; ++k) {
+      const double a = az(rng), e = el(rng);
+      points[k] = base.translation() + std::exp(lr(rng)) * core::direction_from_az_el(a, e);
+      currents[k] = {a + 0.05, e - 0.03};
+    }
+    size_t not_ok = 0;
+    const double at_ns = cpu_ns_per_call(kGimbalCalls, [&](size_t k) {
+      const core::InverseResult r = g.point_at(points[k], currents[k]);
+      not_ok += r.ok() ? 0 : 1;
+      do_not_optimize(r.joints.pan_rad);
+    });
+    const double along_ns = cpu_ns_per_call(kGimbalCalls, [&](size_t k) {
+      const core::InverseResult r = g.point_along(points[k] - base.translation(), currents[k]);
+      do_not_optimize(r.joints.pan_rad);
+    });
+    double worst_error = 0.0;
+    for (size_t k = 0; k < kGimbalCalls; ++k) {
+      worst_error = std::max(worst_error, g.point_at(points[k], currents[k]).pointing_error_rad);
+    }
+    gimbal["point_at_ns_per_call"] = at_ns;
+    gimbal["point_along_ns_per_call"] = along_ns;
+    gimbal["point_at_max_pointing_error_rad"] = worst_error;
+    gimbal["point_at_not_ok"] = not_ok;
+    gimbal["calls"] = kGimbalCalls;
+    result.points.push_back({"gimbal_point_at", "offsets 0.2 m", at_ns, worst_error});
+  }
   result.json["suite"] = "triangulation";
   result.json["cases"] = cases;
+  result.json["gimbal_inverse"] = gimbal;
   nlohmann::json summary;
   summary["default_method"] = "mid2";
   summary["min_speedup_vs_opencv_single"] = worst_speedup;

@@ -40,31 +40,49 @@ struct InverseModel {
   Eigen::Vector3d m_skewed;   // Ry(-s) m
   Eigen::Matrix3d skew;       // Ry(s)
   Eigen::Vector3d tilt_axis;  // Ry(s) x: the tilt axis at pan = 0
+  Eigen::Vector3d offset_skewed;  // Ry(-s) camera_offset_m
+  Eigen::Matrix3d world_from_pan_axis;
+  Eigen::Vector3d base_in_world;
 
   InverseModel(const Eigen::Isometry3d& world_from_base, const GimbalOffsets& offsets)
       : o(GimbalOffsetsT<double>::from(offsets)) {
     pan_axis_from_world = base_from_pan_axis(o).transpose() * world_from_base.linear().transpose();
+    world_from_pan_axis = pan_axis_from_world.transpose();
+    base_in_world = world_from_base.translation();
     m = head_from_camera(o).col(2);
     skew = gimbal_detail::rot_y(o.tilt_axis_skew_rad);
     m_skewed = skew.transpose() * m;
     tilt_axis = skew.col(0);
+    offset_skewed = skew.transpose() * o.camera_offset_m;
   }
 };
+
+// Rz(-pan) Ry(s) Rx(tilt) v for v = Ry(-s) x: pan_axis_from_head(pan, tilt) x.
+Eigen::Vector3d pan_axis_from_head_times(const InverseModel& im, const Eigen::Vector3d& v,
+                                         double cp, double sp, double ct, double st) {
+  const Eigen::Vector3d g(v.x(), ct * v.y() - st * v.z(), st * v.y() + ct * v.z());
+  const Eigen::Vector3d h = im.skew * g;
+  // Rz(-pan) = [[cp, sp, 0], [-sp, cp, 0], [0, 0, 1]].
+  return Eigen::Vector3d(cp * h.x() + sp * h.y(), -sp * h.x() + cp * h.y(), h.z());
+}
+
+// Camera centre in the world for encoder joint angles (world_from_camera(...).translation()).
+Eigen::Vector3d camera_centre(const InverseModel& im, const JointAngles& j) {
+  const double pan = j.pan_rad - im.o.pan_zero_rad, tilt = j.tilt_rad - im.o.tilt_zero_rad;
+  return im.base_in_world +
+         im.world_from_pan_axis * pan_axis_from_head_times(im, im.offset_skewed, std::cos(pan),
+                                                           std::sin(pan), std::cos(tilt),
+                                                           std::sin(tilt));
+}
 
 // Boresight in the pan-axis frame for true joint angles, with d/dpan and d/dtilt.
 struct Boresight {
   Eigen::Vector3d f, df_dpan, df_dtilt;
 };
 
-Boresight boresight_in_pan_axis(const InverseModel& im, double pan, double tilt) {
-  const double ct = std::cos(tilt), st = std::sin(tilt);
-  const double cp = std::cos(pan), sp = std::sin(pan);
-  const Eigen::Vector3d& mp = im.m_skewed;
-  const Eigen::Vector3d g(mp.x(), ct * mp.y() - st * mp.z(), st * mp.y() + ct * mp.z());
-  const Eigen::Vector3d h = im.skew * g;
-  // Rz(-pan) = [[cp, sp, 0], [-sp, cp, 0], [0, 0, 1]].
+Boresight boresight_from_trig(const InverseModel& im, double cp, double sp, double ct, double st) {
   Boresight b;
-  b.f = Eigen::Vector3d(cp * h.x() + sp * h.y(), -sp * h.x() + cp * h.y(), h.z());
+  b.f = pan_axis_from_head_times(im, im.m_skewed, cp, sp, ct, st);
   // Rz(-pan) is a rotation by pan about -z: d f / d pan = -z x f.
   b.df_dpan = Eigen::Vector3d(b.f.y(), -b.f.x(), 0.0);
   const Eigen::Vector3d& a = im.tilt_axis;
@@ -73,11 +91,41 @@ Boresight boresight_in_pan_axis(const InverseModel& im, double pan, double tilt)
   return b;
 }
 
+Boresight boresight_in_pan_axis(const InverseModel& im, double pan, double tilt) {
+  return boresight_from_trig(im, std::cos(pan), std::sin(pan), std::cos(tilt), std::sin(tilt));
+}
+
+// Below this step the cosine and sine of the updated angle come from the angle-addition formulas
+// with the step's Taylor series (truncation < |step|^7 / 5040 < 1e-24: exact in double) instead
+// of a libm call; larger steps call cos/sin of the new angle.
+constexpr double kSmallStepRad = 1e-3;
+void advance_trig(double step, double angle, double* c, double* s) {
+  if (!(std::abs(step) < kSmallStepRad)) {
+    *c = std::cos(angle);
+    *s = std::sin(angle);
+    return;
+  }
+  const double q = step * step;
+  const double cd = 1.0 - 0.5 * q * (1.0 - q / 12.0 * (1.0 - q / 30.0));
+  const double sd = step * (1.0 - q / 6.0 * (1.0 - q / 20.0 * (1.0 - q / 42.0)));
+  const double c0 = *c, s0 = *s;
+  *c = c0 * cd - s0 * sd;
+  *s = s0 * cd + c0 * sd;
+}
+
 // Gauss-Newton on (pan, tilt) (or tilt alone when `hold_pan`) so that the boresight f equals the
 // unit direction d (both in the pan-axis frame). Returns the final pointing error.
+// `trig` (cos pan, sin pan, cos tilt, sin tilt): in, when `trig_valid`, the values at the start
+// angles; out, the values at the result.
 double refine(const InverseModel& im, const Eigen::Vector3d& d, bool hold_pan, double* pan,
-              double* tilt) {
-  Boresight b = boresight_in_pan_axis(im, *pan, *tilt);
+              double* tilt, double* trig, bool trig_valid) {
+  double cp, sp, ct, st;
+  if (trig_valid) {
+    cp = trig[0], sp = trig[1], ct = trig[2], st = trig[3];
+  } else {
+    cp = std::cos(*pan), sp = std::sin(*pan), ct = std::cos(*tilt), st = std::sin(*tilt);
+  }
+  Boresight b = boresight_from_trig(im, cp, sp, ct, st);
   for (int step = 0; step < kMaxNewtonSteps; ++step) {
     const Eigen::Vector3d r = b.f - d;
     double dp = 0.0, dt = 0.0;
@@ -97,9 +145,12 @@ double refine(const InverseModel& im, const Eigen::Vector3d& d, bool hold_pan, d
     }
     *pan += dp;
     *tilt += dt;
-    b = boresight_in_pan_axis(im, *pan, *tilt);
+    advance_trig(dp, *pan, &cp, &sp);
+    advance_trig(dt, *tilt, &ct, &st);
+    b = boresight_from_trig(im, cp, sp, ct, st);
     if (std::abs(dp) + std::abs(dt) < kJointStepToleranceRad) break;
   }
+  trig[0] = cp, trig[1] = sp, trig[2] = ct, trig[3] = st;
   return angle_between(b.f, d);
 }
 
@@ -187,6 +238,8 @@ namespace {
 struct WarmStart {
   bool valid = false;
   double pan[2] = {0.0, 0.0}, tilt[2] = {0.0, 0.0};
+  double trig[2][4] = {};  // cos/sin of pan[b], tilt[b]
+  int best = 0;            // branch of the returned joints
 };
 
 InverseResult point_along_impl(const GimbalKinematics& g, const InverseModel& im,
@@ -242,10 +295,14 @@ InverseResult point_along_impl(const GimbalKinematics& g, const InverseModel& im
         tilt = (el >= 0 ? kPi : -kPi) - el - m_el;
       }
     }
-    const double error = refine(im, d, pan_undefined, &pan, &tilt);
+    double trig[4];
+    const bool trig_in = warm_ok && !pan_undefined;
+    if (trig_in) std::copy(warm->trig[branch], warm->trig[branch] + 4, trig);
+    const double error = refine(im, d, pan_undefined, &pan, &tilt, trig, trig_in);
     if (warm != nullptr) {
       warm->pan[branch] = pan;
       warm->tilt[branch] = tilt;
+      std::copy(trig, trig + 4, warm->trig[branch]);
     }
     JointAngles j{pan + offsets.pan_zero_rad, wrap_pi(tilt) + offsets.tilt_zero_rad};
     bool in_limits = true;
@@ -267,9 +324,16 @@ InverseResult point_along_impl(const GimbalKinematics& g, const InverseModel& im
     if (a.in_limits != b.in_limits) return a.in_limits;
     return joint_distance(a.joints, current) < joint_distance(b.joints, current);
   };
-  const Candidate& best = better(candidates[0], candidates[1]) ? candidates[0] : candidates[1];
+  const int best_branch = better(candidates[0], candidates[1]) ? 0 : 1;
+  const Candidate& best = candidates[best_branch];
+  if (warm != nullptr) warm->best = best.in_limits ? best_branch : -1;
   result.joints = best.joints;
-  result.pointing_error_rad = angle_between(g.boresight_in_world(best.joints), dir_in_world);
+  // Inside the limits the returned joints are the refined ones (up to 2 pi and the zero offsets),
+  // so their error is the refinement's (an angle, the same in every frame); a clamped joint
+  // moves the boresight: measure it.
+  result.pointing_error_rad =
+      best.in_limits ? best.error
+                     : angle_between(g.boresight_in_world(best.joints), dir_in_world);
   if (best.error > kConvergedPointingRad && !pan_undefined) {
     result.status = InverseStatus::kNoConvergence;
   } else if (!best.in_limits) {
@@ -310,12 +374,22 @@ InverseResult GimbalKinematics::point_at(const Eigen::Vector3d& point_in_world,
         result.status == InverseStatus::kNoConvergence) {
       return result;
     }
-    const Eigen::Vector3d next = world_from_camera(result.joints).translation();
+    // The returned joints' cos/sin are the refinement's (2 pi and the zero offsets apart) unless
+    // a limit clamped them.
+    const double* tr = warm.best >= 0 ? warm.trig[warm.best] : nullptr;
+    const Eigen::Vector3d next =
+        tr ? (im.base_in_world + im.world_from_pan_axis * pan_axis_from_head_times(
+                                                             im, im.offset_skewed, tr[0], tr[1],
+                                                             tr[2], tr[3]))
+           : camera_centre(im, result.joints);
     const double moved = (next - centre).norm();
     centre = next;
     if (moved <= kPointAtToleranceM) {
+      // Angle between the boresight and the ray to the point, both in the pan-axis frame.
+      const Boresight b = boresight_in_pan_axis(im, result.joints.pan_rad - im.o.pan_zero_rad,
+                                                result.joints.tilt_rad - im.o.tilt_zero_rad);
       result.pointing_error_rad =
-          angle_between(boresight_in_world(result.joints), point_in_world - centre);
+          angle_between(b.f, im.pan_axis_from_world * (point_in_world - centre));
       return result;
     }
   }

@@ -371,10 +371,11 @@ constexpr int kLanes = 4;
 typedef double V4 __attribute__((vector_size(32)));
 typedef long long M4 __attribute__((vector_size(32)));
 
-// Helpers by reference: AVX-sized vectors by value would change the ABI of non-AVX code.
-__attribute__((always_inline)) inline void lanes_sqrt(const V4& x, V4* r) {
-  for (int l = 0; l < kLanes; ++l) (*r)[l] = sqrt_nonneg(x[l]);
-}
+// Lane-wise square root built as one vector expression (element stores into a vector in memory
+// would stall on store forwarding); a macro because AVX-sized vectors passed by value would
+// change the ABI of the non-AVX code.
+#define PTZ_LANES_SQRT(x) \
+  (V4{sqrt_nonneg((x)[0]), sqrt_nonneg((x)[1]), sqrt_nonneg((x)[2]), sqrt_nonneg((x)[3])})
 
 __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* rb,
                                                       Triangulation* out,
@@ -410,9 +411,7 @@ __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* 
   const V4 tol = zero + 4.0 * eps;
   const M4 a_unit = ~((na2 - one > tol) | (one - na2 > tol));
   const M4 b_unit = ~((nb2 - one > tol) | (one - nb2 > tol));
-  V4 na, nb;
-  lanes_sqrt(na2, &na);
-  lanes_sqrt(nb2, &nb);
+  const V4 na = PTZ_LANES_SQRT(na2), nb = PTZ_LANES_SQRT(nb2);
   V4 v0[3], v1[3];
   for (int k = 0; k < 3; ++k) {
     v0[k] = a_unit ? da[k] : da[k] / na;
@@ -422,8 +421,7 @@ __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* 
                    v0[0] * v1[1] - v0[1] * v1[0]};
   const V4 c2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
   const V4 d = v0[0] * v1[0] + v0[1] * v1[1] + v0[2] * v1[2];
-  V4 cn;
-  lanes_sqrt(c2, &cn);
+  const V4 cn = PTZ_LANES_SQRT(c2);
   const M4 not_parallel = c2 > zero + kParallelEps * kParallelEps * eps * eps;
   const V4 inv_c2 = one / c2;
   const V4 txv1[3] = {t[1] * v1[2] - t[2] * v1[1], t[2] * v1[0] - t[0] * v1[2],
@@ -432,9 +430,9 @@ __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* 
                       t[0] * v0[1] - t[1] * v0[0]};
   const V4 s_num = txv1[0] * c[0] + txv1[1] * c[1] + txv1[2] * c[2];
   const V4 u_num = txv0[0] * c[0] + txv0[1] * c[1] + txv0[2] * c[2];
-  V4 l0, l1;
-  lanes_sqrt((txv1[0] * txv1[0] + txv1[1] * txv1[1] + txv1[2] * txv1[2]) * inv_c2, &l0);
-  lanes_sqrt((txv0[0] * txv0[0] + txv0[1] * txv0[1] + txv0[2] * txv0[2]) * inv_c2, &l1);
+  const V4 l0_2 = (txv1[0] * txv1[0] + txv1[1] * txv1[1] + txv1[2] * txv1[2]) * inv_c2;
+  const V4 l1_2 = (txv0[0] * txv0[0] + txv0[1] * txv0[1] + txv0[2] * txv0[2]) * inv_c2;
+  const V4 l0 = PTZ_LANES_SQRT(l0_2), l1 = PTZ_LANES_SQRT(l1_2);
   V4 x[3];
   for (int k = 0; k < 3; ++k) x[k] = half * (l0 * v0[k] + t[k] + l1 * v1[k]);
   const V4 xv0 = x[0] * v0[0] + x[1] * v0[1] + x[2] * v0[2];
@@ -447,8 +445,8 @@ __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* 
   const V4 tan_min2 = min_rad2 > sig_thr2 ? min_rad2 : sig_thr2;
   const M4 low = ~(c2 >= zero + kPrecisionParallaxEps * kPrecisionParallaxEps * eps * eps) |
                  ((d > zero) & (c2 < d * d * tan_min2));
-  V4 range;
-  lanes_sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2], &range);
+  const V4 r2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
+  const V4 range = PTZ_LANES_SQRT(r2);
 
   // mid2_covariance(), lane-wise (garbage in lanes that are not valid; never stored there).
   V4 cov[6] = {};
@@ -492,7 +490,7 @@ __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* 
       const V4 p = u[0] * w[q][0] + u[1] * w[q][1] + u[2] * w[q][2];
       p2 += p * p;
     }
-    lanes_sqrt(p2, &range_sigma);
+    range_sigma = PTZ_LANES_SQRT(p2);
   }
 
   constexpr int kCovIndex[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
@@ -539,6 +537,7 @@ void mid2_batch_generic(const Ray* a, const Ray* b, Triangulation* out, size_t b
   }
 }
 }  // namespace
+#undef PTZ_LANES_SQRT
 #endif
 
 template <typename T>
