@@ -15,7 +15,7 @@
 namespace ptz::daemon {
 
 inline constexpr int kProtocolMajor = 1;
-inline constexpr int kProtocolMinor = 0;
+inline constexpr int kProtocolMinor = 1;  // 1.1: TRACK mono_ns
 inline constexpr size_t kMaxRequestBytes = 4096;
 
 struct WatchRequest { bool enable = true; };

@@ -14,7 +14,7 @@ const std::string kToken = "0123456789abcdef0123";
 
 TEST(Protocol, VersionGreetingIsVersioned) {
   EXPECT_EQ(to_line(version_message("0.1.0")),
-            "{\"class\":\"VERSION\",\"proto_major\":1,\"proto_minor\":0,\"release\":\"0.1.0\"}\n");
+            "{\"class\":\"VERSION\",\"proto_major\":1,\"proto_minor\":1,\"release\":\"0.1.0\"}\n");
 }
 
 TEST(Protocol, WatchAndPollNeedNoToken) {
