@@ -380,17 +380,30 @@ typedef long long M4 __attribute__((vector_size(32)));
 __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* rb,
                                                       Triangulation* out,
                                                       const TriangulationOptions& options) {
-  V4 oa[3], da[3], ob[3], db[3], sa, sb;
-  for (int l = 0; l < kLanes; ++l) {
-    for (int k = 0; k < 3; ++k) {
-      oa[k][l] = ra[l].origin[k];
-      da[k][l] = ra[l].direction[k];
-      ob[k][l] = rb[l].origin[k];
-      db[k][l] = rb[l].direction[k];
-    }
-    sa[l] = ra[l].sigma_rad;
-    sb[l] = rb[l].sigma_rad;
+  // Gathered as whole-vector expressions (element stores into vectors in memory would stall on
+  // store forwarding).
+#define PTZ_GATHER(f) (V4{f(0), f(1), f(2), f(3)})
+  V4 oa[3], da[3], ob[3], db[3];
+  for (int k = 0; k < 3; ++k) {
+#define PTZ_OA(l) ra[l].origin[k]
+#define PTZ_DA(l) ra[l].direction[k]
+#define PTZ_OB(l) rb[l].origin[k]
+#define PTZ_DB(l) rb[l].direction[k]
+    oa[k] = PTZ_GATHER(PTZ_OA);
+    da[k] = PTZ_GATHER(PTZ_DA);
+    ob[k] = PTZ_GATHER(PTZ_OB);
+    db[k] = PTZ_GATHER(PTZ_DB);
   }
+#define PTZ_SA(l) ra[l].sigma_rad
+#define PTZ_SB(l) rb[l].sigma_rad
+  const V4 sa = PTZ_GATHER(PTZ_SA), sb = PTZ_GATHER(PTZ_SB);
+#undef PTZ_OA
+#undef PTZ_DA
+#undef PTZ_OB
+#undef PTZ_DB
+#undef PTZ_SA
+#undef PTZ_SB
+#undef PTZ_GATHER
   const V4 zero = {0.0, 0.0, 0.0, 0.0};
   const V4 one = zero + 1.0, half = zero + 0.5;
   const double eps = std::numeric_limits<double>::epsilon();
