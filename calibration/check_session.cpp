@@ -9,6 +9,9 @@
 #include "core/angles.hpp"
 
 namespace ptz::calibration {
+namespace {
+constexpr double kStoredErrorFactor = 1.5;
+}  // namespace
 
 void CheckOptions::check() const {
   if (calibration_file.empty()) throw SessionError("check: --calibration is required");
@@ -118,7 +121,16 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal, co
   std::vector<double> sorted = firsts;
   std::sort(sorted.begin(), sorted.end());
   res.first_pointing_offset_px_median = sorted[sorted.size() / 2];
-  res.drifted = res.rms_mrad > o.drift_threshold_mrad;
+  // The stored model's own held-out error is the floor: drift is what exceeds it clearly.
+  double stored_mrad = 0.0;
+  if (stored.report.contains("candidates")) {
+    for (const auto& c : stored.report["candidates"]) {
+      if (c.value("model", "") == core::to_string(stored.kind) && c.contains("held_out"))
+        stored_mrad = c["held_out"].value("rms_mrad", 0.0);
+    }
+  }
+  const double limit = std::max(o.drift_threshold_mrad, kStoredErrorFactor * stored_mrad);
+  res.drifted = res.rms_mrad > limit;
   res.report = {{"session", "check"},
                 {"created_utc", utc_now_iso8601()},
                 {"rig", nominal.rig_name},
@@ -128,6 +140,9 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal, co
                 {"drift_rms_mrad", res.rms_mrad},
                 {"drift_max_mrad", res.max_mrad},
                 {"threshold_mrad", o.drift_threshold_mrad},
+                {"stored_held_out_rms_mrad", stored_mrad},
+                {"limit_mrad", limit},
+                {"rule", "drifted when rms > max(threshold, 1.5 x the stored model's held-out rms)"},
                 {"drifted", res.drifted},
                 {"first_pointing_offset_px_median", res.first_pointing_offset_px_median},
                 {"seconds", measurer.now_s() - t0},

@@ -19,6 +19,10 @@ struct Correspondence {
   Eigen::Vector2d slave_offset_px{0, 0};
   double zoom = 0.0;                        // slave zoom encoder at recording (normalised 0..1)
   double quality = 1.0;                     // weight in (0, 1]; e.g. from the centroid's SNR
+  // Correspondences with the same id (>= 0) see one world point: the same feature found again in
+  // the master image of another grid node, paired with the same slave measurement. The RigModel
+  // fit gives them one point and counts the slave measurement once. -1: a point of its own.
+  int point_id = -1;
 };
 
 // How the recorded slave angles are turned into "where the slave should have pointed".

@@ -15,6 +15,8 @@ namespace ptz::calibration {
 namespace {
 
 constexpr double kDepthRatio = 1.5;  // p90/p10 of the ranges above this: the scene has depth
+constexpr double kOutlierFloorMrad = 3.0;
+constexpr double kOutlierFactor = 5.0;
 
 nlohmann::json gimbal_json(const core::GimbalKinematics& g) {
   const auto& o = g.offsets();
@@ -140,7 +142,9 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   // Scene: depth or one plane, by measurement (ranges triangulated by a depth fit).
   bool depth = o.scene == "depth";
   std::vector<double> ranges;
-  nlohmann::json scene_json;
+  nlohmann::json scene_json, probe_json;
+  int outliers = 0;
+  double outlier_limit = 0.0;
   {
     RigFitOptions probe = rig;
     probe.plane_residuals = false;
@@ -151,7 +155,36 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
         if (x > 0) ranges.push_back(x);
       }
     }
+    // Outliers (a wrong match, a feature on an occlusion edge): pointing error of the probe fit,
+    // with each pair's triangulated range, above max(kOutlierFloorMrad, kOutlierFactor x median).
+    if (r.ok()) {
+      std::vector<double> err(data.size(), 0.0);
+      for (size_t k = 0; k < data.size(); ++k) {
+        core::PointingQuery q;
+        q.master = data[k].master;
+        q.master_pixel = data[k].master_pixel;
+        q.slave_current = data[k].slave;
+        const double range = triangulate_range(*r.map, data[k], fpx);
+        if (range > 0) q.range = core::RangeEstimate{range, 0.0};
+        const auto res = r.map->query(q);
+        const core::JointAngles want = centred_slave_joints(data[k], fpx, OffsetUse::kFold);
+        err[k] = res.usable() ? core::angle_between(core::nominal_direction(res.slave),
+                                                    core::nominal_direction(want)) * 1e3
+                              : 1e9;
+      }
+      const double limit = std::max(kOutlierFloorMrad, kOutlierFactor * percentile(err, 0.5));
+      std::vector<Correspondence> kept;
+      for (size_t k = 0; k < data.size(); ++k) {
+        if (err[k] <= limit) kept.push_back(data[k]);
+      }
+      outliers = static_cast<int>(data.size() - kept.size());
+      outlier_limit = limit;
+      if (static_cast<int>(kept.size()) >= o.min_correspondences) data = std::move(kept);
+    }
     const double p10 = percentile(ranges, 0.1), p90 = percentile(ranges, 0.9);
+    probe_json = {{"ok", r.ok()}, {"error", r.error}, {"rms_master_px", r.rms_master_px},
+                  {"rms_slave_mrad", r.rms_slave_rad * 1e3}, {"iterations", r.iterations},
+                  {"solver", r.solver_report}, {"triangulated", ranges.size()}};
     if (o.scene == "auto") depth = !ranges.empty() && p90 > kDepthRatio * p10;
     scene_json = {{"mode", o.scene}, {"has_depth", depth}, {"range_p10_m", p10},
                   {"range_median_m", percentile(ranges, 0.5)}, {"range_p90_m", p90},
@@ -220,6 +253,9 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
                            {"pairs_file", o.pairs_file},
                            {"calibration_file", calibration_file},
                            {"scene", scene_json},
+                           {"depth_fit", probe_json},
+                           {"outliers", {{"removed", outliers}, {"limit_mrad", outlier_limit},
+                                         {"rule", "pointing error of a first RigModel fit above max(3 mrad, 5 x median)"}}},
                            {"selection", rep},
                            {"selected_model", core::to_string(cal.report.recommended)},
                            {"selected_error_mrad",

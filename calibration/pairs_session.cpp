@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <map>
 #include <cmath>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -484,6 +485,84 @@ std::optional<PairRecord> PairMeasurer::measure(const cv::Mat& master_grey,
   return std::nullopt;
 }
 
+int PairMeasurer::link_nodes(const std::vector<NodeImage>& images, std::vector<PairRecord>* pairs) {
+  const auto& m = *impl_;
+  const int r = m.o.template_radius_px;
+  const double search = m.o.link_search_radius_px;
+  const size_t primary = pairs->size();
+  int linked = 0;
+  std::map<int, const NodeImage*> by_node;
+  for (const auto& im : images) by_node[im.node] = &im;
+  for (size_t k = 0; k < primary; ++k) {
+    PairRecord& p = (*pairs)[k];
+    p.c.point_id = static_cast<int>(k);
+    const NodeImage* src = by_node.at(p.node);
+    const auto u = m.master_model->unproject(p.c.master_pixel);
+    if (!u.ok()) continue;
+    const Eigen::Vector3d dir = core::nominal_base_from_camera(src->master) * u.dir_in_camera;
+    for (const auto& dst : images) {
+      if (dst.node == p.node) continue;
+      auto to_src = [&](const Eigen::Vector2d& q, Eigen::Vector2d* out) {
+        const auto v = m.master_model->unproject(q);
+        if (!v.ok()) return false;
+        const Eigen::Vector3d d = core::nominal_base_from_camera(src->master).transpose() *
+                                  (core::nominal_base_from_camera(dst.master) * v.dir_in_camera);
+        const auto px = m.master_model->project(d);
+        if (!px) return false;
+        *out = *px;
+        return true;
+      };
+      const auto q = m.master_model->project(core::nominal_base_from_camera(dst.master).transpose() * dir);
+      if (!q) continue;
+      const double margin = r + search + 2;
+      if (q->x() < margin || q->y() < margin || q->x() > dst.grey.cols - 1 - margin ||
+          q->y() > dst.grey.rows - 1 - margin)
+        continue;
+      Eigen::Vector2d a, b, c, e;
+      if (!to_src(*q + Eigen::Vector2d(2, 0), &a) || !to_src(*q - Eigen::Vector2d(2, 0), &b) ||
+          !to_src(*q + Eigen::Vector2d(0, 2), &c) || !to_src(*q - Eigen::Vector2d(0, 2), &e))
+        continue;
+      Eigen::Matrix2d j;
+      j.col(0) = (a - b) / 4.0;
+      j.col(1) = (c - e) / 4.0;
+      cv::Mat sf, df, t;
+      src->grey.convertTo(sf, CV_32F);
+      dst.grey.convertTo(df, CV_32F);
+      const Eigen::Vector2d off = p.c.master_pixel - j * Eigen::Vector2d(r, r);
+      cv::warpAffine(sf, t, cv::Matx23d(j(0, 0), j(0, 1), off.x(), j(1, 0), j(1, 1), off.y()),
+                     cv::Size(2 * r + 1, 2 * r + 1), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                     cv::BORDER_REPLICATE);
+      const int s = static_cast<int>(search);
+      const cv::Rect roi(static_cast<int>(std::round(q->x())) - r - s,
+                         static_cast<int>(std::round(q->y())) - r - s, 2 * (r + s) + 1, 2 * (r + s) + 1);
+      cv::Mat res;
+      cv::matchTemplate(df(roi), t, res, cv::TM_CCOEFF_NORMED);
+      double best;
+      cv::Point at;
+      cv::minMaxLoc(res, nullptr, &best, nullptr, &at);
+      if (best < m.o.min_quality) continue;
+      cv::Mat mask(res.size(), CV_8U, cv::Scalar(255));
+      cv::circle(mask, at, kPeakExclusionPx, cv::Scalar(0), cv::FILLED);
+      double second;
+      cv::minMaxLoc(res, nullptr, &second, nullptr, nullptr, mask);
+      if (second > best - kAmbiguityMargin) continue;
+      if (at.x == 0 || at.y == 0 || at.x == res.cols - 1 || at.y == res.rows - 1) continue;
+      const cv::Point2d sp = subpixel_peak(res, at);
+      PairRecord l = p;
+      l.node = dst.node;
+      l.c.master = dst.master;
+      l.c.master_pixel = Eigen::Vector2d(roi.x + sp.x + r, roi.y + sp.y + r);
+      l.c.quality = std::min(p.c.quality, best);
+      l.iterations = 0;
+      l.first_offset_px = 0;
+      l.seconds = 0;
+      pairs->push_back(l);
+      ++linked;
+    }
+  }
+  return linked;
+}
+
 // ---- files -----------------------------------------------------------------------------------
 
 nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNominal& nominal,
@@ -497,6 +576,7 @@ nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNomi
                     {"slave_offset_px", {p.c.slave_offset_px.x(), p.c.slave_offset_px.y()}},
                     {"zoom", p.c.zoom},
                     {"quality", p.c.quality},
+                    {"point_id", p.c.point_id},
                     {"iterations", p.iterations},
                     {"first_offset_px", p.first_offset_px},
                     {"seconds", p.seconds}});
@@ -539,6 +619,7 @@ PairsFile read_pairs_file(const std::string& path) {
                              p.at("slave_offset_px").at(1).get<double>()};
       r.c.zoom = p.value("zoom", 0.0);
       r.c.quality = p.value("quality", 1.0);
+      r.c.point_id = p.value("point_id", -1);
       r.iterations = p.value("iterations", 0);
       r.first_offset_px = p.value("first_offset_px", 0.0);
       r.seconds = p.value("seconds", 0.0);
@@ -563,6 +644,7 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
   PairsResult result;
   const double t0 = measurer.now_s();
   std::vector<double> corr_pan, corr_tilt;  // running model correction (measured - nominal)
+  std::vector<NodeImage> node_images;
   int nodes_done = 0;
   std::vector<int> order;
   for (int j = 0; j < o.grid.tilt_count; ++j) {
@@ -579,6 +661,7 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
     cv::Mat grey;
     core::JointAngles master;
     measurer.master_to(target, &grey, &master);
+    node_images.push_back({node, master, grey});
     std::vector<Eigen::Vector2d> features = pick_features(grey, o);
     if (nodes_done == 1) {
       cv::Mat shown;
@@ -631,22 +714,25 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
     }
   }
   result.total_seconds = measurer.now_s() - t0;
+  const size_t primary = result.pairs.size();
+  if (o.link_nodes) result.linked = measurer.link_nodes(node_images, &result.pairs);
   result.compute_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
   if (result.pairs.empty() && result.features_tried == 0) {
     throw SessionError("pairs: no textured features found in any master image (" +
                        std::to_string(nodes_done) + " nodes)");
   }
-  if (result.pairs.size() < 4) {
-    throw SessionError("pairs: only " + std::to_string(result.pairs.size()) + " correspondences of " +
+  if (primary < 4) {
+    throw SessionError("pairs: only " + std::to_string(primary) + " correspondences of " +
                        std::to_string(result.features_tried) + " features (at least 4 needed)" +
                        (result.warnings.empty() ? "" : "; last: " + result.warnings.back()));
   }
-  result.seconds_per_correspondence = result.total_seconds / result.pairs.size();
+  result.seconds_per_correspondence = result.total_seconds / static_cast<double>(primary);
 
   // ---- report and plots
   std::vector<double> iters, first, final_off, quality;
-  for (const auto& p : result.pairs) {
+  for (size_t k = 0; k < primary; ++k) {
+    const auto& p = result.pairs[k];
     iters.push_back(p.iterations);
     first.push_back(p.first_offset_px);
     final_off.push_back(p.c.slave_offset_px.norm());
@@ -663,7 +749,9 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
                    {"nodes", nodes_done},
                    {"features_tried", result.features_tried},
                    {"features_rejected", result.features_rejected},
-                   {"correspondences", result.pairs.size()},
+                   {"correspondences", primary},
+                   {"linked_observations", result.linked},
+                   {"records", result.pairs.size()},
                    {"seconds_total", result.total_seconds},
                    {"seconds_per_correspondence", result.seconds_per_correspondence},
                    {"seconds_goal", 2.0},
@@ -703,7 +791,7 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
     a.label = "first pointing";
     b.label = "recorded (residual)";
     b.colour = 1;
-    for (size_t k = 0; k < result.pairs.size(); ++k) {
+    for (size_t k = 0; k < primary; ++k) {
       a.x.push_back(k);
       a.y.push_back(first[k]);
       b.x.push_back(k);

@@ -90,6 +90,12 @@ struct PairsOptions {
   double frame_timeout_s = 2.0;       // per take_latest call
   int max_frame_failures = 5;         // consecutive failures before SessionError
   int max_nodes = 0;                  // 0: all (tests)
+  // After the grid: find every recorded feature again in the other nodes' master images (master
+  // patch, NCC within link_search_radius_px of where the current model puts it) and record it
+  // there with the same slave measurement and point_id: rotation-only constraints on the master
+  // (focal length, distortion, encoder zeros) at no slew time.
+  bool link_nodes = true;
+  double link_search_radius_px = 40;
   std::string out_dir;
   void check() const;
 };
@@ -103,7 +109,8 @@ struct PairRecord {
 };
 
 struct PairsResult {
-  std::vector<PairRecord> pairs;
+  std::vector<PairRecord> pairs;     // measured ones first, then the linked observations
+  int linked = 0;                    // linked observations (no slew: found in other master images)
   int features_tried = 0, features_rejected = 0;
   std::vector<std::string> warnings;  // nodes with too few features, lost features, ...
   double total_seconds = 0.0;         // clock time of the session (all slews included)
@@ -121,6 +128,12 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
 
 // ---- pieces shared with `check` ----------------------------------------------------------------
 
+struct NodeImage {
+  int node = 0;
+  core::JointAngles master;  // measured encoder angles
+  cv::Mat grey;
+};
+
 // One measurement: slave pointed at master pixel `pixel` of `master_image` (taken at `master`
 // encoder angles) with a first guess `slave_guess`. Returns nullopt (with `why`) if the feature
 // was lost or too weak.
@@ -136,6 +149,9 @@ class PairMeasurer {
   // Slave joints predicted by the nominal model for a master pixel (no running correction).
   core::JointAngles predict_nominal(const core::JointAngles& master, const Eigen::Vector2d& pixel) const;
   double now_s() const;
+  // The linking step (PairsOptions::link_nodes): sets point_id of pairs[0..n) to their index and
+  // appends the linked observations. Returns how many.
+  int link_nodes(const std::vector<NodeImage>& images, std::vector<PairRecord>* pairs);
 
  private:
   struct Impl;

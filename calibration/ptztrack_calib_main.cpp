@@ -205,8 +205,8 @@ ptz::sim::Scenario load_scenario_or_fail(const std::string& path) {
 #endif
 
 [[maybe_unused]] void print_pairs(const PairsResult& r, const std::string& out) {
-  std::printf("pairs: %zu correspondences of %d features (%d rejected)\n", r.pairs.size(),
-              r.features_tried, r.features_rejected);
+  std::printf("pairs: %zu correspondences of %d features (%d rejected), %d linked observations in other nodes\n",
+              r.pairs.size() - static_cast<size_t>(r.linked), r.features_tried, r.features_rejected, r.linked);
   std::printf("seconds per correspondence %.3f (clock time incl. slews; %.1f s total), compute %.1f s\n",
               r.seconds_per_correspondence, r.total_seconds, r.compute_seconds);
   std::printf("iterations mean %.2f, first-pointing offset median %.1f px\n",

@@ -12,6 +12,7 @@
 #include <Eigen/SVD>
 #include <algorithm>
 #include <chrono>
+#include <map>
 #include <cmath>
 #include <sstream>
 #include <stdexcept>
@@ -331,15 +332,44 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
   }
 
   // ---- problem
+  // Shared points: every correspondence uses the point of the first one with its point_id.
+  std::vector<size_t> block_of(data.size());
+  {
+    std::map<int, size_t> first;
+    for (size_t k = 0; k < data.size(); ++k) {
+      block_of[k] = k;
+      if (data[k].point_id < 0) continue;
+      const auto [it, inserted] = first.emplace(data[k].point_id, k);
+      if (!inserted) block_of[k] = it->second;
+    }
+  }
+  // Correspondences whose point starts behind a camera (a wrong triangulation) would stop Ceres at
+  // its first evaluation: left out, with their whole shared-point group.
+  std::vector<char> usable(data.size(), 1);
+  for (size_t k = 0; k < data.size(); ++k) {
+    double r[2];
+    const size_t b = block_of[k];
+    const MasterPixelCost mc{data[k].master, data[k].master_pixel, 1.0};
+    const Eigen::Vector2d off = o.offset_use == OffsetUse::kFold && fpx > 0
+                                    ? Eigen::Vector2d(data[k].slave_offset_px / fpx)
+                                    : Eigen::Vector2d::Zero();
+    const SlaveCost sc{data[k].slave, off, 1.0};
+    if (!points[b].allFinite() || !mc(intr, master_off, points[b].data(), r) ||
+        !sc(slave_q, slave_t, slave_off, points[b].data(), r)) {
+      usable[b] = 0;
+    }
+  }
   ceres::Problem problem;
   ceres::LossFunction* loss = new ceres::HuberLoss(o.huber_sigmas);  // owned by the problem
   for (size_t k = 0; k < data.size(); ++k) {
     const auto& c = data[k];
+    if (!usable[block_of[k]]) continue;
     const double w = std::sqrt(std::clamp(c.quality, 1e-3, 1.0));
     problem.AddResidualBlock(
         new ceres::AutoDiffCostFunction<MasterPixelCost, 2, kIntrinsics, kOffsets, 3>(
             new MasterPixelCost{c.master, c.master_pixel, w / o.master_pixel_sigma_px}),
-        loss, intr, master_off, points[k].data());
+        loss, intr, master_off, points[block_of[k]].data());
+    if (block_of[k] != k) continue;  // the slave measurement and plane tie are counted once
     const Eigen::Vector2d off = o.offset_use == OffsetUse::kFold && fpx > 0
                                     ? Eigen::Vector2d(c.slave_offset_px / fpx)
                                     : Eigen::Vector2d::Zero();
@@ -459,13 +489,14 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
   for (size_t k = 0; k < data.size(); ++k) {
     double r[2];
     MasterPixelCost mc{data[k].master, data[k].master_pixel, 1.0};
-    mc(intr, master_off, points[k].data(), r);
+    if (!usable[block_of[k]]) continue;
+    mc(intr, master_off, points[block_of[k]].data(), r);
     sm += r[0] * r[0] + r[1] * r[1];
     const Eigen::Vector2d off = o.offset_use == OffsetUse::kFold && fpx > 0
                                     ? Eigen::Vector2d(data[k].slave_offset_px / fpx)
                                     : Eigen::Vector2d::Zero();
     SlaveCost sc{data[k].slave, off, 1.0};
-    sc(slave_q, slave_t, slave_off, points[k].data(), r);
+    sc(slave_q, slave_t, slave_off, points[block_of[k]].data(), r);
     ss += r[0] * r[0] + r[1] * r[1];
   }
   result.rms_master_px = std::sqrt(sm / (2.0 * data.size()));
