@@ -276,7 +276,21 @@ void warp_gray(const cv::Mat& src, const std::vector<float>& grid_u,
       const bool inside = u_lo >= 0 && (u_hi >> kTabBits) + 1 <= max_c && v_lo >= 0 &&
                           (v_hi >> kTabBits) + 1 <= max_r;
       std::uint8_t* o = out + x0;
-      if (inside) {
+      if (inside && (v_lo >> kTabBits) == (v_hi >> kTabBits)) {
+        // The whole segment samples between the same two panorama rows (the usual case for a
+        // camera near level): row pointers once per segment.
+        const std::uint8_t* p_row = src.ptr<std::uint8_t>(v_lo >> kTabBits);
+        const std::uint8_t* q_row = p_row + src.step[0];
+        for (int k = 0; k < n; ++k) {
+          const std::int32_t iu = (ua + k * du) >> kShift, iv = (va + k * dv) >> kShift;
+          const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
+          const int c = iu >> kTabBits;
+          const int top = p_row[c] * (kTabSize - fx) + p_row[c + 1] * fx;
+          const int bottom = q_row[c] * (kTabSize - fx) + q_row[c + 1] * fx;
+          o[k] = static_cast<std::uint8_t>(
+              (top * (kTabSize - fy) + bottom * fy + (1 << (2 * kTabBits - 1))) >> (2 * kTabBits));
+        }
+      } else if (inside) {
         for (int k = 0; k < n; ++k) {
           const std::int32_t iu = (ua + k * du) >> kShift, iv = (va + k * dv) >> kShift;
           const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
