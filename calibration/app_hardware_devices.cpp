@@ -23,13 +23,15 @@ HardwareRig::HardwareRig(const std::string& config_file, const HardwareNominalOp
     nominal_.master_distortion = f.distortion;
   } else {
     if (!(o.master_focal_guess_px > 0)) {
-      throw SessionError("pairs --config: --master-focal-guess PX or --master-intrinsics FILE is required");
+      throw SessionError(
+          "pairs --config: --master-focal-guess PX or --master-intrinsics FILE is required");
     }
     nominal_.master_pinhole = {o.master_focal_guess_px, o.master_focal_guess_px,
-                               0.5 * (nominal_.master_width - 1), 0.5 * (nominal_.master_height - 1), 0};
+                               0.5 * (nominal_.master_width - 1),
+                               0.5 * (nominal_.master_height - 1), 0};
   }
-  const IntrinsicsFile s =
-      read_intrinsics_yaml(o.slave_intrinsics.empty() ? config_.slave_intrinsics_file : o.slave_intrinsics);
+  const IntrinsicsFile s = read_intrinsics_yaml(
+      o.slave_intrinsics.empty() ? config_.slave_intrinsics_file : o.slave_intrinsics);
   nominal_.slave_width = s.width;
   nominal_.slave_height = s.height;
   nominal_.slave_pinhole = s.pinhole;

@@ -13,9 +13,9 @@
 namespace ptz::calibration {
 
 struct HardwareNominalOptions {
-  double master_focal_guess_px = 0.0;  // 0: needs --master-intrinsics
-  std::string master_intrinsics;       // intrinsics.yaml of the master (optional)
-  std::string slave_intrinsics;        // default: the config's calibration.slave_intrinsics
+  double master_focal_guess_px = 0.0;     // 0: needs --master-intrinsics
+  std::string master_intrinsics;          // intrinsics.yaml of the master (optional)
+  std::string slave_intrinsics;           // default: the config's calibration.slave_intrinsics
   Eigen::Vector3d slave_base_m{0, 0, 0};  // survey, master base frame (required)
   double master_height_above_ground_m = 0.0;
 };

@@ -16,7 +16,8 @@ void SimLatestFrameCamera::configure() {
   if (index_ < 0) throw std::runtime_error("simulated camera " + name_ + ": not in the scenario");
 }
 
-drivers::CycleResult SimLatestFrameCamera::take_latest(drivers::Frame* frame, drivers::TimeNs timeout_ns) {
+drivers::CycleResult SimLatestFrameCamera::take_latest(drivers::Frame* frame,
+                                                       drivers::TimeNs timeout_ns) {
   if (index_ < 0) return drivers::CycleResult::fail(name_ + ": not configured");
   if (!active_) return drivers::CycleResult::fail(name_ + ": not streaming");
   if (dead_) {
@@ -34,8 +35,8 @@ drivers::CycleResult SimLatestFrameCamera::take_latest(drivers::Frame* frame, dr
   const double t_mid = sim::frame_mid_time(spec, static_cast<std::uint64_t>(k));
   rig_->advance_to(t_mid + 0.5 * spec.exposure_s);
   frame->data.resize(static_cast<size_t>(spec.width) * static_cast<size_t>(spec.height));
-  rig_->render(static_cast<size_t>(index_), t_mid, static_cast<std::uint64_t>(k), frame->data.data(),
-               &truth_);
+  rig_->render(static_cast<size_t>(index_), t_mid, static_cast<std::uint64_t>(k),
+               frame->data.data(), &truth_);
   frame->frame_id = static_cast<std::uint64_t>(k);
   frame->width = spec.width;
   frame->height = spec.height;
@@ -63,8 +64,9 @@ SimRigDevices::SimRigDevices(const sim::Scenario& scenario)
     for (auto joint : {sim::Joint::kPan, sim::Joint::kTilt}) {
       const sim::DriveSpec* d = scenario.drive_for(role, joint);
       if (!d) {
-        throw std::runtime_error(std::string("scenario ") + scenario.source + ": no drive for the " +
-                                 sim::to_string(role) + " " + sim::to_string(joint));
+        throw std::runtime_error(std::string("scenario ") + scenario.source +
+                                 ": no drive for the " + sim::to_string(role) + " " +
+                                 sim::to_string(joint));
       }
       axes_.push_back(std::make_unique<sim::InProcessAxis>(*rig_, d->name));
       axes_.back()->configure();
@@ -101,14 +103,16 @@ RigNominal sim_nominal(const sim::Scenario& s, const SimNominalOptions& o) {
   n.slave_height = sl->height;
   const auto model = sim::CameraRenderer::make_model(*sl, sl->lens.zoom);
   n.slave_pinhole = model->pinhole();
-  if (const auto* bc = dynamic_cast<const core::BrownConradyCamera*>(model.get())) n.slave_distortion = bc->distortion();
+  if (const auto* bc = dynamic_cast<const core::BrownConradyCamera*>(model.get()))
+    n.slave_distortion = bc->distortion();
   n.slave_zoom = sl->lens.zoom;
   // Survey: slave gimbal centre relative to the master's, in the master base frame (yaw applied).
   const Eigen::Vector3d enu = s.slave.position_m - s.master.position_m;
   const double c = std::cos(s.master.base_yaw_rad), sn = std::sin(s.master.base_yaw_rad);
   // Base frame rotated clockwise by yaw from ENU: x_base = R^T x_enu with R = Rz(-yaw).
-  n.slave_base_m = Eigen::Vector3d(c * enu.x() - sn * enu.y(), sn * enu.x() + c * enu.y(), enu.z()) +
-                   o.survey_error_m;
+  n.slave_base_m =
+      Eigen::Vector3d(c * enu.x() - sn * enu.y(), sn * enu.x() + c * enu.y(), enu.z()) +
+      o.survey_error_m;
   n.master_height_above_ground_m = s.master.position_m.z() - s.world.ground_height_m;
   n.default_range_m = 0.5 * (s.world.backdrop_min_range_m + s.world.backdrop_max_range_m);
   return n;
@@ -154,17 +158,19 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
       master_te.world_from_camera(e0) * master_g.world_from_camera(e0).inverse();
   const core::GimbalKinematics slave_g(Eigen::Isometry3d::Identity(),
                                        gauge_offsets(slave_te.offsets(), true));
-  const Eigen::Isometry3d f_from_slave_base =
-      world_from_f.inverse() * slave_te.world_from_camera(e0) * slave_g.world_from_camera(e0).inverse();
+  const Eigen::Isometry3d f_from_slave_base = world_from_f.inverse() *
+                                              slave_te.world_from_camera(e0) *
+                                              slave_g.world_from_camera(e0).inverse();
 
   const core::Rig& fit = fitted.rig();
   const auto& mo = fit.master.offsets();
   const auto& so = fit.slave.offsets();
   const auto& mt = master_t.offsets();
   const auto& st = slave_t.offsets();
-  const Eigen::Vector3d slave_rot_err =
-      rotation_vector(fit.slave.world_from_base().linear().transpose() * f_from_slave_base.linear());
-  const Eigen::Vector3d slave_pos_err = fit.slave.world_from_base().translation() - f_from_slave_base.translation();
+  const Eigen::Vector3d slave_rot_err = rotation_vector(
+      fit.slave.world_from_base().linear().transpose() * f_from_slave_base.linear());
+  const Eigen::Vector3d slave_pos_err =
+      fit.slave.world_from_base().translation() - f_from_slave_base.translation();
 
   // Boresight rays of the image centre (fitted master camera vs true lens) over the master's range.
   const sim::CameraSpec* mc = scenario.camera("master");
@@ -192,11 +198,16 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
       }
     }
   }
-  auto mm = [](const Eigen::Vector3d& v) { return std::vector<double>{v.x() * 1e3, v.y() * 1e3, v.z() * 1e3}; };
+  auto mm = [](const Eigen::Vector3d& v) {
+    return std::vector<double>{v.x() * 1e3, v.y() * 1e3, v.z() * 1e3};
+  };
   nlohmann::json j;
   j["frame"] = "fit gauge: master base with the master's pan zero and pan-axis tilt removed";
-  j["master_focal_px"] = {{"fitted_fx", fp.fx}, {"fitted_fy", fp.fy}, {"true", tp.fx},
-                          {"error_fraction_fx", fp.fx / tp.fx - 1.0}, {"error_fraction_fy", fp.fy / tp.fy - 1.0}};
+  j["master_focal_px"] = {{"fitted_fx", fp.fx},
+                          {"fitted_fy", fp.fy},
+                          {"true", tp.fx},
+                          {"error_fraction_fx", fp.fx / tp.fx - 1.0},
+                          {"error_fraction_fy", fp.fy / tp.fy - 1.0}};
   j["master_principal_point_px"] = {{"fitted", {fp.cx, fp.cy}}, {"true", {tp.cx, tp.cy}}};
   j["encoder_zeros_mrad"] = {
       {"master_tilt_zero_error", (mo.tilt_zero_rad - mt.tilt_zero_rad) * 1e3},

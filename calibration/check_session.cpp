@@ -20,7 +20,8 @@ void CheckOptions::check() const {
   if (!(drift_threshold_mrad > 0)) throw SessionError("check: --threshold-mrad must be > 0");
 }
 
-CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal, const CheckOptions& o) {
+CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
+                              const CheckOptions& o) {
   o.check();
   LoadedPointing stored;
   try {
@@ -57,15 +58,18 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal, co
     std::vector<Eigen::Vector2d> feats = pick_features(grey, po);
     // Spread: every k-th feature.
     std::vector<Eigen::Vector2d> chosen;
-    const size_t step = std::max<size_t>(1, feats.size() / static_cast<size_t>(o.features_per_node));
-    for (size_t k = 0; k < feats.size() && chosen.size() < static_cast<size_t>(o.features_per_node); k += step)
+    const size_t step =
+        std::max<size_t>(1, feats.size() / static_cast<size_t>(o.features_per_node));
+    for (size_t k = 0; k < feats.size() && chosen.size() < static_cast<size_t>(o.features_per_node);
+         k += step)
       chosen.push_back(feats[k]);
     for (const auto& f : chosen) {
       core::PointingQuery q;
       q.master = master;
       q.master_pixel = f;
       const core::PointingResult first = stored.map->query(q);
-      const core::JointAngles guess = first.usable() ? first.slave : measurer.predict_nominal(master, f);
+      const core::JointAngles guess =
+          first.usable() ? first.slave : measurer.predict_nominal(master, f);
       std::string why;
       auto rec = measurer.measure(grey, master, f, guess, &why);
       if (!rec) {
@@ -89,23 +93,26 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal, co
       }
       const core::PointingResult r = stored.map->query(qq);
       if (!r.usable()) {
-        warnings.push_back(std::string("stored model cannot point there: ") + core::to_string(r.status));
+        warnings.push_back(std::string("stored model cannot point there: ") +
+                           core::to_string(r.status));
         continue;
       }
-      const double e = core::angle_between(core::nominal_direction(r.slave), core::nominal_direction(want));
+      const double e =
+          core::angle_between(core::nominal_direction(r.slave), core::nominal_direction(want));
       errs.push_back(e * 1e3);
       firsts.push_back(rec->first_offset_px);
       px.push_back(f.x());
       py.push_back(f.y());
       du.push_back(core::angle_diff(r.slave.pan_rad, want.pan_rad) * std::cos(want.tilt_rad) * fpx);
       dv.push_back(-(r.slave.tilt_rad - want.tilt_rad) * fpx);
-      list.push_back({{"master", {{"pan_rad", master.pan_rad}, {"tilt_rad", master.tilt_rad}}},
-                      {"master_pixel", {f.x(), f.y()}},
-                      {"slave", {{"pan_rad", rec->c.slave.pan_rad}, {"tilt_rad", rec->c.slave.tilt_rad}}},
-                      {"slave_offset_px", {rec->c.slave_offset_px.x(), rec->c.slave_offset_px.y()}},
-                      {"drift_mrad", e * 1e3},
-                      {"first_pointing_offset_px", rec->first_offset_px},
-                      {"quality", rec->c.quality}});
+      list.push_back(
+          {{"master", {{"pan_rad", master.pan_rad}, {"tilt_rad", master.tilt_rad}}},
+           {"master_pixel", {f.x(), f.y()}},
+           {"slave", {{"pan_rad", rec->c.slave.pan_rad}, {"tilt_rad", rec->c.slave.tilt_rad}}},
+           {"slave_offset_px", {rec->c.slave_offset_px.x(), rec->c.slave_offset_px.y()}},
+           {"drift_mrad", e * 1e3},
+           {"first_pointing_offset_px", rec->first_offset_px},
+           {"quality", rec->c.quality}});
     }
   }
   if (errs.size() < 3) {
@@ -131,30 +138,32 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal, co
   }
   const double limit = std::max(o.drift_threshold_mrad, kStoredErrorFactor * stored_mrad);
   res.drifted = res.rms_mrad > limit;
-  res.report = {{"session", "check"},
-                {"created_utc", utc_now_iso8601()},
-                {"rig", nominal.rig_name},
-                {"calibration_file", o.calibration_file},
-                {"model", core::to_string(stored.kind)},
-                {"count", res.count},
-                {"drift_rms_mrad", res.rms_mrad},
-                {"drift_max_mrad", res.max_mrad},
-                {"threshold_mrad", o.drift_threshold_mrad},
-                {"stored_held_out_rms_mrad", stored_mrad},
-                {"limit_mrad", limit},
-                {"rule", "drifted when rms > max(threshold, 1.5 x the stored model's held-out rms)"},
-                {"drifted", res.drifted},
-                {"first_pointing_offset_px_median", res.first_pointing_offset_px_median},
-                {"seconds", measurer.now_s() - t0},
-                {"correspondences", list},
-                {"warnings", warnings}};
+  res.report = {
+      {"session", "check"},
+      {"created_utc", utc_now_iso8601()},
+      {"rig", nominal.rig_name},
+      {"calibration_file", o.calibration_file},
+      {"model", core::to_string(stored.kind)},
+      {"count", res.count},
+      {"drift_rms_mrad", res.rms_mrad},
+      {"drift_max_mrad", res.max_mrad},
+      {"threshold_mrad", o.drift_threshold_mrad},
+      {"stored_held_out_rms_mrad", stored_mrad},
+      {"limit_mrad", limit},
+      {"rule", "drifted when rms > max(threshold, 1.5 x the stored model's held-out rms)"},
+      {"drifted", res.drifted},
+      {"first_pointing_offset_px_median", res.first_pointing_offset_px_median},
+      {"seconds", measurer.now_s() - t0},
+      {"correspondences", list},
+      {"warnings", warnings}};
   Plot p;
   p.title = "Drift of the stored calibration over the master image";
   p.note = "arrows: stored model's pointing error in slave px x 10";
   p.x_label = "master u (px)";
   p.y_label = "master v (px)";
   p.fixed_range = true;
-  p.x_min = -0.5, p.x_max = nominal.master_width - 0.5, p.y_min = -0.5, p.y_max = nominal.master_height - 0.5;
+  p.x_min = -0.5, p.x_max = nominal.master_width - 0.5, p.y_min = -0.5,
+  p.y_max = nominal.master_height - 0.5;
   p.y_down = true;
   p.vector_scale = 10.0;
   PlotSeries s;

@@ -14,8 +14,8 @@ namespace ptz::calibration {
 struct CheckOptions {
   std::string calibration_file;
   std::string out_dir;
-  PairsOptions pairs;           // grid (the nodes are picked from it), tolerances, timeouts
-  int nodes = 3;                // master positions visited (spread over the grid)
+  PairsOptions pairs;  // grid (the nodes are picked from it), tolerances, timeouts
+  int nodes = 3;       // master positions visited (spread over the grid)
   int features_per_node = 3;
   double drift_threshold_mrad = 0.5;  // rms above this: "drifted"
   void check() const;
@@ -24,11 +24,13 @@ struct CheckOptions {
 struct CheckResult {
   int count = 0;
   double rms_mrad = 0.0, max_mrad = 0.0;
-  double first_pointing_offset_px_median = 0.0;  // how far the stored model's first pointing was off
+  double first_pointing_offset_px_median =
+      0.0;  // how far the stored model's first pointing was off
   bool drifted = false;
   nlohmann::json report;
 };
 
-CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal, const CheckOptions& options);
+CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
+                              const CheckOptions& options);
 
 }  // namespace ptz::calibration

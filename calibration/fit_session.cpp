@@ -22,14 +22,15 @@ nlohmann::json gimbal_json(const core::GimbalKinematics& g) {
   const auto& o = g.offsets();
   const Eigen::Quaterniond q(g.world_from_base().linear());
   const Eigen::Vector3d t = g.world_from_base().translation();
-  return {{"world_from_base", {{"quaternion_wxyz", {q.w(), q.x(), q.y(), q.z()}},
-                               {"translation_m", {t.x(), t.y(), t.z()}}}},
+  return {{"world_from_base",
+           {{"quaternion_wxyz", {q.w(), q.x(), q.y(), q.z()}},
+            {"translation_m", {t.x(), t.y(), t.z()}}}},
           {"pan_zero_mrad", o.pan_zero_rad * 1e3},
           {"tilt_zero_mrad", o.tilt_zero_rad * 1e3},
           {"pan_axis_tilt_mrad", {o.pan_axis_tilt_x_rad * 1e3, o.pan_axis_tilt_y_rad * 1e3}},
           {"tilt_axis_skew_mrad", o.tilt_axis_skew_rad * 1e3},
-          {"camera_offset_mm", {o.camera_offset_m.x() * 1e3, o.camera_offset_m.y() * 1e3,
-                                o.camera_offset_m.z() * 1e3}},
+          {"camera_offset_mm",
+           {o.camera_offset_m.x() * 1e3, o.camera_offset_m.y() * 1e3, o.camera_offset_m.z() * 1e3}},
           {"camera_yaw_pitch_roll_mrad",
            {o.camera_yaw_rad * 1e3, o.camera_pitch_rad * 1e3, o.camera_roll_rad * 1e3}}};
 }
@@ -69,7 +70,8 @@ void check_geometry(const std::vector<Correspondence>& data, const std::string& 
     tilt_max = std::max(tilt_max, c.master.tilt_rad);
   }
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(s);
-  const double ratio = std::sqrt(std::max(es.eigenvalues()(0), 0.0) / std::max(es.eigenvalues()(1), 1e-12));
+  const double ratio =
+      std::sqrt(std::max(es.eigenvalues()(0), 0.0) / std::max(es.eigenvalues()(1), 1e-12));
   constexpr double kCollinear = 0.02;
   if (ratio < kCollinear) {
     char b[256];
@@ -125,7 +127,8 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
     prior.distortion = f.distortion;
     rig.intrinsics_prior = prior;
     rig.master_pinhole_guess = f.pinhole;
-    lut.master_camera = std::make_shared<core::BrownConradyCamera>(f.width, f.height, f.pinhole, f.distortion);
+    lut.master_camera =
+        std::make_shared<core::BrownConradyCamera>(f.width, f.height, f.pinhole, f.distortion);
   }
   rig.slave_base_guess_m = n.slave_base_m;
   rig.baseline_m = n.slave_base_m.norm();
@@ -169,7 +172,8 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
         const auto res = r.map->query(q);
         const core::JointAngles want = centred_slave_joints(data[k], fpx, OffsetUse::kFold);
         err[k] = res.usable() ? core::angle_between(core::nominal_direction(res.slave),
-                                                    core::nominal_direction(want)) * 1e3
+                                                    core::nominal_direction(want)) *
+                                    1e3
                               : 1e9;
       }
       const double limit = std::max(kOutlierFloorMrad, kOutlierFactor * percentile(err, 0.5));
@@ -182,13 +186,18 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
       if (static_cast<int>(kept.size()) >= o.min_correspondences) data = std::move(kept);
     }
     const double p10 = percentile(ranges, 0.1), p90 = percentile(ranges, 0.9);
-    probe_json = {{"ok", r.ok()}, {"error", r.error}, {"rms_master_px", r.rms_master_px},
-                  {"rms_slave_mrad", r.rms_slave_rad * 1e3}, {"iterations", r.iterations},
-                  {"solver", r.solver_report}, {"triangulated", ranges.size()}};
+    probe_json = {{"ok", r.ok()},
+                  {"error", r.error},
+                  {"rms_master_px", r.rms_master_px},
+                  {"rms_slave_mrad", r.rms_slave_rad * 1e3},
+                  {"iterations", r.iterations},
+                  {"solver", r.solver_report},
+                  {"triangulated", ranges.size()}};
     if (o.scene == "auto") depth = !ranges.empty() && p90 > kDepthRatio * p10;
-    scene_json = {{"mode", o.scene}, {"has_depth", depth}, {"range_p10_m", p10},
-                  {"range_median_m", percentile(ranges, 0.5)}, {"range_p90_m", p90},
-                  {"rule", "depth when p90/p10 of the triangulated ranges > 1.5"}};
+    scene_json = {
+        {"mode", o.scene},    {"has_depth", depth},
+        {"range_p10_m", p10}, {"range_median_m", percentile(ranges, 0.5)},
+        {"range_p90_m", p90}, {"rule", "depth when p90/p10 of the triangulated ranges > 1.5"}};
     lut.plane_range_m = percentile(ranges, 0.5);
   }
   rig.plane_residuals = !depth;
@@ -233,7 +242,8 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
     const auto r = map.query(q);
     if (!r.usable()) continue;
     const core::JointAngles want = centred_slave_joints(c, fpx, OffsetUse::kFold);
-    const double e = core::angle_between(core::nominal_direction(r.slave), core::nominal_direction(want));
+    const double e =
+        core::angle_between(core::nominal_direction(r.slave), core::nominal_direction(want));
     err_mrad.push_back(e * 1e3);
     du.push_back(core::angle_diff(r.slave.pan_rad, want.pan_rad) * std::cos(want.tilt_rad) * fpx);
     dv.push_back(-(r.slave.tilt_rad - want.tilt_rad) * fpx);
@@ -247,22 +257,27 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   FitSessionResult result;
   result.scene_has_depth = depth;
   nlohmann::json rep = report_to_json(cal.report);
-  nlohmann::json report = {{"session", "fit"},
-                           {"created_utc", cal.created_utc},
-                           {"rig", n.rig_name},
-                           {"pairs_file", o.pairs_file},
-                           {"calibration_file", calibration_file},
-                           {"scene", scene_json},
-                           {"depth_fit", probe_json},
-                           {"outliers", {{"removed", outliers}, {"limit_mrad", outlier_limit},
-                                         {"rule", "pointing error of a first RigModel fit above max(3 mrad, 5 x median)"}}},
-                           {"selection", rep},
-                           {"selected_model", core::to_string(cal.report.recommended)},
-                           {"selected_error_mrad",
-                            {{"rms", 0.0}, {"p90", percentile(err_mrad, 0.9)},
-                             {"max", err_mrad.empty() ? 0.0 : *std::max_element(err_mrad.begin(), err_mrad.end())}}},
-                           {"outputs", {"calibration.json", "report.json", "residuals.png",
-                                        "error_vs_pan_tilt.png", "error_vs_range.png"}}};
+  nlohmann::json report = {
+      {"session", "fit"},
+      {"created_utc", cal.created_utc},
+      {"rig", n.rig_name},
+      {"pairs_file", o.pairs_file},
+      {"calibration_file", calibration_file},
+      {"scene", scene_json},
+      {"depth_fit", probe_json},
+      {"outliers",
+       {{"removed", outliers},
+        {"limit_mrad", outlier_limit},
+        {"rule", "pointing error of a first RigModel fit above max(3 mrad, 5 x median)"}}},
+      {"selection", rep},
+      {"selected_model", core::to_string(cal.report.recommended)},
+      {"selected_error_mrad",
+       {{"rms", 0.0},
+        {"p90", percentile(err_mrad, 0.9)},
+        {"max", err_mrad.empty() ? 0.0 : *std::max_element(err_mrad.begin(), err_mrad.end())}}},
+      {"outputs",
+       {"calibration.json", "report.json", "residuals.png", "error_vs_pan_tilt.png",
+        "error_vs_range.png"}}};
   double s2 = 0;
   for (double e : err_mrad) s2 += e * e;
   report["selected_error_mrad"]["rms"] = err_mrad.empty() ? 0.0 : std::sqrt(s2 / err_mrad.size());

@@ -17,15 +17,15 @@ namespace ptz::calibration {
 struct FitSessionOptions {
   std::string pairs_file;
   std::string out_dir;
-  std::string calibration_file;  // default: <out>/calibration.json
+  std::string calibration_file;   // default: <out>/calibration.json
   std::string master_intrinsics;  // optional intrinsics.yaml: prior on the master camera
   double budget_mrad = 0.0;       // 0: 1/10 of the slave's half field of view
   int folds = 3;
   // Scene: "auto" (depth if the triangulated ranges of the pairs span more than a factor 1.5),
   // "plane" (one calibration plane), "depth".
   std::string scene = "auto";
-  double baseline_sigma_m = 0.01;   // survey of the slave base (length)
-  double slave_base_sigma_m = 0.05; // survey per axis
+  double baseline_sigma_m = 0.01;    // survey of the slave base (length)
+  double slave_base_sigma_m = 0.05;  // survey per axis
   int min_correspondences = 12;
   void check() const;
 };

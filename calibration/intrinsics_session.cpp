@@ -75,7 +75,9 @@ core::Pinhole IntrinsicsResult::pinhole() const {
 
 core::BrownConrady IntrinsicsResult::distortion() const {
   core::BrownConrady d;
-  auto at = [&](int i) { return i < static_cast<int>(dist_coeffs.total()) ? dist_coeffs.at<double>(i) : 0.0; };
+  auto at = [&](int i) {
+    return i < static_cast<int>(dist_coeffs.total()) ? dist_coeffs.at<double>(i) : 0.0;
+  };
   d.k1 = at(0), d.k2 = at(1), d.p1 = at(2), d.p2 = at(3), d.k3 = at(4);
   return d;
 }
@@ -114,7 +116,8 @@ IntrinsicsFile read_intrinsics_yaml(const std::string& path) {
   }
   IntrinsicsFile f;
   cv::Mat k, d;
-  for (const char* key : {"camera_matrix", "distortion_coefficients", "image_width", "image_height"}) {
+  for (const char* key :
+       {"camera_matrix", "distortion_coefficients", "image_width", "image_height"}) {
     if (fs[key].empty()) throw SessionError(path + ": " + key + ": missing");
   }
   fs["camera_matrix"] >> k;
@@ -136,22 +139,23 @@ IntrinsicsResult run_intrinsics_session(const IntrinsicsOptions& o) {
   o.check();
   const std::vector<std::string> files = list_images(o.images_dir);
   if (files.empty()) {
-    throw SessionError("intrinsics: --images " + o.images_dir + ": no image files (png/jpg/bmp/tif)");
+    throw SessionError("intrinsics: --images " + o.images_dir +
+                       ": no image files (png/jpg/bmp/tif)");
   }
   IntrinsicsResult r;
   const cv::Size pattern(o.board_cols, o.board_rows);
   std::vector<cv::Point3f> board;
   for (int y = 0; y < o.board_rows; ++y)
     for (int x = 0; x < o.board_cols; ++x)
-      board.emplace_back(static_cast<float>(x * o.square_size), static_cast<float>(y * o.square_size), 0.f);
+      board.emplace_back(static_cast<float>(x * o.square_size),
+                         static_cast<float>(y * o.square_size), 0.f);
 
   cv::Ptr<cv::aruco::CharucoBoard> charuco;
   if (o.board == BoardKind::kCharuco) {
     const double marker = o.charuco_marker_size > 0 ? o.charuco_marker_size : 0.7 * o.square_size;
-    charuco = cv::aruco::CharucoBoard::create(o.board_cols, o.board_rows,
-                                              static_cast<float>(o.square_size),
-                                              static_cast<float>(marker),
-                                              dictionary_by_name(o.charuco_dictionary));
+    charuco = cv::aruco::CharucoBoard::create(
+        o.board_cols, o.board_rows, static_cast<float>(o.square_size), static_cast<float>(marker),
+        dictionary_by_name(o.charuco_dictionary));
   }
 
   for (const auto& file : files) {
@@ -235,15 +239,18 @@ IntrinsicsResult run_intrinsics_session(const IntrinsicsOptions& o) {
   std::vector<char> cells(kCoverageCols * kCoverageRows, 0);
   for (const auto& view : r.image_points) {
     for (const auto& p : view) {
-      const int cx = std::clamp(static_cast<int>(p.x / r.width * kCoverageCols), 0, kCoverageCols - 1);
-      const int cy = std::clamp(static_cast<int>(p.y / r.height * kCoverageRows), 0, kCoverageRows - 1);
+      const int cx =
+          std::clamp(static_cast<int>(p.x / r.width * kCoverageCols), 0, kCoverageCols - 1);
+      const int cy =
+          std::clamp(static_cast<int>(p.y / r.height * kCoverageRows), 0, kCoverageRows - 1);
       cells[static_cast<size_t>(cy * kCoverageCols + cx)] = 1;
     }
   }
-  r.coverage_fraction = static_cast<double>(std::count(cells.begin(), cells.end(), 1)) / cells.size();
+  r.coverage_fraction =
+      static_cast<double>(std::count(cells.begin(), cells.end(), 1)) / cells.size();
 
   // ---- report
-  static const char* kNames[] = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2", "k3",
+  static const char* kNames[] = {"fx", "fy", "cx", "cy", "k1", "k2", "p1", "p2",    "k3",
                                  "k4", "k5", "k6", "s1", "s2", "s3", "s4", "tau_x", "tau_y"};
   nlohmann::json sigma = nlohmann::json::object();
   for (int i = 0; i < std::min<int>(static_cast<int>(r.std_intrinsics.total()), 18); ++i) {
@@ -260,27 +267,34 @@ IntrinsicsResult run_intrinsics_session(const IntrinsicsOptions& o) {
     }
   }
   nlohmann::json dist = nlohmann::json::array();
-  for (size_t i = 0; i < r.dist_coeffs.total(); ++i) dist.push_back(r.dist_coeffs.at<double>(static_cast<int>(i)));
+  for (size_t i = 0; i < r.dist_coeffs.total(); ++i)
+    dist.push_back(r.dist_coeffs.at<double>(static_cast<int>(i)));
   const core::Pinhole ph = r.pinhole();
-  r.report = {{"session", "intrinsics"},
-              {"created_utc", utc_now_iso8601()},
-              {"images", o.images_dir},
-              {"board", {{"kind", o.board == BoardKind::kChessboard ? "chessboard" : "charuco"},
-                         {"cols", o.board_cols}, {"rows", o.board_rows},
-                         {"square", o.square_size}}},
-              {"image_width", r.width},
-              {"image_height", r.height},
-              {"views_used", used},
-              {"views_rejected", rejected},
-              {"views", views_json},
-              {"rms_px", r.rms_px},
-              {"fx", ph.fx}, {"fy", ph.fy}, {"cx", ph.cx}, {"cy", ph.cy},
-              {"distortion", dist},
-              {"distortion_order", "k1 k2 p1 p2 k3 (OpenCV)"},
-              {"sigma", sigma},
-              {"coverage_fraction", r.coverage_fraction},
-              {"coverage_grid", std::to_string(kCoverageCols) + "x" + std::to_string(kCoverageRows)},
-              {"outputs", {"intrinsics.yaml", "report.json", "coverage.png", "per_view_error.png"}}};
+  r.report = {
+      {"session", "intrinsics"},
+      {"created_utc", utc_now_iso8601()},
+      {"images", o.images_dir},
+      {"board",
+       {{"kind", o.board == BoardKind::kChessboard ? "chessboard" : "charuco"},
+        {"cols", o.board_cols},
+        {"rows", o.board_rows},
+        {"square", o.square_size}}},
+      {"image_width", r.width},
+      {"image_height", r.height},
+      {"views_used", used},
+      {"views_rejected", rejected},
+      {"views", views_json},
+      {"rms_px", r.rms_px},
+      {"fx", ph.fx},
+      {"fy", ph.fy},
+      {"cx", ph.cx},
+      {"cy", ph.cy},
+      {"distortion", dist},
+      {"distortion_order", "k1 k2 p1 p2 k3 (OpenCV)"},
+      {"sigma", sigma},
+      {"coverage_fraction", r.coverage_fraction},
+      {"coverage_grid", std::to_string(kCoverageCols) + "x" + std::to_string(kCoverageRows)},
+      {"outputs", {"intrinsics.yaml", "report.json", "coverage.png", "per_view_error.png"}}};
 
   ensure_directory(o.out_dir);
   write_intrinsics_yaml(o.out_dir + "/intrinsics.yaml", r.camera_matrix, r.dist_coeffs, r.width,
@@ -289,8 +303,8 @@ IntrinsicsResult run_intrinsics_session(const IntrinsicsOptions& o) {
     Plot p;
     p.title = "Chessboard corners over the image (" + std::to_string(used) + " views)";
     char note[160];
-    std::snprintf(note, sizeof note, "coverage %.0f %% of %dx%d cells; rms %.3f px", 100 * r.coverage_fraction,
-                  kCoverageCols, kCoverageRows, r.rms_px);
+    std::snprintf(note, sizeof note, "coverage %.0f %% of %dx%d cells; rms %.3f px",
+                  100 * r.coverage_fraction, kCoverageCols, kCoverageRows, r.rms_px);
     p.note = note;
     p.x_label = "u (px)";
     p.y_label = "v (px)";

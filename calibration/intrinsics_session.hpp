@@ -5,11 +5,10 @@
 // image_width, image_height), report.json, coverage.png, per_view_error.png. docs/calibration.md.
 #pragma once
 
+#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "core/camera.hpp"
 
@@ -18,24 +17,24 @@ namespace ptz::calibration {
 enum class BoardKind { kChessboard, kCharuco };
 
 struct IntrinsicsOptions {
-  std::string images_dir;            // every *.png, *.jpg, *.jpeg, *.bmp, *.tif in it (sorted)
+  std::string images_dir;  // every *.png, *.jpg, *.jpeg, *.bmp, *.tif in it (sorted)
   BoardKind board = BoardKind::kChessboard;
   int board_cols = 9, board_rows = 6;  // inner corners (chessboard); squares (ChArUco)
-  double square_size = 1.0;          // any unit; the extrinsics come out in it
-  double charuco_marker_size = 0.0;  // ChArUco: marker side, same unit (default 0.7 * square)
+  double square_size = 1.0;            // any unit; the extrinsics come out in it
+  double charuco_marker_size = 0.0;    // ChArUco: marker side, same unit (default 0.7 * square)
   std::string charuco_dictionary = "DICT_5X5_100";
-  int min_views = 3;                 // fewer usable views: SessionError
-  int calibration_flags = 0;         // cv::calibrateCamera flags (0: 5 coefficients k1 k2 p1 p2 k3)
-  cv::Size subpix_window{11, 11};    // cornerSubPix half window
+  int min_views = 3;               // fewer usable views: SessionError
+  int calibration_flags = 0;       // cv::calibrateCamera flags (0: 5 coefficients k1 k2 p1 p2 k3)
+  cv::Size subpix_window{11, 11};  // cornerSubPix half window
   std::string out_dir;
-  void check() const;                // throws SessionError naming the option
+  void check() const;  // throws SessionError naming the option
 };
 
 struct ViewResult {
   std::string file;
   bool used = false;
-  std::string reason;     // why rejected
-  double rms_px = 0.0;    // reprojection RMS of this view
+  std::string reason;   // why rejected
+  double rms_px = 0.0;  // reprojection RMS of this view
   int corners = 0;
 };
 
@@ -44,12 +43,12 @@ struct IntrinsicsResult {
   cv::Mat camera_matrix, dist_coeffs;  // CV_64F, 3x3 and 1xN (k1 k2 p1 p2 k3 ...)
   double rms_px = 0.0;                 // cv::calibrateCamera's RMS over all corners
   std::vector<ViewResult> views;
-  cv::Mat std_intrinsics;              // stdDeviationsIntrinsics (fx fy cx cy k1 k2 p1 p2 k3 ...)
-  double coverage_fraction = 0.0;      // of a 16x10 cell grid over the image, cells holding a corner
+  cv::Mat std_intrinsics;          // stdDeviationsIntrinsics (fx fy cx cy k1 k2 p1 p2 k3 ...)
+  double coverage_fraction = 0.0;  // of a 16x10 cell grid over the image, cells holding a corner
   std::vector<std::vector<cv::Point2f>> image_points;  // of the used views
   std::vector<std::vector<cv::Point3f>> object_points;
   std::vector<std::string> used_files;
-  nlohmann::json report;               // report.json as written
+  nlohmann::json report;  // report.json as written
 
   core::Pinhole pinhole() const;
   core::BrownConrady distortion() const;

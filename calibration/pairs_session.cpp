@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <chrono>
-#include <map>
 #include <cmath>
+#include <map>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
@@ -17,12 +17,12 @@ namespace ptz::calibration {
 namespace {
 
 constexpr double kNsPerS = 1e9;
-constexpr int kFineSearchPx = 8;          // fine search half window around the coarse match (slave px)
-constexpr int kMaxFineRadiusPx = 110;     // cap of the slave-scale template half size
-constexpr int kCorrectionWindow = 40;     // pairs in the running-median model correction
-constexpr double kMaxGuessRangeM = 5000;  // ground intersections farther than this use the default
-constexpr int kPeakExclusionPx = 4;       // coarse scale: a second peak must lie farther than this
-constexpr double kAmbiguityMargin = 0.04; // ... and be this much lower in NCC
+constexpr int kFineSearchPx = 8;       // fine search half window around the coarse match (slave px)
+constexpr int kMaxFineRadiusPx = 110;  // cap of the slave-scale template half size
+constexpr int kCorrectionWindow = 40;  // pairs in the running-median model correction
+constexpr double kMaxGuessRangeM = 5000;   // ground intersections farther than this use the default
+constexpr int kPeakExclusionPx = 4;        // coarse scale: a second peak must lie farther than this
+constexpr double kAmbiguityMargin = 0.04;  // ... and be this much lower in NCC
 
 std::string deg(double rad) {
   char b[32];
@@ -64,7 +64,8 @@ void RigDevices::check() const {
 }
 
 void RigNominal::check() const {
-  if (master_width <= 0 || master_height <= 0 || !(master_pinhole.fx > 0) || !(master_pinhole.fy > 0))
+  if (master_width <= 0 || master_height <= 0 || !(master_pinhole.fx > 0) ||
+      !(master_pinhole.fy > 0))
     throw SessionError("rig: master camera size and focal length must be > 0");
   if (slave_width <= 0 || slave_height <= 0 || !(slave_pinhole.fx > 0) || !(slave_pinhole.fy > 0))
     throw SessionError("rig: slave camera size and focal length must be > 0 (slave intrinsics)");
@@ -81,7 +82,8 @@ nlohmann::json distortion_json(const core::BrownConrady& d) {
   return {{"k1", d.k1}, {"k2", d.k2}, {"k3", d.k3}, {"p1", d.p1}, {"p2", d.p2}};
 }
 double num(const nlohmann::json& j, const char* key, const std::string& where) {
-  if (!j.contains(key) || !j[key].is_number()) throw SessionError(where + ": " + key + ": missing or not a number");
+  if (!j.contains(key) || !j[key].is_number())
+    throw SessionError(where + ": " + key + ": missing or not a number");
   return j[key].get<double>();
 }
 core::Pinhole pinhole_from(const nlohmann::json& j, const std::string& where) {
@@ -98,13 +100,17 @@ core::BrownConrady distortion_from(const nlohmann::json& j) {
 
 nlohmann::json RigNominal::to_json() const {
   return {{"name", rig_name},
-          {"master_camera", {{"width", master_width}, {"height", master_height},
-                             {"pinhole", pinhole_json(master_pinhole)},
-                             {"distortion", distortion_json(master_distortion)}}},
-          {"slave_camera", {{"width", slave_width}, {"height", slave_height},
-                            {"pinhole", pinhole_json(slave_pinhole)},
-                            {"distortion", distortion_json(slave_distortion)},
-                            {"zoom", slave_zoom}}},
+          {"master_camera",
+           {{"width", master_width},
+            {"height", master_height},
+            {"pinhole", pinhole_json(master_pinhole)},
+            {"distortion", distortion_json(master_distortion)}}},
+          {"slave_camera",
+           {{"width", slave_width},
+            {"height", slave_height},
+            {"pinhole", pinhole_json(slave_pinhole)},
+            {"distortion", distortion_json(slave_distortion)},
+            {"zoom", slave_zoom}}},
           {"slave_base_m", {slave_base_m.x(), slave_base_m.y(), slave_base_m.z()}},
           {"master_height_above_ground_m", master_height_above_ground_m},
           {"default_range_m", default_range_m}};
@@ -146,7 +152,8 @@ void PairsOptions::check() const {
     throw SessionError("pairs: features_per_node must be in 1..cells_x*cells_y");
   if (template_radius_px < 4) throw SessionError("pairs: template_radius_px must be >= 4");
   if (!(tolerance_px > 0) || max_iterations < 1) throw SessionError("pairs: tolerance/iterations");
-  if (!(slew_timeout_s > 0) || !(frame_timeout_s > 0)) throw SessionError("pairs: timeouts must be > 0");
+  if (!(slew_timeout_s > 0) || !(frame_timeout_s > 0))
+    throw SessionError("pairs: timeouts must be > 0");
   if (out_dir.empty()) throw SessionError("pairs: --out is required");
 }
 
@@ -158,8 +165,8 @@ std::vector<Correspondence> PairsResult::correspondences() const {
 
 std::vector<Eigen::Vector2d> pick_features(const cv::Mat& grey, const PairsOptions& o) {
   const int w = grey.cols, h = grey.rows;
-  const int margin = std::max(static_cast<int>(o.border_fraction * std::min(w, h)),
-                              o.template_radius_px + 2);
+  const int margin =
+      std::max(static_cast<int>(o.border_fraction * std::min(w, h)), o.template_radius_px + 2);
   const cv::Rect inner(margin, margin, w - 2 * margin, h - 2 * margin);
   if (inner.width <= 0 || inner.height <= 0) return {};
   // Per cell, the strongest corners *of that cell* (a global quality threshold would leave the
@@ -168,8 +175,9 @@ std::vector<Eigen::Vector2d> pick_features(const cv::Mat& grey, const PairsOptio
   const int r = o.template_radius_px;
   for (int cy = 0; cy < o.cells_y; ++cy) {
     for (int cx = 0; cx < o.cells_x; ++cx) {
-      const cv::Rect cell(inner.x + cx * inner.width / o.cells_x, inner.y + cy * inner.height / o.cells_y,
-                          inner.width / o.cells_x, inner.height / o.cells_y);
+      const cv::Rect cell(inner.x + cx * inner.width / o.cells_x,
+                          inner.y + cy * inner.height / o.cells_y, inner.width / o.cells_x,
+                          inner.height / o.cells_y);
       // Keep the template inside the cell's neighbourhood: shrink by a quarter template.
       const cv::Rect roi(cell.x + r / 2, cell.y + r / 2, cell.width - r, cell.height - r);
       if (roi.width <= 8 || roi.height <= 8) continue;
@@ -177,7 +185,8 @@ std::vector<Eigen::Vector2d> pick_features(const cv::Mat& grey, const PairsOptio
       cv::goodFeaturesToTrack(grey(roi), corners, 8, 0.05, 8.0, cv::noArray(), 7);
       for (const auto& c0 : corners) {
         const cv::Point2f c(c0.x + roi.x, c0.y + roi.y);
-        const cv::Rect patch(static_cast<int>(c.x) - r, static_cast<int>(c.y) - r, 2 * r + 1, 2 * r + 1);
+        const cv::Rect patch(static_cast<int>(c.x) - r, static_cast<int>(c.y) - r, 2 * r + 1,
+                             2 * r + 1);
         if ((patch & cv::Rect(0, 0, w, h)) != patch) continue;
         cv::Scalar mean, stddev;
         cv::meanStdDev(grey(patch), mean, stddev);
@@ -212,13 +221,14 @@ struct PairMeasurer::Impl {
 
   void take(drivers::Camera* cam, const char* what) {
     for (int failures = 0;;) {
-      const auto r = cam->take_latest(&frame, static_cast<drivers::TimeNs>(o.frame_timeout_s * kNsPerS));
+      const auto r =
+          cam->take_latest(&frame, static_cast<drivers::TimeNs>(o.frame_timeout_s * kNsPerS));
       if (r.is_ok() && frame.status != drivers::FrameStatus::kFailed && !frame.data.empty()) return;
       if (++failures >= o.max_frame_failures || r.status == drivers::CycleStatus::kDeactivate) {
         throw SessionError(std::string(what) + " (" + cam->name() + "): no frame after " +
                            std::to_string(failures) + " tries of " +
-                           std::to_string(o.frame_timeout_s) + " s: " +
-                           (r.error.empty() ? "incomplete frames" : r.error));
+                           std::to_string(o.frame_timeout_s) +
+                           " s: " + (r.error.empty() ? "incomplete frames" : r.error));
       }
     }
   }
@@ -237,7 +247,8 @@ struct PairMeasurer::Impl {
   // Returns false if a set-point is outside the axis's soft limits (feature unreachable).
   bool slew(drivers::Axis* pan, drivers::Axis* tilt, drivers::Camera* cam, const char* who,
             const core::JointAngles& target, cv::Mat* grey, core::JointAngles* measured) {
-    const std::pair<drivers::Axis*, double> cmd[] = {{pan, target.pan_rad}, {tilt, target.tilt_rad}};
+    const std::pair<drivers::Axis*, double> cmd[] = {{pan, target.pan_rad},
+                                                     {tilt, target.tilt_rad}};
     for (const auto& [axis, value] : cmd) {
       const auto& lim = axis->limits();
       if (value < lim.min_rad || value > lim.max_rad) return false;
@@ -265,8 +276,8 @@ struct PairMeasurer::Impl {
       if (now_s() - t0 > o.slew_timeout_s) {
         throw SessionError(std::string(who) + ": did not settle within " +
                            std::to_string(o.slew_timeout_s) + " s at pan " + deg(target.pan_rad) +
-                           ", tilt " + deg(target.tilt_rad) + " (reads pan " + deg(sp.position_rad) +
-                           ", tilt " + deg(st.position_rad) + ")");
+                           ", tilt " + deg(target.tilt_rad) + " (reads pan " +
+                           deg(sp.position_rad) + ", tilt " + deg(st.position_rad) + ")");
       }
     }
     // Encoder reading at rest, after the frame (the drives hold position).
@@ -320,7 +331,8 @@ struct PairMeasurer::Impl {
     const double scale = std::sqrt(std::abs(j.determinant()));  // master px per slave px
     cv::Mat reduced;
     cv::resize(sf, reduced, cv::Size(), scale, scale, cv::INTER_AREA);
-    const double rx = static_cast<double>(reduced.cols) / sf.cols, ry = static_cast<double>(reduced.rows) / sf.rows;
+    const double rx = static_cast<double>(reduced.cols) / sf.cols,
+                 ry = static_cast<double>(reduced.rows) / sf.rows;
     const int r = o.template_radius_px;
     auto make_template = [&](const Eigen::Matrix2d& lin, int radius, cv::Mat* t) {
       const Eigen::Vector2d off = pixel - lin * Eigen::Vector2d(radius, radius);
@@ -340,7 +352,8 @@ struct PairMeasurer::Impl {
     const cv::Point2d e((expected.x() + 0.5) * rx - 0.5 - r, (expected.y() + 0.5) * ry - 0.5 - r);
     const double rr = std::max(2.0, radius * rx);
     cv::Mat window_mask = cv::Mat::zeros(res.size(), CV_8U);
-    cv::circle(window_mask, cv::Point(static_cast<int>(std::round(e.x)), static_cast<int>(std::round(e.y))),
+    cv::circle(window_mask,
+               cv::Point(static_cast<int>(std::round(e.x)), static_cast<int>(std::round(e.y))),
                static_cast<int>(std::ceil(rr)), cv::Scalar(255), cv::FILLED);
     double max_v;
     cv::Point max_p;
@@ -379,7 +392,8 @@ struct PairMeasurer::Impl {
     return true;
   }
 
-  core::JointAngles centring_joints(const core::JointAngles& slave, const Eigen::Vector2d& px) const {
+  core::JointAngles centring_joints(const core::JointAngles& slave,
+                                    const Eigen::Vector2d& px) const {
     const auto u = slave_model->unproject(px);
     if (!u.ok()) return slave;
     const Eigen::Vector3d dir = core::nominal_base_from_camera(slave) * u.dir_in_camera;
@@ -389,24 +403,28 @@ struct PairMeasurer::Impl {
   }
 };
 
-PairMeasurer::PairMeasurer(RigDevices& devices, const RigNominal& nominal, const PairsOptions& options)
+PairMeasurer::PairMeasurer(RigDevices& devices, const RigNominal& nominal,
+                           const PairsOptions& options)
     : impl_(std::make_shared<Impl>()) {
   devices.check();
   nominal.check();
   impl_->d = &devices;
   impl_->n = nominal;
   impl_->o = options;
-  impl_->master_model = std::make_unique<core::BrownConradyCamera>(
-      nominal.master_width, nominal.master_height, nominal.master_pinhole, nominal.master_distortion);
+  impl_->master_model =
+      std::make_unique<core::BrownConradyCamera>(nominal.master_width, nominal.master_height,
+                                                 nominal.master_pinhole, nominal.master_distortion);
   impl_->slave_model = std::make_unique<core::BrownConradyCamera>(
       nominal.slave_width, nominal.slave_height, nominal.slave_pinhole, nominal.slave_distortion);
 }
 
 double PairMeasurer::now_s() const { return impl_->now_s(); }
 
-void PairMeasurer::master_to(const core::JointAngles& target, cv::Mat* grey, core::JointAngles* measured) {
+void PairMeasurer::master_to(const core::JointAngles& target, cv::Mat* grey,
+                             core::JointAngles* measured) {
   auto& m = *impl_;
-  if (!m.slew(m.d->master_pan, m.d->master_tilt, m.d->master_camera, "master", target, grey, measured)) {
+  if (!m.slew(m.d->master_pan, m.d->master_tilt, m.d->master_camera, "master", target, grey,
+              measured)) {
     throw SessionError("master: grid node pan " + deg(target.pan_rad) + ", tilt " +
                        deg(target.tilt_rad) + " is outside the axes' soft limits");
   }
@@ -451,11 +469,13 @@ std::optional<PairRecord> PairMeasurer::measure(const cv::Mat& master_grey,
     double ncc = 0, coarse = 0;
     bool ambiguous = false;
     const double radius = it == 1 ? m.o.first_search_radius_px : m.o.search_radius_px;
-    if (!m.locate(master_grey, pixel, j, slave_grey, pp, radius, &found, &ncc, &coarse, &ambiguous)) {
+    if (!m.locate(master_grey, pixel, j, slave_grey, pp, radius, &found, &ncc, &coarse,
+                  &ambiguous)) {
       char b[128];
-      std::snprintf(b, sizeof b, "%s (best NCC %.2f, pointing %d)",
-                    ambiguous ? "ambiguous match (repeated texture)" : "not found in the slave image",
-                    coarse, it);
+      std::snprintf(
+          b, sizeof b, "%s (best NCC %.2f, pointing %d)",
+          ambiguous ? "ambiguous match (repeated texture)" : "not found in the slave image", coarse,
+          it);
       *why = b;
       return std::nullopt;
     }
@@ -512,7 +532,8 @@ int PairMeasurer::link_nodes(const std::vector<NodeImage>& images, std::vector<P
         *out = *px;
         return true;
       };
-      const auto q = m.master_model->project(core::nominal_base_from_camera(dst.master).transpose() * dir);
+      const auto q =
+          m.master_model->project(core::nominal_base_from_camera(dst.master).transpose() * dir);
       if (!q) continue;
       const double margin = r + search + 2;
       if (q->x() < margin || q->y() < margin || q->x() > dst.grey.cols - 1 - margin ||
@@ -534,7 +555,8 @@ int PairMeasurer::link_nodes(const std::vector<NodeImage>& images, std::vector<P
                      cv::BORDER_REPLICATE);
       const int s = static_cast<int>(search);
       const cv::Rect roi(static_cast<int>(std::round(q->x())) - r - s,
-                         static_cast<int>(std::round(q->y())) - r - s, 2 * (r + s) + 1, 2 * (r + s) + 1);
+                         static_cast<int>(std::round(q->y())) - r - s, 2 * (r + s) + 1,
+                         2 * (r + s) + 1);
       cv::Mat res;
       cv::matchTemplate(df(roi), t, res, cv::TM_CCOEFF_NORMED);
       double best;
@@ -569,25 +591,30 @@ nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNomi
                              const core::LutGrid& g) {
   nlohmann::json list = nlohmann::json::array();
   for (const auto& p : pairs) {
-    list.push_back({{"node", p.node},
-                    {"master", {{"pan_rad", p.c.master.pan_rad}, {"tilt_rad", p.c.master.tilt_rad}}},
-                    {"master_pixel", {p.c.master_pixel.x(), p.c.master_pixel.y()}},
-                    {"slave", {{"pan_rad", p.c.slave.pan_rad}, {"tilt_rad", p.c.slave.tilt_rad}}},
-                    {"slave_offset_px", {p.c.slave_offset_px.x(), p.c.slave_offset_px.y()}},
-                    {"zoom", p.c.zoom},
-                    {"quality", p.c.quality},
-                    {"point_id", p.c.point_id},
-                    {"iterations", p.iterations},
-                    {"first_offset_px", p.first_offset_px},
-                    {"seconds", p.seconds}});
+    list.push_back(
+        {{"node", p.node},
+         {"master", {{"pan_rad", p.c.master.pan_rad}, {"tilt_rad", p.c.master.tilt_rad}}},
+         {"master_pixel", {p.c.master_pixel.x(), p.c.master_pixel.y()}},
+         {"slave", {{"pan_rad", p.c.slave.pan_rad}, {"tilt_rad", p.c.slave.tilt_rad}}},
+         {"slave_offset_px", {p.c.slave_offset_px.x(), p.c.slave_offset_px.y()}},
+         {"zoom", p.c.zoom},
+         {"quality", p.c.quality},
+         {"point_id", p.c.point_id},
+         {"iterations", p.iterations},
+         {"first_offset_px", p.first_offset_px},
+         {"seconds", p.seconds}});
   }
   return {{"format", "ptztrack-calibration-pairs"},
           {"version", 1},
           {"created_utc", utc_now_iso8601()},
           {"rig", nominal.to_json()},
-          {"grid", {{"pan_min_rad", g.pan_min_rad}, {"pan_step_rad", g.pan_step_rad},
-                    {"pan_count", g.pan_count}, {"tilt_min_rad", g.tilt_min_rad},
-                    {"tilt_step_rad", g.tilt_step_rad}, {"tilt_count", g.tilt_count}}},
+          {"grid",
+           {{"pan_min_rad", g.pan_min_rad},
+            {"pan_step_rad", g.pan_step_rad},
+            {"pan_count", g.pan_count},
+            {"tilt_min_rad", g.tilt_min_rad},
+            {"tilt_step_rad", g.tilt_step_rad},
+            {"tilt_count", g.tilt_count}}},
           {"pairs", list}};
 }
 
@@ -612,9 +639,12 @@ PairsFile read_pairs_file(const std::string& path) {
       PairRecord r;
       const std::string where = path + ": pairs[" + std::to_string(k++) + "]";
       r.node = p.value("node", 0);
-      r.c.master = {p.at("master").at("pan_rad").get<double>(), p.at("master").at("tilt_rad").get<double>()};
-      r.c.master_pixel = {p.at("master_pixel").at(0).get<double>(), p.at("master_pixel").at(1).get<double>()};
-      r.c.slave = {p.at("slave").at("pan_rad").get<double>(), p.at("slave").at("tilt_rad").get<double>()};
+      r.c.master = {p.at("master").at("pan_rad").get<double>(),
+                    p.at("master").at("tilt_rad").get<double>()};
+      r.c.master_pixel = {p.at("master_pixel").at(0).get<double>(),
+                          p.at("master_pixel").at(1).get<double>()};
+      r.c.slave = {p.at("slave").at("pan_rad").get<double>(),
+                   p.at("slave").at("tilt_rad").get<double>()};
       r.c.slave_offset_px = {p.at("slave_offset_px").at(0).get<double>(),
                              p.at("slave_offset_px").at(1).get<double>()};
       r.c.zoom = p.value("zoom", 0.0);
@@ -636,7 +666,8 @@ PairsFile read_pairs_file(const std::string& path) {
 
 // ---- the session -------------------------------------------------------------------------------
 
-PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, const PairsOptions& o) {
+PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
+                              const PairsOptions& o) {
   o.check();
   PairMeasurer measurer(devices, nominal, o);
   ensure_directory(o.out_dir);
@@ -667,9 +698,10 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
       cv::Mat shown;
       cv::cvtColor(grey, shown, cv::COLOR_GRAY2BGR);
       for (const auto& f : features) {
-        cv::rectangle(shown, cv::Rect(static_cast<int>(f.x()) - o.template_radius_px,
-                                      static_cast<int>(f.y()) - o.template_radius_px,
-                                      2 * o.template_radius_px + 1, 2 * o.template_radius_px + 1),
+        cv::rectangle(shown,
+                      cv::Rect(static_cast<int>(f.x()) - o.template_radius_px,
+                               static_cast<int>(f.y()) - o.template_radius_px,
+                               2 * o.template_radius_px + 1, 2 * o.template_radius_px + 1),
                       cv::Scalar(0, 0, 255), 1);
       }
       cv::imwrite(o.out_dir + "/first_node_features.png", shown);
@@ -743,31 +775,35 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
     for (double x : v) s += x;
     return v.empty() ? 0.0 : s / v.size();
   };
-  result.report = {{"session", "pairs"},
-                   {"created_utc", utc_now_iso8601()},
-                   {"rig", nominal.rig_name},
-                   {"nodes", nodes_done},
-                   {"features_tried", result.features_tried},
-                   {"features_rejected", result.features_rejected},
-                   {"correspondences", primary},
-                   {"linked_observations", result.linked},
-                   {"records", result.pairs.size()},
-                   {"seconds_total", result.total_seconds},
-                   {"seconds_per_correspondence", result.seconds_per_correspondence},
-                   {"seconds_goal", 2.0},
-                   {"compute_seconds", result.compute_seconds},
-                   {"iterations_mean", mean(iters)},
-                   {"iterations_max", iters.empty() ? 0.0 : *std::max_element(iters.begin(), iters.end())},
-                   {"first_offset_px_median", median(first)},
-                   {"final_offset_px_mean", mean(final_off)},
-                   {"quality_mean", mean(quality)},
-                   {"tolerance_px", o.tolerance_px},
-                   {"warnings", result.warnings},
-                   {"outputs", {"pairs.json", "report.json", "master_pixels.png", "offsets.png", "first_node_features.png"}}};
+  result.report = {
+      {"session", "pairs"},
+      {"created_utc", utc_now_iso8601()},
+      {"rig", nominal.rig_name},
+      {"nodes", nodes_done},
+      {"features_tried", result.features_tried},
+      {"features_rejected", result.features_rejected},
+      {"correspondences", primary},
+      {"linked_observations", result.linked},
+      {"records", result.pairs.size()},
+      {"seconds_total", result.total_seconds},
+      {"seconds_per_correspondence", result.seconds_per_correspondence},
+      {"seconds_goal", 2.0},
+      {"compute_seconds", result.compute_seconds},
+      {"iterations_mean", mean(iters)},
+      {"iterations_max", iters.empty() ? 0.0 : *std::max_element(iters.begin(), iters.end())},
+      {"first_offset_px_median", median(first)},
+      {"final_offset_px_mean", mean(final_off)},
+      {"quality_mean", mean(quality)},
+      {"tolerance_px", o.tolerance_px},
+      {"warnings", result.warnings},
+      {"outputs",
+       {"pairs.json", "report.json", "master_pixels.png", "offsets.png",
+        "first_node_features.png"}}};
   {
     Plot p;
     p.title = "Correspondences over the master image";
-    p.note = std::to_string(result.pairs.size()) + " pairs at " + std::to_string(nodes_done) + " nodes";
+    p.note =
+        std::to_string(result.pairs.size()) + " pairs at " + std::to_string(nodes_done) + " nodes";
     p.x_label = "master u (px)";
     p.y_label = "master v (px)";
     p.fixed_range = true;

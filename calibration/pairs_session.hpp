@@ -48,7 +48,7 @@ struct RigDevices {
 
 // What is known about the rig before calibrating: datasheets, survey, the slave's intrinsics.
 struct RigNominal {
-  std::string rig_name = "rig";       // written into the pairs and the calibration file
+  std::string rig_name = "rig";  // written into the pairs and the calibration file
   // Master camera guess (datasheet focal length, centred principal point, zero distortion), or
   // the chessboard intrinsics.
   int master_width = 0, master_height = 0;
@@ -64,7 +64,7 @@ struct RigNominal {
   // ground (m; 0: unknown), used for the first guess of a feature's range.
   Eigen::Vector3d slave_base_m{1.5, 0, 0};
   double master_height_above_ground_m = 0.0;
-  double default_range_m = 300.0;     // range guess where the ray does not meet the ground
+  double default_range_m = 300.0;  // range guess where the ray does not meet the ground
   void check() const;
   nlohmann::json to_json() const;
   static RigNominal from_json(const nlohmann::json& j, const std::string& where);
@@ -73,23 +73,23 @@ struct RigNominal {
 struct PairsOptions {
   // Master grid (encoder angles).
   core::LutGrid grid;
-  int features_per_node = 9;          // >= 9 asked; nodes with fewer usable features are reported
-  int cells_x = 4, cells_y = 3;       // feature spread: at most one feature per cell
-  double border_fraction = 0.06;      // image border kept free of features
-  int template_radius_px = 16;        // master-scale template half size
-  double min_texture_stddev = 6.0;    // grey levels: patches flatter than this are not features
-  double tolerance_px = 1.5;          // slave offset below which a correspondence is recorded
-  int max_iterations = 6;             // re-pointings per feature
-  double min_quality = 0.75;          // final NCC below this: rejected
-  double min_coarse_ncc = 0.45;       // coarse search: below this the feature is not in view
+  int features_per_node = 9;            // >= 9 asked; nodes with fewer usable features are reported
+  int cells_x = 4, cells_y = 3;         // feature spread: at most one feature per cell
+  double border_fraction = 0.06;        // image border kept free of features
+  int template_radius_px = 16;          // master-scale template half size
+  double min_texture_stddev = 6.0;      // grey levels: patches flatter than this are not features
+  double tolerance_px = 1.5;            // slave offset below which a correspondence is recorded
+  int max_iterations = 6;               // re-pointings per feature
+  double min_quality = 0.75;            // final NCC below this: rejected
+  double min_coarse_ncc = 0.45;         // coarse search: below this the feature is not in view
   double first_search_radius_px = 400;  // slave px around the principal point, first pointing
-  double search_radius_px = 60;       // after re-pointing
+  double search_radius_px = 60;         // after re-pointing
   double settle_velocity_rad_s = 2e-4;
   double settle_position_rad = 3.5e-4;  // |measured - commanded| at rest (drive repeatability)
-  double slew_timeout_s = 15.0;       // an axis that does not settle within this: SessionError
-  double frame_timeout_s = 2.0;       // per take_latest call
-  int max_frame_failures = 5;         // consecutive failures before SessionError
-  int max_nodes = 0;                  // 0: all (tests)
+  double slew_timeout_s = 15.0;         // an axis that does not settle within this: SessionError
+  double frame_timeout_s = 2.0;         // per take_latest call
+  int max_frame_failures = 5;           // consecutive failures before SessionError
+  int max_nodes = 0;                    // 0: all (tests)
   // After the grid: find every recorded feature again in the other nodes' master images (master
   // patch, NCC within link_search_radius_px of where the current model puts it) and record it
   // there with the same slave measurement and point_id: rotation-only constraints on the master
@@ -102,20 +102,20 @@ struct PairsOptions {
 
 struct PairRecord {
   Correspondence c;
-  int node = 0;                       // grid index
-  int iterations = 0;                 // slave pointings until within tolerance
-  double first_offset_px = 0.0;       // |offset| after the first (model) pointing
-  double seconds = 0.0;               // clock time spent on it (slews, settling, frames)
+  int node = 0;                  // grid index
+  int iterations = 0;            // slave pointings until within tolerance
+  double first_offset_px = 0.0;  // |offset| after the first (model) pointing
+  double seconds = 0.0;          // clock time spent on it (slews, settling, frames)
 };
 
 struct PairsResult {
-  std::vector<PairRecord> pairs;     // measured ones first, then the linked observations
-  int linked = 0;                    // linked observations (no slew: found in other master images)
+  std::vector<PairRecord> pairs;  // measured ones first, then the linked observations
+  int linked = 0;                 // linked observations (no slew: found in other master images)
   int features_tried = 0, features_rejected = 0;
   std::vector<std::string> warnings;  // nodes with too few features, lost features, ...
   double total_seconds = 0.0;         // clock time of the session (all slews included)
   double seconds_per_correspondence = 0.0;
-  double compute_seconds = 0.0;       // wall-clock CPU-side time (image processing, rendering)
+  double compute_seconds = 0.0;  // wall-clock CPU-side time (image processing, rendering)
   nlohmann::json report;
   std::vector<Correspondence> correspondences() const;
 };
@@ -144,10 +144,11 @@ class PairMeasurer {
   // arrived; fills the frame (grey) and the measured encoder angles.
   void master_to(const core::JointAngles& target, cv::Mat* grey, core::JointAngles* measured);
   std::optional<PairRecord> measure(const cv::Mat& master_grey, const core::JointAngles& master,
-                                    const Eigen::Vector2d& pixel, const core::JointAngles& slave_guess,
-                                    std::string* why);
+                                    const Eigen::Vector2d& pixel,
+                                    const core::JointAngles& slave_guess, std::string* why);
   // Slave joints predicted by the nominal model for a master pixel (no running correction).
-  core::JointAngles predict_nominal(const core::JointAngles& master, const Eigen::Vector2d& pixel) const;
+  core::JointAngles predict_nominal(const core::JointAngles& master,
+                                    const Eigen::Vector2d& pixel) const;
   double now_s() const;
   // The linking step (PairsOptions::link_nodes): sets point_id of pairs[0..n) to their index and
   // appends the linked observations. Returns how many.

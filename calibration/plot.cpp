@@ -12,7 +12,7 @@
 namespace ptz::calibration {
 namespace {
 
-const cv::Scalar kPalette[] = {{200, 90, 30}, {40, 40, 210}, {40, 160, 40},
+const cv::Scalar kPalette[] = {{200, 90, 30},  {40, 40, 210}, {40, 160, 40},
                                {160, 40, 160}, {0, 140, 220}, {90, 90, 90}};
 
 cv::Scalar colour(int i) { return kPalette[static_cast<size_t>(std::abs(i)) % 6]; }
@@ -102,7 +102,8 @@ void Plot::save_png(const std::string& path, int width, int height) const {
     cv::Mat rot;
     cv::rotate(lab, rot, cv::ROTATE_90_COUNTERCLOCKWISE);
     const int yy = std::max(0, area.y + area.height / 2 - rot.rows / 2);
-    if (yy + rot.rows <= img.rows && 50 + rot.cols <= img.cols) rot.copyTo(img(cv::Rect(50, yy, rot.cols, rot.rows)));
+    if (yy + rot.rows <= img.rows && 50 + rot.cols <= img.cols)
+      rot.copyTo(img(cv::Rect(50, yy, rot.cols, rot.rows)));
   }
   // Data.
   int legend_y = area.y + 18;
@@ -116,7 +117,8 @@ void Plot::save_png(const std::string& path, int width, int height) const {
         cv::rectangle(img, cv::Point2d(p.x - w / 2, p.y), cv::Point2d(p.x + w / 2, b.y), c,
                       cv::FILLED);
       } else if (!s.dx.empty()) {
-        const cv::Point2d q = to_px(s.x[i] + s.dx[i] * vector_scale, s.y[i] + s.dy[i] * vector_scale);
+        const cv::Point2d q =
+            to_px(s.x[i] + s.dx[i] * vector_scale, s.y[i] + s.dy[i] * vector_scale);
         cv::arrowedLine(img, p, q, c, 1, cv::LINE_AA, 0, 0.25);
         cv::circle(img, p, 2, c, cv::FILLED, cv::LINE_AA);
       } else {
@@ -127,8 +129,8 @@ void Plot::save_png(const std::string& path, int width, int height) const {
     if (!s.label.empty()) {
       cv::rectangle(img, {area.x + area.width - 250, legend_y - 9},
                     {area.x + area.width - 238, legend_y + 3}, c, cv::FILLED);
-      cv::putText(img, s.label, {area.x + area.width - 232, legend_y + 2}, font, 0.45, {0, 0, 0},
-                  1, cv::LINE_AA);
+      cv::putText(img, s.label, {area.x + area.width - 232, legend_y + 2}, font, 0.45, {0, 0, 0}, 1,
+                  cv::LINE_AA);
       legend_y += 18;
     }
   }

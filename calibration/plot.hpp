@@ -25,8 +25,8 @@ struct Plot {
   bool fixed_range = false;
   double x_min = 0, x_max = 1, y_min = 0, y_max = 1;
   bool y_down = false;
-  double vector_scale = 1.0;     // arrow length multiplier (stated in the legend)
-  std::string note;              // one extra line under the title
+  double vector_scale = 1.0;  // arrow length multiplier (stated in the legend)
+  std::string note;           // one extra line under the title
   // Renders and writes a PNG; throws SessionError naming the path when writing fails.
   void save_png(const std::string& path, int width = 900, int height = 650) const;
 };

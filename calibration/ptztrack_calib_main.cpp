@@ -1,10 +1,11 @@
 // ptztrack-calib: offline calibration sessions (docs/calibration.md).
 //
-//   ptztrack-calib intrinsics --images DIR --board 9x6 --square S --out DIR [--charuco --dictionary D]
-//   ptztrack-calib zoom --step ENC=DIR ... [--holdout ENC=DIR ...] --board 9x6 --square S --out DIR
-//   ptztrack-calib pairs (--sim SCENARIO.toml | --config rig.toml) --out DIR [--grid P0:STEP:N,T0:STEP:N]
-//   ptztrack-calib fit --pairs DIR/pairs.json --out DIR [--calibration FILE] [--truth-scenario S.toml]
-//   ptztrack-calib check (--sim S.toml | --config rig.toml) --calibration FILE --out DIR
+//   ptztrack-calib intrinsics --images DIR --board 9x6 --square S --out DIR [--charuco --dictionary
+//   D] ptztrack-calib zoom --step ENC=DIR ... [--holdout ENC=DIR ...] --board 9x6 --square S --out
+//   DIR ptztrack-calib pairs (--sim SCENARIO.toml | --config rig.toml) --out DIR [--grid
+//   P0:STEP:N,T0:STEP:N] ptztrack-calib fit --pairs DIR/pairs.json --out DIR [--calibration FILE]
+//   [--truth-scenario S.toml] ptztrack-calib check (--sim S.toml | --config rig.toml) --calibration
+//   FILE --out DIR
 //
 // Exit status: 0 done, 2 bad input or a failed measurement (the message names what and where),
 // 1 anything else. An existing calibration file is only replaced by a successful `fit`.
@@ -81,11 +82,13 @@ Args parse(int argc, char** argv, int first) {
 
 void board(const Args& a, int* cols, int* rows) {
   const std::string b = a.get("board", "9x6");
-  if (std::sscanf(b.c_str(), "%dx%d", cols, rows) != 2) throw SessionError("--board " + b + ": expected CxR, e.g. 9x6");
+  if (std::sscanf(b.c_str(), "%dx%d", cols, rows) != 2)
+    throw SessionError("--board " + b + ": expected CxR, e.g. 9x6");
 }
 
 void usage() {
-  std::cerr << "usage: ptztrack-calib intrinsics|zoom|pairs|fit|check [options] (docs/calibration.md)\n";
+  std::cerr
+      << "usage: ptztrack-calib intrinsics|zoom|pairs|fit|check [options] (docs/calibration.md)\n";
 }
 
 int cmd_intrinsics(const Args& a) {
@@ -105,8 +108,9 @@ int cmd_intrinsics(const Args& a) {
               j["fx"].get<double>(), j["sigma"]["fx"].get<double>(), j["fy"].get<double>(),
               j["sigma"]["fy"].get<double>(), j["cx"].get<double>(), j["sigma"]["cx"].get<double>(),
               j["cy"].get<double>(), j["sigma"]["cy"].get<double>());
-  std::printf("coverage %.0f %%; wrote %s/intrinsics.yaml, report.json, coverage.png, per_view_error.png\n",
-              100 * r.coverage_fraction, o.out_dir.c_str());
+  std::printf(
+      "coverage %.0f %%; wrote %s/intrinsics.yaml, report.json, coverage.png, per_view_error.png\n",
+      100 * r.coverage_fraction, o.out_dir.c_str());
   return 0;
 }
 
@@ -114,7 +118,8 @@ std::vector<std::pair<double, std::string>> steps(const Args& a, const std::stri
   std::vector<std::pair<double, std::string>> out;
   for (const auto& s : a.all(key)) {
     const auto eq = s.find('=');
-    if (eq == std::string::npos) throw SessionError("--" + key + " " + s + ": expected ENCODER=DIR");
+    if (eq == std::string::npos)
+      throw SessionError("--" + key + " " + s + ": expected ENCODER=DIR");
     try {
       out.emplace_back(std::stod(s.substr(0, eq)), s.substr(eq + 1));
     } catch (const std::exception&) {
@@ -134,9 +139,10 @@ int cmd_zoom(const Args& a) {
   const ZoomSessionResult r = run_zoom_session(o);
   std::printf("zoom: %zu steps fitted, %zu held out\n", o.steps.size(), o.holdout.size());
   for (const auto& h : r.report["held_out"]) {
-    std::printf("  held-out zoom %.3f: fx error %.3f %%, principal point error %.2f px, ray rms %.3f px\n",
-                h["zoom_encoder"].get<double>(), 100 * h["fx_error_fraction"].get<double>(),
-                h["principal_point_error_px"].get<double>(), h["reprojection_rms_px"].get<double>());
+    std::printf(
+        "  held-out zoom %.3f: fx error %.3f %%, principal point error %.2f px, ray rms %.3f px\n",
+        h["zoom_encoder"].get<double>(), 100 * h["fx_error_fraction"].get<double>(),
+        h["principal_point_error_px"].get<double>(), h["reprojection_rms_px"].get<double>());
   }
   std::printf("wrote %s/zoom_lens.json, report.json, zoom.png\n", o.out_dir.c_str());
   return 0;
@@ -186,8 +192,10 @@ HardwareNominalOptions hardware_options(const Args& a) {
   h.master_intrinsics = a.get("master-intrinsics");
   h.slave_intrinsics = a.get("slave-intrinsics");
   const std::string b = a.get("slave-base");
-  if (std::sscanf(b.c_str(), "%lf,%lf,%lf", &h.slave_base_m.x(), &h.slave_base_m.y(), &h.slave_base_m.z()) != 3) {
-    throw SessionError("--slave-base X,Y,Z (m, survey of the slave gimbal in the master base frame) is required");
+  if (std::sscanf(b.c_str(), "%lf,%lf,%lf", &h.slave_base_m.x(), &h.slave_base_m.y(),
+                  &h.slave_base_m.z()) != 3) {
+    throw SessionError(
+        "--slave-base X,Y,Z (m, survey of the slave gimbal in the master base frame) is required");
   }
   h.master_height_above_ground_m = a.number("master-height", 0.0);
   return h;
@@ -205,12 +213,17 @@ ptz::sim::Scenario load_scenario_or_fail(const std::string& path) {
 #endif
 
 [[maybe_unused]] void print_pairs(const PairsResult& r, const std::string& out) {
-  std::printf("pairs: %zu correspondences of %d features (%d rejected), %d linked observations in other nodes\n",
-              r.pairs.size() - static_cast<size_t>(r.linked), r.features_tried, r.features_rejected, r.linked);
-  std::printf("seconds per correspondence %.3f (clock time incl. slews; %.1f s total), compute %.1f s\n",
-              r.seconds_per_correspondence, r.total_seconds, r.compute_seconds);
+  std::printf(
+      "pairs: %zu correspondences of %d features (%d rejected), %d linked observations in other "
+      "nodes\n",
+      r.pairs.size() - static_cast<size_t>(r.linked), r.features_tried, r.features_rejected,
+      r.linked);
+  std::printf(
+      "seconds per correspondence %.3f (clock time incl. slews; %.1f s total), compute %.1f s\n",
+      r.seconds_per_correspondence, r.total_seconds, r.compute_seconds);
   std::printf("iterations mean %.2f, first-pointing offset median %.1f px\n",
-              r.report["iterations_mean"].get<double>(), r.report["first_offset_px_median"].get<double>());
+              r.report["iterations_mean"].get<double>(),
+              r.report["first_offset_px_median"].get<double>());
   std::printf("wrote %s/pairs.json, report.json, master_pixels.png, offsets.png\n", out.c_str());
 }
 
@@ -260,14 +273,16 @@ int cmd_fit(const Args& a) {
               sel["recommended_within_budget"].get<bool>() ? "yes" : "no",
               sel["reason"].get<std::string>().c_str());
   for (const auto& c : sel["candidates"]) {
-    std::printf("  %-13s held-out rms %.3f mrad (%d, %d failed)%s%s\n", c["model"].get<std::string>().c_str(),
-                c["held_out"]["rms_mrad"].get<double>(), c["held_out"]["count"].get<int>(),
-                c["held_out"]["failed"].get<int>(), c.contains("error") ? "  error: " : "",
+    std::printf("  %-13s held-out rms %.3f mrad (%d, %d failed)%s%s\n",
+                c["model"].get<std::string>().c_str(), c["held_out"]["rms_mrad"].get<double>(),
+                c["held_out"]["count"].get<int>(), c["held_out"]["failed"].get<int>(),
+                c.contains("error") ? "  error: " : "",
                 c.contains("error") ? c["error"].get<std::string>().c_str() : "");
   }
   if (a.has("truth-scenario")) {
 #ifdef PTZ_CALIB_HAVE_SIM
-    if (!r.calibration.rig_model) throw SessionError("fit --truth-scenario: no RigModel was fitted");
+    if (!r.calibration.rig_model)
+      throw SessionError("fit --truth-scenario: no RigModel was fitted");
     const ptz::sim::Scenario s = load_scenario_or_fail(a.get("truth-scenario"));
     const nlohmann::json t = compare_with_scenario(*r.calibration.rig_model, s);
     r.report["truth_comparison"] = t;
@@ -277,8 +292,9 @@ int cmd_fit(const Args& a) {
     throw SessionError("fit --truth-scenario: this build has no simulator");
 #endif
   }
-  std::printf("wrote %s, %s/report.json, residuals.png, error_vs_pan_tilt.png, error_vs_range.png\n",
-              r.report["calibration_file"].get<std::string>().c_str(), o.out_dir.c_str());
+  std::printf(
+      "wrote %s, %s/report.json, residuals.png, error_vs_pan_tilt.png, error_vs_range.png\n",
+      r.report["calibration_file"].get<std::string>().c_str(), o.out_dir.c_str());
   return 0;
 }
 
@@ -292,7 +308,8 @@ int cmd_check(const Args& a) {
   o.drift_threshold_mrad = a.number("threshold-mrad", o.drift_threshold_mrad);
   [[maybe_unused]] auto report = [&](const CheckResult& r) {
     std::printf("check: %d correspondences re-measured; drift rms %.3f mrad, max %.3f mrad; %s\n",
-                r.count, r.rms_mrad, r.max_mrad, r.drifted ? "DRIFTED: recalibrate" : "within threshold");
+                r.count, r.rms_mrad, r.max_mrad,
+                r.drifted ? "DRIFTED: recalibrate" : "within threshold");
     std::printf("wrote %s/report.json, drift.png\n", o.out_dir.c_str());
     return r.drifted ? 3 : 0;
   };

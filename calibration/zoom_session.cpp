@@ -17,8 +17,8 @@ std::string step_dir(const std::string& out, const char* kind, double enc) {
   return out + b;
 }
 
-IntrinsicsResult calibrate_step(const ZoomSessionOptions& o, const std::pair<double, std::string>& s,
-                                const char* kind) {
+IntrinsicsResult calibrate_step(const ZoomSessionOptions& o,
+                                const std::pair<double, std::string>& s, const char* kind) {
   IntrinsicsOptions io;
   io.images_dir = s.second;
   io.board_cols = o.board_cols;
@@ -47,14 +47,25 @@ void ZoomSessionOptions::check() const {
 nlohmann::json zoom_lens_to_json(const core::ZoomLens& lens) {
   nlohmann::json steps = nlohmann::json::array();
   for (const auto& s : lens.steps()) {
-    steps.push_back({{"zoom_encoder", s.zoom_encoder}, {"fx", s.pinhole.fx}, {"fy", s.pinhole.fy},
-                     {"cx", s.pinhole.cx}, {"cy", s.pinhole.cy}, {"skew", s.pinhole.skew},
-                     {"k1", s.distortion.k1}, {"k2", s.distortion.k2}, {"k3", s.distortion.k3},
-                     {"p1", s.distortion.p1}, {"p2", s.distortion.p2},
-                     {"focus_encoder", s.focus_encoder}, {"focal_per_focus", s.focal_per_focus}});
+    steps.push_back({{"zoom_encoder", s.zoom_encoder},
+                     {"fx", s.pinhole.fx},
+                     {"fy", s.pinhole.fy},
+                     {"cx", s.pinhole.cx},
+                     {"cy", s.pinhole.cy},
+                     {"skew", s.pinhole.skew},
+                     {"k1", s.distortion.k1},
+                     {"k2", s.distortion.k2},
+                     {"k3", s.distortion.k3},
+                     {"p1", s.distortion.p1},
+                     {"p2", s.distortion.p2},
+                     {"focus_encoder", s.focus_encoder},
+                     {"focal_per_focus", s.focal_per_focus}});
   }
-  return {{"format", "ptztrack-zoom-lens"}, {"version", 1}, {"width", lens.width()},
-          {"height", lens.height()}, {"interpolation", "PCHIP; focal lengths in log f"},
+  return {{"format", "ptztrack-zoom-lens"},
+          {"version", 1},
+          {"width", lens.width()},
+          {"height", lens.height()},
+          {"interpolation", "PCHIP; focal lengths in log f"},
           {"steps", steps}};
 }
 
@@ -70,16 +81,22 @@ ZoomSessionResult run_zoom_session(const ZoomSessionOptions& o) {
     const IntrinsicsResult r = calibrate_step(o, s, "step");
     if (width == 0) width = r.width, height = r.height;
     if (r.width != width || r.height != height) {
-      throw SessionError("zoom: step " + std::to_string(s.first) + ": image size differs from the first step's");
+      throw SessionError("zoom: step " + std::to_string(s.first) +
+                         ": image size differs from the first step's");
     }
     core::ZoomStep z;
     z.zoom_encoder = s.first;
     z.pinhole = r.pinhole();
     z.distortion = r.distortion();
     zs.push_back(z);
-    fitted.push_back({{"zoom_encoder", s.first}, {"fx", z.pinhole.fx}, {"fy", z.pinhole.fy},
-                      {"cx", z.pinhole.cx}, {"cy", z.pinhole.cy}, {"rms_px", r.rms_px},
-                      {"sigma", r.report["sigma"]}, {"views_used", r.report["views_used"]}});
+    fitted.push_back({{"zoom_encoder", s.first},
+                      {"fx", z.pinhole.fx},
+                      {"fy", z.pinhole.fy},
+                      {"cx", z.pinhole.cx},
+                      {"cy", z.pinhole.cy},
+                      {"rms_px", r.rms_px},
+                      {"sigma", r.report["sigma"]},
+                      {"views_used", r.report["views_used"]}});
   }
   ZoomSessionResult res;
   try {
@@ -112,21 +129,25 @@ ZoomSessionResult run_zoom_session(const ZoomSessionOptions& o) {
       }
     }
     const double rms = n ? std::sqrt(s2 / n) : 0.0;
-    held.push_back({{"zoom_encoder", s.first},
-                    {"model", {{"fx", m.fx}, {"fy", m.fy}, {"cx", m.cx}, {"cy", m.cy}}},
-                    {"measured", {{"fx", meas.fx}, {"fy", meas.fy}, {"cx", meas.cx}, {"cy", meas.cy}}},
-                    {"fx_error_fraction", m.fx / meas.fx - 1.0},
-                    {"fy_error_fraction", m.fy / meas.fy - 1.0},
-                    {"principal_point_error_px", std::hypot(m.cx - meas.cx, m.cy - meas.cy)},
-                    {"reprojection_rms_px", rms},
-                    {"own_calibration_rms_px", r.rms_px},
-                    {"clamped", zi->clamped}});
+    held.push_back(
+        {{"zoom_encoder", s.first},
+         {"model", {{"fx", m.fx}, {"fy", m.fy}, {"cx", m.cx}, {"cy", m.cy}}},
+         {"measured", {{"fx", meas.fx}, {"fy", meas.fy}, {"cx", meas.cx}, {"cy", meas.cy}}},
+         {"fx_error_fraction", m.fx / meas.fx - 1.0},
+         {"fy_error_fraction", m.fy / meas.fy - 1.0},
+         {"principal_point_error_px", std::hypot(m.cx - meas.cx, m.cy - meas.cy)},
+         {"reprojection_rms_px", rms},
+         {"own_calibration_rms_px", r.rms_px},
+         {"clamped", zi->clamped}});
     hx.push_back(s.first);
     hfx.push_back(meas.fx);
   }
   const nlohmann::json lens_json = zoom_lens_to_json(*res.lens);
-  res.report = {{"session", "zoom"}, {"created_utc", utc_now_iso8601()}, {"steps", fitted},
-                {"held_out", held}, {"zoom_lens", "zoom_lens.json"},
+  res.report = {{"session", "zoom"},
+                {"created_utc", utc_now_iso8601()},
+                {"steps", fitted},
+                {"held_out", held},
+                {"zoom_lens", "zoom_lens.json"},
                 {"outputs", {"zoom_lens.json", "report.json", "zoom.png"}}};
   {
     Plot p;

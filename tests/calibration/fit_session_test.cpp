@@ -1,6 +1,8 @@
 // The fit session on the synthetic rig's correspondences (one plane), and its bad-input paths: too
 // few and collinear correspondences end with a clear SessionError and leave an existing
 // calibration file byte-for-byte intact.
+#include "calibration/fit_session.hpp"
+
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -8,7 +10,6 @@
 #include <random>
 #include <sstream>
 
-#include "calibration/fit_session.hpp"
 #include "calibration/pairs_session.hpp"
 #include "calibration/pointing_file.hpp"
 #include "calibration/session_common.hpp"
@@ -20,7 +21,8 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("ptz_fit_test_" + name + "_" + std::to_string(::getpid()));
+  const fs::path p =
+      fs::temp_directory_path() / ("ptz_fit_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p.string();
@@ -53,8 +55,8 @@ Data synthetic() {
   d.nominal.rig_name = "synthetic test rig";
   d.nominal.master_width = o.master_width;
   d.nominal.master_height = o.master_height;
-  d.nominal.master_pinhole = {rig.master_focal_px(), rig.master_focal_px(), 0.5 * (o.master_width - 1),
-                              0.5 * (o.master_height - 1), 0};
+  d.nominal.master_pinhole = {rig.master_focal_px(), rig.master_focal_px(),
+                              0.5 * (o.master_width - 1), 0.5 * (o.master_height - 1), 0};
   d.nominal.slave_width = o.slave_width;
   d.nominal.slave_height = o.slave_height;
   d.nominal.slave_pinhole = {rig.slave_focal_px(), rig.slave_focal_px(), 0.5 * (o.slave_width - 1),
@@ -85,7 +87,8 @@ TEST(FitSession, FitsSelectsAndWritesAVersionedCalibrationNamingTheRig) {
   EXPECT_EQ(doc["version"], 1);
   EXPECT_EQ(doc["rig"]["name"], "synthetic test rig");
   EXPECT_TRUE(r.report["selection"]["recommended_within_budget"].get<bool>());
-  for (const char* f : {"report.json", "residuals.png", "error_vs_pan_tilt.png", "error_vs_range.png"}) {
+  for (const char* f :
+       {"report.json", "residuals.png", "error_vs_pan_tilt.png", "error_vs_range.png"}) {
     EXPECT_TRUE(fs::is_regular_file(o.out_dir + "/" + f)) << f;
   }
 }

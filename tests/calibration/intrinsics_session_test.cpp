@@ -1,5 +1,7 @@
 // The intrinsics session on real images (OpenCV's 13 chessboard views, 9x6, square 1), side by side
 // with a plain cv::calibrateCamera on the same views; and its bad-input paths.
+#include "calibration/intrinsics_session.hpp"
+
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -7,7 +9,6 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "calibration/intrinsics_session.hpp"
 #include "calibration/session_common.hpp"
 
 namespace ptz::calibration {
@@ -18,7 +19,8 @@ namespace fs = std::filesystem;
 std::string chessboard_dir() { return std::string(PTZ_SHARED_DATA_DIR) + "/opencv-chessboard"; }
 
 std::string temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("ptz_calib_test_" + name + "_" + std::to_string(::getpid()));
+  const fs::path p =
+      fs::temp_directory_path() / ("ptz_calib_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p.string();
@@ -40,7 +42,8 @@ TEST(IntrinsicsSession, MatchesPlainOpenCvOnTheRealChessboardViews) {
   std::vector<std::vector<cv::Point3f>> object_points;
   std::vector<cv::Point3f> board;
   for (int y = 0; y < 6; ++y)
-    for (int x = 0; x < 9; ++x) board.emplace_back(static_cast<float>(x), static_cast<float>(y), 0.f);
+    for (int x = 0; x < 9; ++x)
+      board.emplace_back(static_cast<float>(x), static_cast<float>(y), 0.f);
   cv::Size size;
   for (const auto& f : r.used_files) {
     const cv::Mat g = cv::imread(chessboard_dir() + "/" + f, cv::IMREAD_GRAYSCALE);
@@ -57,14 +60,14 @@ TEST(IntrinsicsSession, MatchesPlainOpenCvOnTheRealChessboardViews) {
   const double rms = cv::calibrateCamera(object_points, image_points, size, k, d, rv, tv);
 
   const auto& j = r.report;
-  std::printf("ours:   fx %.3f fy %.3f cx %.3f cy %.3f rms %.4f (views %d)\n", j["fx"].get<double>(),
-              j["fy"].get<double>(), j["cx"].get<double>(), j["cy"].get<double>(), j["rms_px"].get<double>(),
-              j["views_used"].get<int>());
-  std::printf("opencv: fx %.3f fy %.3f cx %.3f cy %.3f rms %.4f\n", k.at<double>(0, 0), k.at<double>(1, 1),
-              k.at<double>(0, 2), k.at<double>(1, 2), rms);
+  std::printf("ours:   fx %.3f fy %.3f cx %.3f cy %.3f rms %.4f (views %d)\n",
+              j["fx"].get<double>(), j["fy"].get<double>(), j["cx"].get<double>(),
+              j["cy"].get<double>(), j["rms_px"].get<double>(), j["views_used"].get<int>());
+  std::printf("opencv: fx %.3f fy %.3f cx %.3f cy %.3f rms %.4f\n", k.at<double>(0, 0),
+              k.at<double>(1, 1), k.at<double>(0, 2), k.at<double>(1, 2), rms);
   std::printf("sigma:  fx %.3f fy %.3f cx %.3f cy %.3f k1 %.5f\n", j["sigma"]["fx"].get<double>(),
-              j["sigma"]["fy"].get<double>(), j["sigma"]["cx"].get<double>(), j["sigma"]["cy"].get<double>(),
-              j["sigma"]["k1"].get<double>());
+              j["sigma"]["fy"].get<double>(), j["sigma"]["cx"].get<double>(),
+              j["sigma"]["cy"].get<double>(), j["sigma"]["k1"].get<double>());
   EXPECT_NEAR(j["fx"].get<double>() / k.at<double>(0, 0), 1.0, 0.005);
   EXPECT_NEAR(j["fy"].get<double>() / k.at<double>(1, 1), 1.0, 0.005);
   EXPECT_NEAR(j["cx"].get<double>(), k.at<double>(0, 2), 2.0);

@@ -2,12 +2,12 @@
 // `pairs` then `fit` recovers the scenario's true rig; `check` sees a drifted encoder; a rig that
 // does not answer ends the session with a message naming the device.
 #include <gtest/gtest.h>
+#include <sys/wait.h>
 
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
-#include <sys/wait.h>
 
 #include "calibration/app_sim_devices.hpp"
 #include "calibration/check_session.hpp"
@@ -22,13 +22,16 @@ namespace {
 namespace fs = std::filesystem;
 
 std::string temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("ptz_sim_calib_" + name + "_" + std::to_string(::getpid()));
+  const fs::path p =
+      fs::temp_directory_path() / ("ptz_sim_calib_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p.string();
 }
 
-sim::Scenario default_scenario() { return sim::load_scenario(std::string(PTZ_SIM_SCENARIO_DIR) + "/default.toml"); }
+sim::Scenario default_scenario() {
+  return sim::load_scenario(std::string(PTZ_SIM_SCENARIO_DIR) + "/default.toml");
+}
 
 core::LutGrid session_grid() {
   core::LutGrid g;
@@ -76,10 +79,11 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
   po.grid = session_grid();
   po.out_dir = temp_dir("pairs");
   const PairsResult pr = run_pairs_session(devices, nominal, po);
-  std::printf("pairs: %zu correspondences (%d features, %d rejected), %.3f s per correspondence "
-              "(virtual clock, slews included), compute %.1f s, iterations mean %.2f\n",
-              pr.pairs.size(), pr.features_tried, pr.features_rejected, pr.seconds_per_correspondence,
-              pr.compute_seconds, pr.report["iterations_mean"].get<double>());
+  std::printf(
+      "pairs: %zu correspondences (%d features, %d rejected), %.3f s per correspondence "
+      "(virtual clock, slews included), compute %.1f s, iterations mean %.2f\n",
+      pr.pairs.size(), pr.features_tried, pr.features_rejected, pr.seconds_per_correspondence,
+      pr.compute_seconds, pr.report["iterations_mean"].get<double>());
   for (const auto& w : pr.warnings) std::printf("  warning: %s\n", w.c_str());
   EXPECT_GE(pr.pairs.size(), 100u);
   EXPECT_LE(pr.seconds_per_correspondence, 2.0);
@@ -104,13 +108,20 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
     std::printf("%-34s %10.4f  goal %-7g %s\n", what, value, goal,
                 std::abs(value) <= goal ? "met" : "NOT MET");
   };
-  report("master fx error (fraction)", t["master_focal_px"]["error_fraction_fx"].get<double>(), 0.002);
-  report("master tilt zero error (mrad)", t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(), 0.1);
-  report("slave tilt zero error (mrad)", t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(), 0.1);
-  report("slave pan zero error (mrad)", t["encoder_zeros_mrad"]["slave_pan_zero_error"].get<double>(), 0.1);
-  report("slave base position error (mm)", t["slave_base_position_error_norm_mm"].get<double>(), 5.0);
-  report("master camera offset error (mm)", t["camera_offsets_mm"]["master_error_norm_mm"].get<double>(), 5.0);
-  report("slave camera offset error (mm)", t["camera_offsets_mm"]["slave_error_norm_mm"].get<double>(), 5.0);
+  report("master fx error (fraction)", t["master_focal_px"]["error_fraction_fx"].get<double>(),
+         0.002);
+  report("master tilt zero error (mrad)",
+         t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(), 0.1);
+  report("slave tilt zero error (mrad)",
+         t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(), 0.1);
+  report("slave pan zero error (mrad)",
+         t["encoder_zeros_mrad"]["slave_pan_zero_error"].get<double>(), 0.1);
+  report("slave base position error (mm)", t["slave_base_position_error_norm_mm"].get<double>(),
+         5.0);
+  report("master camera offset error (mm)",
+         t["camera_offsets_mm"]["master_error_norm_mm"].get<double>(), 5.0);
+  report("slave camera offset error (mm)",
+         t["camera_offsets_mm"]["slave_error_norm_mm"].get<double>(), 5.0);
 
   // check: the stored calibration on the same rig shows no drift; after the slave pan encoder
   // slips by 10 mrad it does.
@@ -173,7 +184,8 @@ TEST(SimCalibration, AnAxisThatStopsAnsweringEndsTheSessionNamingIt) {
 
 int run(const std::string& args, std::string* output) {
   const std::string out = temp_dir("cli") + "/out.txt";
-  const std::string cmd = std::string(PTZ_BINARY_DIR) + "/bin/ptztrack-calib " + args + " > " + out + " 2>&1";
+  const std::string cmd =
+      std::string(PTZ_BINARY_DIR) + "/bin/ptztrack-calib " + args + " > " + out + " 2>&1";
   const int status = std::system(cmd.c_str());
   std::ifstream in(out);
   std::stringstream s;

@@ -22,7 +22,8 @@ constexpr int kW = 640, kH = 480;
 constexpr double kSquare = 0.03;
 
 std::string temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("ptz_zoom_test_" + name + "_" + std::to_string(::getpid()));
+  const fs::path p =
+      fs::temp_directory_path() / ("ptz_zoom_test_" + name + "_" + std::to_string(::getpid()));
   fs::remove_all(p);
   fs::create_directories(p);
   return p.string();
@@ -38,8 +39,8 @@ core::BrownConradyCamera true_lens(double z) {
 
 // Renders a 9x6-inner-corner board (10x7 squares, white margin) at camera_from_board = (R, t),
 // 2x2 supersampled, with noise.
-cv::Mat render(const core::BrownConradyCamera& cam, const Eigen::Matrix3d& r, const Eigen::Vector3d& t,
-               std::mt19937_64& rng) {
+cv::Mat render(const core::BrownConradyCamera& cam, const Eigen::Matrix3d& r,
+               const Eigen::Vector3d& t, std::mt19937_64& rng) {
   constexpr int kStep = 4;
   const int gw = kW / kStep + 2, gh = kH / kStep + 2;
   std::vector<Eigen::Vector2d> grid(static_cast<size_t>(gw * gh));
@@ -67,7 +68,8 @@ cv::Mat render(const core::BrownConradyCamera& cam, const Eigen::Matrix3d& r, co
       const double bx = bp.x() / bp.z() / kSquare, by = bp.y() / bp.z() / kSquare;
       float val = 0.5f;
       if (bx >= -1 && bx < 9 && by >= -1 && by < 6) {
-        val = ((static_cast<int>(std::floor(bx)) + static_cast<int>(std::floor(by))) & 1) ? 0.9f : 0.1f;
+        val = ((static_cast<int>(std::floor(bx)) + static_cast<int>(std::floor(by))) & 1) ? 0.9f
+                                                                                          : 0.1f;
       } else if (bx >= -2 && bx < 10 && by >= -2 && by < 7) {
         val = 0.9f;
       }
@@ -90,9 +92,14 @@ std::string render_views(double z, const std::string& root) {
   fs::create_directories(dir);
   std::mt19937_64 rng(static_cast<std::uint64_t>(z) + 1);
   const double distance = cam.pinhole().fx * 10 * kSquare / (0.55 * kW);
-  const double shifts[][4] = {{0, 0, 0.4, 0},   {0.25, 0.2, -0.4, 0.3}, {-0.25, 0.2, 0.3, -0.4},
-                              {0.25, -0.2, 0, 0.5}, {-0.25, -0.2, -0.5, 0}, {0.1, 0.25, 0.5, 0.4},
-                              {-0.1, -0.25, -0.3, -0.5}, {0.3, 0, 0, -0.45}};
+  const double shifts[][4] = {{0, 0, 0.4, 0},
+                              {0.25, 0.2, -0.4, 0.3},
+                              {-0.25, 0.2, 0.3, -0.4},
+                              {0.25, -0.2, 0, 0.5},
+                              {-0.25, -0.2, -0.5, 0},
+                              {0.1, 0.25, 0.5, 0.4},
+                              {-0.1, -0.25, -0.3, -0.5},
+                              {0.3, 0, 0, -0.45}};
   int k = 0;
   for (const auto& s : shifts) {
     const Eigen::Matrix3d r = (Eigen::AngleAxisd(s[2] * 0.9, Eigen::Vector3d::UnitX()) *
@@ -110,7 +117,8 @@ std::string render_views(double z, const std::string& root) {
 TEST(ZoomSession, InterpolatedLensMatchesHeldOutSteps) {
   const std::string root = temp_dir("views");
   ZoomSessionOptions o;
-  for (double z : {0.0, 250.0, 500.0, 750.0, 1000.0}) o.steps.emplace_back(z, render_views(z, root));
+  for (double z : {0.0, 250.0, 500.0, 750.0, 1000.0})
+    o.steps.emplace_back(z, render_views(z, root));
   for (double z : {125.0, 625.0}) o.holdout.emplace_back(z, render_views(z, root));
   o.square_size = kSquare;
   o.out_dir = temp_dir("out");
@@ -121,9 +129,11 @@ TEST(ZoomSession, InterpolatedLensMatchesHeldOutSteps) {
     const double z = h["zoom_encoder"].get<double>();
     const core::Pinhole truth = true_lens(z).pinhole();
     const auto model = r.lens->intrinsics_at(z)->pinhole;
-    std::printf("held-out zoom %.0f: model fx %.2f (true %.2f), vs measured %.3f %%; pp err %.2f px; rms %.3f px\n",
-                z, model.fx, truth.fx, 100 * h["fx_error_fraction"].get<double>(),
-                h["principal_point_error_px"].get<double>(), h["reprojection_rms_px"].get<double>());
+    std::printf(
+        "held-out zoom %.0f: model fx %.2f (true %.2f), vs measured %.3f %%; pp err %.2f px; rms "
+        "%.3f px\n",
+        z, model.fx, truth.fx, 100 * h["fx_error_fraction"].get<double>(),
+        h["principal_point_error_px"].get<double>(), h["reprojection_rms_px"].get<double>());
     // Against the true lens: the interpolated model carries the neighbouring steps' calibration
     // errors (8 synthetic views each). The held-out step's own calibration is noisier still
     // (printed: model vs measured), so the model is judged against the truth and by how well it
