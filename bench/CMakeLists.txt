@@ -10,7 +10,8 @@ foreach(module IN LISTS PTZ_ENABLED_MODULES)
   list(APPEND PTZ_BENCH_LIBS ptz_${module})
 endforeach()
 add_executable(ptztrack-bench ${PTZ_BENCH_SOURCES})
-target_compile_definitions(ptztrack-bench PRIVATE PTZ_SHARED_DATA_DIR="${PTZ_SHARED_DATA_DIR}")
+target_compile_definitions(ptztrack-bench PRIVATE PTZ_SHARED_DATA_DIR="${PTZ_SHARED_DATA_DIR}"
+  PTZ_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 # Suites that also need a lower-level module than their own (e.g. tracking_* on sim sequences)
 # test PTZ_BENCH_HAVE_<MODULE>.
 foreach(module IN LISTS PTZ_ENABLED_MODULES)

@@ -20,7 +20,7 @@ namespace {
 constexpr const char* kRelease = "0.1.0";
 
 void usage(std::ostream& out) {
-  out << "usage: ptztrackd --config FILE [--duration S] [--track-log FILE] [--rt-priority N]\n"
+  out << "usage: ptztrackd --config FILE [--duration S] [--track-log FILE] [--record DIR] [--rt-priority N]\n"
          "                 run the rig (until SIGTERM, or for S seconds, then print a summary)\n"
          "       ptztrackd --check-config FILE   validate FILE and exit (0 if valid)\n"
          "       ptztrackd --simulate SCENARIO [--duration S]\n"
@@ -105,7 +105,8 @@ int run_rig(const ptz::daemon::Config& config, ptz::daemon::RealtimeOptions opti
               "\"latency_p99_ms\":%.2f,\"fps_master\":%.2f,\"fps_slave\":%.2f,"
               "\"master_frames\":%llu,\"slave_frames\":%llu,\"dropped\":%llu,"
               "\"drop_fraction\":%.4f,\"control_overruns\":%llu,\"control_cycles\":%llu,"
-              "\"setpoints_outside_limits\":%llu,\"cpu_ms_per_frame\":%.2f,\"faults\":\"%s\"}\n",
+              "\"setpoints_outside_limits\":%llu,\"cpu_ms_per_frame\":%.2f,\"recorded_frames\":%llu,"
+              "\"record_dropped_frames\":%llu,\"recorded_mb\":%.1f,\"cpu_s\":%.2f,\"faults\":\"%s\"}\n",
               s.wall_s, s.latency_p50_ms, s.latency_p99_ms, s.fps_master, s.fps_slave,
               static_cast<unsigned long long>(s.master_frames),
               static_cast<unsigned long long>(s.slave_frames),
@@ -113,6 +114,8 @@ int run_rig(const ptz::daemon::Config& config, ptz::daemon::RealtimeOptions opti
               s.drop_fraction(), static_cast<unsigned long long>(s.control_overruns),
               static_cast<unsigned long long>(s.control_cycles),
               static_cast<unsigned long long>(s.setpoints_outside_limits), s.cpu_ms_per_frame,
+              static_cast<unsigned long long>(s.recorded_frames),
+              static_cast<unsigned long long>(s.record_dropped_frames), s.recorded_mb, s.cpu_s,
               faults.c_str());
   std::fflush(stdout);
   return s.setpoints_outside_limits == 0 ? 0 : 1;
@@ -141,6 +144,8 @@ int main(int argc, char** argv) {
       duration_given = true;
     } else if (arg == "--track-log" && i + 1 < argc) {
       rt.track_log = argv[++i];
+    } else if (arg == "--record" && i + 1 < argc) {
+      rt.record_dir = argv[++i];
     } else if (arg == "--rt-priority" && i + 1 < argc) {
       char* end = nullptr;
       const long p = std::strtol(argv[++i], &end, 10);

@@ -12,6 +12,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <sstream>
 #include <mutex>
 #include <optional>
 #include <stdexcept>
@@ -30,6 +31,7 @@
 #include "daemon/sd_notify.hpp"
 #include "daemon/tcp_server.hpp"
 #include "daemon/watchdog.hpp"
+#include "sim/recording/recorder.hpp"
 
 namespace ptz::daemon {
 namespace {
@@ -223,14 +225,15 @@ struct RealtimeDaemon::Impl {
   }
 
   // --- threads -------------------------------------------------------------------------------
-  void capture_loop(drivers::Camera* camera, FrameMailbox* box, std::atomic<std::int64_t>* last_ns,
-                    int slot) {
+  void capture_loop(drivers::Camera* camera, int camera_index, FrameMailbox* box,
+                    std::atomic<std::int64_t>* last_ns, int slot) {
     drivers::Frame frame;
     while (!stopping.load()) {
       monitor.check_in(slot, now_ns());
       if (!camera->take_latest(&frame, 100'000'000).is_ok()) continue;
       if (frame.status == drivers::FrameStatus::kFailed) continue;
       last_ns->store(now_ns());
+      if (recorder) recorder->record_frame(static_cast<std::uint16_t>(camera_index), frame);
       box->put(&frame);
     }
   }
@@ -361,6 +364,7 @@ struct RealtimeDaemon::Impl {
       bool drive_fault = false;
       for (int i = 0; i < 4; ++i) {
         if (axes[i]->read(&states[i]).is_ok()) {
+          if (recorder) recorder->record_axis(static_cast<std::uint16_t>(i), states[i]);
           m_drive_state[i]->set(static_cast<double>(states[i].drive_state));
           axis_state[i].store(states[i].position_rad);
           axis_drive[i].store(static_cast<int>(states[i].drive_state));
@@ -645,6 +649,10 @@ struct RealtimeDaemon::Impl {
           *track_log << line;
           track_log->flush();
         }
+        if (recorder) {
+          recorder->record_text(sim::recording::TextStream::kDaemonOutput, s.exposure_ns,
+                                line.substr(0, line.size() - 1));
+        }
         const Eigen::Vector2d err(s.report.offset_pan_rad, s.report.offset_tilt_rad);
         m_pointing_error->set(err.norm() * models.slave_camera->pinhole().fx);
         if (cot && j.contains("lat_deg")) {
@@ -683,12 +691,49 @@ struct RealtimeDaemon::Impl {
   }
 
   // --- lifecycle -----------------------------------------------------------------------------
+  // The recording's manifest holds what replay and a person need: configuration, calibration,
+  // cameras (stream index = camera index) and axes (stream index = axis index). docs/recording.md.
+  void start_recorder() {
+    auto text = [](const std::string& path) {
+      std::ifstream in(path);
+      std::stringstream ss;
+      ss << in.rdbuf();
+      return ss.str();
+    };
+    json cameras = json::array();
+    for (const auto* c : {&config.master.camera, &config.slave.camera}) {
+      cameras.push_back({{"name", cameras.empty() ? "master" : "slave"},
+                         {"device", c->device},
+                         {"width", c->width},
+                         {"height", c->height},
+                         {"pixel_format", c->pixel_format},
+                         {"fps", c->fps},
+                         {"exposure_s", c->exposure_us * 1e-6}});
+    }
+    json manifest = {{"source", "ptztrackd"},
+                     {"release", options.release},
+                     {"start_ns", now_ns()},
+                     {"config_file", config.file},
+                     {"config_toml", text(config.file)},
+                     {"calibration_file", config.calibration_file},
+                     {"calibration", text(config.calibration_file)},
+                     {"slave_intrinsics_yaml", text(config.slave_intrinsics_file)},
+                     {"cameras", cameras},
+                     {"axes", json::array({"master_pan", "master_tilt", "slave_pan", "slave_tilt"})},
+                     {"text_streams", {{"0", "daemon output (TRACK lines)"}}}};
+    sim::recording::RecorderOptions o;
+    o.dir = options.record_dir;
+    o.disk_budget_bytes = options.record_budget_bytes;
+    recorder = std::make_unique<sim::recording::Recorder>(o, std::move(manifest));
+  }
+
   void start() {
     if (!config.outputs.token_file.empty()) token = read_token_file(config.outputs.token_file);
     if (!options.track_log.empty()) {
       track_log = std::make_unique<std::ofstream>(options.track_log, std::ios::trunc);
       if (!*track_log) throw std::runtime_error(options.track_log + ": cannot open the track log");
     }
+    if (!options.record_dir.empty()) start_recorder();
     notifier.status("configuring devices");
     for (drivers::Axis* a : hardware.axes()) {
       a->configure();
@@ -748,10 +793,10 @@ struct RealtimeDaemon::Impl {
     const int s_io = monitor.add("io", gap, t);
     mode.store(static_cast<int>(Mode::kTracking));
     threads.emplace_back([=, this] {
-      capture_loop(hardware.master.camera.get(), &master_box, &last_master_frame_ns, s_cap_m);
+      capture_loop(hardware.master.camera.get(), 0, &master_box, &last_master_frame_ns, s_cap_m);
     });
     threads.emplace_back([=, this] {
-      capture_loop(hardware.slave.camera.get(), &slave_box, &last_slave_frame_ns, s_cap_s);
+      capture_loop(hardware.slave.camera.get(), 1, &slave_box, &last_slave_frame_ns, s_cap_s);
     });
     threads.emplace_back([=, this] { master_vision_loop(s_vis_m); });
     threads.emplace_back([=, this] { slave_vision_loop(s_vis_s); });
@@ -796,6 +841,14 @@ struct RealtimeDaemon::Impl {
     {
       std::lock_guard lock(faults_mutex);
       summary.faults = all_faults;
+    }
+    if (recorder) {
+      recorder->stop();
+      const auto st = recorder->stats();
+      summary.recorded_frames = st.frames_written;
+      summary.record_dropped_frames = st.frames_dropped;
+      summary.recorded_mb = static_cast<double>(st.bytes_written) / 1e6;
+      if (!st.error.empty()) std::fprintf(stderr, "ptztrackd: recording: %s\n", st.error.c_str());
     }
     for (const auto* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) {
       const drivers::CameraCounters k = c->counters();
@@ -891,6 +944,7 @@ struct RealtimeDaemon::Impl {
   bool have_last_position = false, velocity_valid = false;
   double fps_master = 0.0, fps_slave = 0.0;
   std::unique_ptr<std::ofstream> track_log;
+  std::unique_ptr<sim::recording::Recorder> recorder;
 
   std::mutex faults_mutex;
   std::vector<std::string> active_faults, all_faults;

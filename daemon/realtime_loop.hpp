@@ -33,6 +33,8 @@ struct RealtimeOptions {
   double master_move_interval_s = 1.0;  // at most one master re-centring move per interval
   double camera_lost_after_s = 0.5;  // no frame for this long: hold the slave, report the fault
   std::string track_log;             // write every TRACK line here as well ("" = no)
+  std::string record_dir;            // record frames, encoder samples and outputs here ("" = no)
+  std::uint64_t record_budget_bytes = 8ull << 30;  // disk budget (oldest segments dropped)
   std::string release = "0.1.0";
 };
 
@@ -48,6 +50,8 @@ struct RealtimeSummary {
   double fps_master = 0.0, fps_slave = 0.0;
   double cpu_ms_per_frame = 0.0;
   std::vector<std::string> faults;                        // every fault seen, in order
+  std::uint64_t recorded_frames = 0, record_dropped_frames = 0;  // --record
+  double recorded_mb = 0.0;
   double drop_fraction() const;
 };
 

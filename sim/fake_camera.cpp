@@ -100,10 +100,13 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
   const auto realtime_ns = std::chrono::duration_cast<std::chrono::nanoseconds>(
                                std::chrono::system_clock::now().time_since_epoch())
                                .count();
-  arv_buffer_set_timestamp(buffer, static_cast<guint64>(
-                                       realtime_ns - static_cast<std::int64_t>(spec_.exposure_s * 1e9)));
+  const auto exposure_ns = static_cast<std::int64_t>(spec_.exposure_s * 1e9);
+  arv_buffer_set_timestamp(buffer, static_cast<guint64>(realtime_ns - exposure_ns));
   if (source_) {  // replay: the recorded frame, as it was served
-    const bool have = source_(data, static_cast<int>(width), static_cast<int>(height));
+    drivers::TimeNs mid = now - exposure_ns / 2;
+    const bool have = source_(data, static_cast<int>(width), static_cast<int>(height), &mid);
+    // Stamped with its recorded exposure (on the replay's time line), not with when it is served.
+    arv_buffer_set_timestamp(buffer, static_cast<guint64>(realtime_ns - (now - mid) - exposure_ns / 2));
     if (have) frames_.fetch_add(1);
     return;
   }

@@ -463,8 +463,8 @@ int run_replay(const Args& args) {
   for (size_t i = 0; i < sc->cameras.size(); ++i) {
     const CameraSpec& c = sc->cameras[i];
     cams.push_back(std::make_unique<FakeGvCamera>(
-        c, [r = src.get(), i](std::uint8_t* out, int w, int h) {
-          return r->fill_frame(i, out, w, h, steady_ns());
+        c, [r = src.get(), i](std::uint8_t* out, int w, int h, ptz::drivers::TimeNs* mid) {
+          return r->fill_frame(i, out, w, h, steady_ns(), mid);
         }));
     cams.back()->start();
     std::fprintf(stderr, "ptztrack-sim: replay camera %s (%s, %dx%d %s @ %.1f Hz) on %s\n",

@@ -132,7 +132,8 @@ void ReplaySource::loader() {
   }
 }
 
-bool ReplaySource::fill_frame(size_t camera, std::uint8_t* out, int width, int height, TimeNs now) {
+bool ReplaySource::fill_frame(size_t camera, std::uint8_t* out, int width, int height, TimeNs now,
+                              TimeNs* exposure_mid_ns) {
   std::shared_ptr<const Record> r;
   {
     std::lock_guard lock(mutex_);
@@ -155,6 +156,7 @@ bool ReplaySource::fill_frame(size_t camera, std::uint8_t* out, int width, int h
     r = s.current ? s.current : s.pending.empty() ? nullptr : s.pending.front();
     if (!r) return false;
   }
+  if (exposure_mid_ns != nullptr) *exposure_mid_ns = replay_time(r->header.time_ns);
   const FramePayload& f = *r->frame();
   const std::uint8_t* px = r->pixels();
   const int fw = static_cast<int>(f.width), fh = static_cast<int>(f.height);

@@ -54,7 +54,9 @@ class ReplaySource {
   // part when sizes differ) — in order, skipping only frames more than 0.1 s overdue; the previous
   // one again when none is due; before the first is due, the first (pre-roll). False when the
   // camera has no frame loaded at all.
-  bool fill_frame(size_t camera, std::uint8_t* out, int width, int height, TimeNs now);
+  // `exposure_mid_ns`: the served frame's recorded exposure mid-point on the replay's time line.
+  bool fill_frame(size_t camera, std::uint8_t* out, int width, int height, TimeNs now,
+                  TimeNs* exposure_mid_ns = nullptr);
   // Axis i: the newest sample due at `now`. False before the first.
   bool axis_sample(size_t axis, TimeNs now, AxisSamplePayload* out);
 

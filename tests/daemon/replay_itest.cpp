@@ -1,0 +1,152 @@
+// Record -> replay -> compare, through the real protocols (the daemon's regression use of
+// recordings, as gpsd does with its logs):
+//   1. ptztrack-sim --record R serves the default scenario while the unmodified ptztrackd tracks it
+//      (and records its own side with --record D: both 1 MP cameras at 30 fps, encoders, TRACK);
+//   2. ptztrack-sim --replay R serves the recorded frames and encoder samples through the same fake
+//      cameras and drives to a second, fresh ptztrackd;
+//   3. the two TRACK outputs agree: aligned in time by the target's azimuth, for the samples ranged
+//      in both runs the directions agree within 2 mrad and the ranges within their combined
+//      2 sigma, in >= 90 % of them (and >= half of the first run's ranged samples ranged again).
+// Also: the daemon's recorder lost no frame (the throughput figure of docs/recording.md).
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+
+#include "sim/recording/reader.hpp"
+#include "tests/daemon/e2e_support.hpp"
+
+namespace {
+
+using namespace ptz::daemon::testing;
+
+struct Sample {
+  double t_s = 0, az_rad = 0, el_rad = 0;
+  bool ranged = false;
+  double range_m = 0, sigma_m = 0;
+};
+
+std::vector<Sample> samples(const std::vector<json>& tracks) {
+  std::vector<Sample> out;
+  for (const auto& t : tracks) {
+    if (t.value("class", "") != "TRACK") continue;
+    Sample s;
+    s.t_s = static_cast<double>(t["mono_ns"].get<std::int64_t>()) * 1e-9;
+    s.az_rad = t["az_deg"].get<double>() * M_PI / 180.0;
+    s.el_rad = t["el_deg"].get<double>() * M_PI / 180.0;
+    s.ranged = t.contains("range_m");
+    if (s.ranged) {
+      s.range_m = t["range_m"].get<double>();
+      s.sigma_m = t["range_sigma_m"].get<double>();
+    }
+    out.push_back(s);
+  }
+  return out;
+}
+
+// The sample of `b` nearest time `t` (b sorted by time).
+const Sample* nearest(const std::vector<Sample>& b, double t, double within_s) {
+  const auto it = std::lower_bound(b.begin(), b.end(), t,
+                                   [](const Sample& s, double v) { return s.t_s < v; });
+  const Sample* best = nullptr;
+  for (auto c : {it, it == b.begin() ? it : std::prev(it)}) {
+    if (c == b.end()) continue;
+    if (std::abs(c->t_s - t) <= within_s && (!best || std::abs(c->t_s - t) < std::abs(best->t_s - t))) {
+      best = &*c;
+    }
+  }
+  return best;
+}
+
+TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
+  RUN_IN_NETNS("RecordReplay.ReplayingARecordingReproducesTheDaemonsTrackOutput");
+  Rig rig;
+  rig.write_config();
+  const fs::path sim_rec = rig.dir / "sim-recording", daemon_rec = rig.dir / "daemon-recording";
+  json first_summary;
+  {
+    Child sim({kBin + "ptztrack-sim", "--scenario", kSource + "/sim/scenarios/default.toml",
+               "--duration", "60", "--record", sim_rec.string()},
+              rig.dir, "sim1");
+    ASSERT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
+    Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "36",
+                  "--track-log", (rig.dir / "tracks1.jsonl").string(), "--record",
+                  daemon_rec.string()},
+                 rig.dir, "daemon1");
+    ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
+    first_summary = json::parse(read_file(daemon.out));
+    kill(sim.pid, SIGINT);
+    sim.wait_exit(30.0);
+  }
+  // The daemon's recorder kept up with both cameras.
+  std::printf("record: %s\n", first_summary.dump().c_str());
+  EXPECT_EQ(first_summary["record_dropped_frames"].get<int>(), 0);
+  EXPECT_GE(first_summary["recorded_frames"].get<double>(),
+            0.99 * (first_summary["master_frames"].get<double>() +
+                    first_summary["slave_frames"].get<double>()));
+  {
+    ptz::sim::recording::RecordingReader reader(daemon_rec.string());
+    EXPECT_EQ(reader.manifest().value("source", ""), "ptztrackd");
+    EXPECT_NE(reader.manifest().value("config_toml", "").find("[master.camera]"), std::string::npos);
+  }
+  fs::remove_all(daemon_rec);  // ~2 GB
+
+  {
+    Child replay({kBin + "ptztrack-sim", "--replay", sim_rec.string()}, rig.dir, "replay");
+    ASSERT_TRUE(replay.wait_stderr("drive slave_tilt:", 90.0)) << read_file(replay.err);
+    Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "36",
+                  "--track-log", (rig.dir / "tracks2.jsonl").string()},
+                 rig.dir, "daemon2");
+    ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
+    kill(replay.pid, SIGINT);
+    replay.wait_exit(30.0);
+    // Commands reached the replayed drives and were logged, not obeyed.
+    EXPECT_NE(read_file(replay.err).find("not obeyed"), std::string::npos) << read_file(replay.err);
+  }
+  fs::remove_all(sim_rec);
+
+  const auto a = samples(read_tracks(rig.dir / "tracks1.jsonl"));
+  const auto b = samples(read_tracks(rig.dir / "tracks2.jsonl"));
+  ASSERT_GT(a.size(), 200u);
+  ASSERT_GT(b.size(), 200u);
+  // Time offset between the runs: where the replay's target reaches the first run's azimuths (the
+  // car's azimuth grows monotonically), median over the first run's samples.
+  std::vector<double> offsets;
+  for (const auto& s : a) {
+    for (size_t i = 1; i < b.size(); ++i) {
+      if ((b[i - 1].az_rad - s.az_rad) * (b[i].az_rad - s.az_rad) <= 0 &&
+          std::abs(b[i].t_s - b[i - 1].t_s) < 0.1 && std::abs(b[i].az_rad - b[i - 1].az_rad) > 1e-6) {
+        const double f = (s.az_rad - b[i - 1].az_rad) / (b[i].az_rad - b[i - 1].az_rad);
+        offsets.push_back(b[i - 1].t_s + f * (b[i].t_s - b[i - 1].t_s) - s.t_s);
+        break;
+      }
+    }
+  }
+  ASSERT_GT(offsets.size(), 100u);
+  std::nth_element(offsets.begin(), offsets.begin() + offsets.size() / 2, offsets.end());
+  const double offset = offsets[offsets.size() / 2];
+
+  // Compared: the ranged TRACK samples (the daemon's output of record). Unranged samples carry the
+  // track's prediction, and which tentative track is selected may differ between runs.
+  int compared = 0, ranged_first = 0, direction_ok = 0, range_ok = 0;
+  for (const auto& s : a) {
+    if (!s.ranged) continue;
+    ++ranged_first;
+    const Sample* r = nearest(b, s.t_s + offset, 0.017);  // the same frame, half a period
+    if (r == nullptr || !r->ranged) continue;
+    ++compared;
+    const double d = std::hypot((r->az_rad - s.az_rad) * std::cos(s.el_rad), r->el_rad - s.el_rad);
+    direction_ok += d <= 2e-3;
+    range_ok += std::abs(r->range_m - s.range_m) <= 2.0 * std::hypot(r->sigma_m, s.sigma_m);
+  }
+  std::printf("replay compare: offset %.3f s, %d of %d ranged samples ranged on replay too, "
+              "direction within 2 mrad %.1f %%, range within combined 2 sigma %.1f %%\n",
+              offset, compared, ranged_first, 100.0 * direction_ok / std::max(1, compared),
+              100.0 * range_ok / std::max(1, compared));
+  ASSERT_GT(compared, 100);
+  EXPECT_GE(double(compared) / ranged_first, 0.5);
+  EXPECT_GE(double(direction_ok) / compared, 0.9);
+  EXPECT_GE(double(range_ok) / compared, 0.9);
+}
+
+}  // namespace
