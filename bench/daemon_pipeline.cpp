@@ -58,13 +58,14 @@ json realtime_run(double seconds, const fs::path& dir) {
   const std::string d = dir.string();
   const std::string script =
       "set -e; '" + bin + "/ptztrack-sim' --scenario '" + src + "/sim/scenarios/default.toml' --duration " +
-      std::to_string(static_cast<int>(seconds + 25)) + " --truth '" + d + "/truth.jsonl' > '" + d +
+      std::to_string(static_cast<int>(seconds + 60)) + " --truth '" + d + "/truth.jsonl' > '" + d +
       "/sim.out' 2> '" + d + "/sim.err' & sim=$!; "
       "for i in $(seq 1 240); do grep -q 'drive slave_tilt:' '" + d + "/sim.err' && break; sleep 0.5; done; "
       "'" + bin + "/ptztrackd' --config '" + d + "/ptztrackd.toml' --duration " +
       std::to_string(seconds) + " --track-log '" + d + "/tracks.jsonl' > '" + d + "/daemon.out' 2> '" + d +
-      "/daemon.err'; rc=$?; kill -INT $sim; wait $sim || true; exit $rc";
-  const std::string cmd = src + "/tools/netns.sh bash -c \"" + script + "\"";
+      "/daemon.err' || rc=$?; kill -INT $sim 2>/dev/null || true; wait $sim || true; exit ${rc:-0}";
+  std::ofstream(dir / "run.sh") << script << "\n";
+  const std::string cmd = src + "/tools/netns.sh bash '" + (dir / "run.sh").string() + "'";
   if (std::system(cmd.c_str()) != 0) {
     return {{"mode", "realtime"}, {"error", "ptztrackd failed: " + slurp(dir / "daemon.err")}};
   }
