@@ -59,7 +59,7 @@ TEST(SlaveLocatorOnSequence, BenchmarkRmsAtMostOnePixel) {
       const double e = (est - v.target_px).norm();
       if (std::getenv("PTZ_LOCATOR_VERBOSE") != nullptr) {
         std::printf("frame %d target %d err %.3f px (%+.3f, %+.3f) %s conf %.3f det box %.0f,%.0f "
-                    "%.0fx%.0f truth box %.0f,%.0f %.0fx%.0f sil %dx%d\n",
+                    "%.0fx%.0f truth box %d,%d %dx%d sil %dx%d\n",
                     i, t.id, e, est.x() - v.target_px.x(), est.y() - v.target_px.y(),
                     to_string(loc.status), loc.confidence, best->box_px.x, best->box_px.y,
                     best->box_px.width, best->box_px.height, t.box_px.x, t.box_px.y,
