@@ -200,6 +200,15 @@ std::vector<drivers::Axis*> RigHardware::axes() const {
   return out;
 }
 
+control::AxisLimiterOptions limiter_options(const drivers::AxisLimits& l) {
+  control::AxisLimiterOptions o;
+  o.min_position_rad = l.min_rad;
+  o.max_position_rad = l.max_rad;
+  o.max_velocity_rad_s = l.max_velocity_rad_s;
+  o.max_acceleration_rad_s2 = l.max_acceleration_rad_s2;
+  return o;
+}
+
 bool parse_udp_interface(const std::string& text, UdpAddress* out, std::string* error) {
   const size_t last = text.rfind(':');
   if (text.rfind("udp:", 0) != 0 || last <= 4) {

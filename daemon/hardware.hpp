@@ -10,6 +10,7 @@
 #include <string>
 #include <vector>
 
+#include "control/axis_limiter.hpp"
 #include "daemon/config.hpp"
 #include "drivers/axis.hpp"
 #include "drivers/camera.hpp"
@@ -51,6 +52,9 @@ struct HardwareOptions {
 // "FILE: master.pan: reason" for a bad interface or address, an unreadable Modbus profile, or a
 // camera backend other than "aravis" (the in-process backend runs only on the virtual clock).
 RigHardware open_rig_hardware(const Config& config, const HardwareOptions& options = {});
+
+// The rate limiter of an axis's soft limits (manual slews, the pointing controller in simulation).
+control::AxisLimiterOptions limiter_options(const drivers::AxisLimits& limits);
 
 // "udp:HOST:PORT" / "can0" / "tcp:HOST:PORT" / "rtu:/dev/X:BAUD" parsing, exposed for tests.
 struct UdpAddress {

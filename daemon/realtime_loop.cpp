@@ -131,15 +131,6 @@ bool try_realtime(int priority) {
   return pthread_setschedparam(pthread_self(), SCHED_FIFO, &p) == 0;
 }
 
-control::AxisLimiterOptions limiter_for(const drivers::AxisLimits& l) {
-  control::AxisLimiterOptions o;
-  o.min_position_rad = l.min_rad;
-  o.max_position_rad = l.max_rad;
-  o.max_velocity_rad_s = l.max_velocity_rad_s;
-  o.max_acceleration_rad_s2 = l.max_acceleration_rad_s2;
-  return o;
-}
-
 // Operator modes (requests from clients and SIGTERM).
 enum class Mode : int { kTracking, kManual, kPark, kIdle };
 
@@ -333,7 +324,8 @@ struct RealtimeDaemon::Impl {
     drivers::Axis& st = *hardware.slave.tilt;
     drivers::Axis* axes[4] = {&mp, &mt, &sp, &st};
     drivers::AxisState states[4];
-    control::AxisLimiter manual_pan(limiter_for(sp.limits())), manual_tilt(limiter_for(st.limits()));
+    control::AxisLimiter manual_pan(limiter_options(sp.limits()));
+    control::AxisLimiter manual_tilt(limiter_options(st.limits()));
     Mode last_mode = Mode::kIdle;
     std::uint64_t last_master_seen = 0;
     std::int64_t next_master_move_ns = 0;

@@ -11,7 +11,7 @@
 #include <string>
 
 #include "calibration/pointing_file.hpp"
-#include "daemon/rig_models.hpp"
+#include "calibration/intrinsics_session.hpp"
 #include "sim/rig_sim.hpp"
 #include "sim/scenario.hpp"
 
@@ -56,7 +56,13 @@ int main(int argc, char** argv) {
     cal.report.reason = "simulator truth (ptztrack-sim-calibration), not a fit";
     std::filesystem::create_directories(out);
     ptz::calibration::save_pointing_calibration(cal, out + "/calibration.json");
-    ptz::daemon::write_intrinsics_yaml(out + "/slave_intrinsics.yaml", *slave_bc);
+    const ptz::core::Pinhole& p = slave_bc->pinhole();
+    const ptz::core::BrownConrady& d = slave_bc->distortion();
+    ptz::calibration::write_intrinsics_yaml(
+        out + "/slave_intrinsics.yaml",
+        (cv::Mat_<double>(3, 3) << p.fx, p.skew, p.cx, 0, p.fy, p.cy, 0, 0, 1),
+        (cv::Mat_<double>(1, 5) << d.k1, d.k2, d.p1, d.p2, d.k3), slave_bc->width(),
+        slave_bc->height());
     std::printf("%s/calibration.json\n%s/slave_intrinsics.yaml\n", out.c_str(), out.c_str());
     return 0;
   } catch (const std::exception& e) {

@@ -1,5 +1,7 @@
 #include "daemon/virtual_run.hpp"
 
+#include "daemon/hardware.hpp"
+
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -38,15 +40,6 @@ double cpu_seconds() {
   rusage u{};
   ::getrusage(RUSAGE_SELF, &u);
   return u.ru_utime.tv_sec + u.ru_stime.tv_sec + 1e-6 * (u.ru_utime.tv_usec + u.ru_stime.tv_usec);
-}
-
-control::AxisLimiterOptions limiter_for(const drivers::AxisLimits& limits) {
-  control::AxisLimiterOptions o;
-  o.max_velocity_rad_s = limits.max_velocity_rad_s;
-  o.max_acceleration_rad_s2 = limits.max_acceleration_rad_s2;
-  o.min_position_rad = limits.min_rad;
-  o.max_position_rad = limits.max_rad;
-  return o;
 }
 
 }  // namespace
@@ -97,8 +90,8 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       core::Rig{models.master_gimbal, models.slave_gimbal}, models.master_camera, ground);
 
   PipelineOptions pipeline_options;
-  pipeline_options.pointing.pan = limiter_for(slave_pan.limits());
-  pipeline_options.pointing.tilt = limiter_for(slave_tilt.limits());
+  pipeline_options.pointing.pan = limiter_options(slave_pan.limits());
+  pipeline_options.pointing.tilt = limiter_options(slave_tilt.limits());
   const sim::CameraSpec& master_spec = *scenario.camera("master");
   const sim::CameraSpec& slave_spec = *scenario.camera("slave");
   TrackingPipeline pipeline(models, pipeline_options,

@@ -95,7 +95,7 @@ TEST_F(ConfigTest, UnknownKeyNamesItsPath) {
 }
 
 TEST_F(ConfigTest, WrongTypeNamesExpectedType) {
-  EXPECT_EQ(error_with("rate_hz = 100", "rate_hz = \"fast\""),
+  EXPECT_EQ(error_with("rate_hz = 250", "rate_hz = \"fast\""),
             "control.rate_hz: must be a number, not a string");
   EXPECT_EQ(error_with("node_id = 1", "node_id = 1.5"),
             "master.pan.node_id: must be an integer, not a float");
@@ -123,7 +123,7 @@ TEST_F(ConfigTest, InconsistentLimits) {
 }
 
 TEST_F(ConfigTest, MissingKeyAndMissingCalibrationFile) {
-  EXPECT_EQ(error_with("height_m = 430.0\n", ""), "site.height_m: missing required key");
+  EXPECT_EQ(error_with("height_m = 480.0\n", ""), "site.height_m: missing required key");
   EXPECT_EQ(error_with("file = \"cal/calibration.json\"", "file = \"cal/none.json\""),
             "calibration.file: '" + (dir_ / "cal" / "none.json").string() +
                 "' does not exist or is not a file");

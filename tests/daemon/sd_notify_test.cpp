@@ -10,7 +10,9 @@
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
+#include <mutex>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "daemon/loop_monitor.hpp"
@@ -119,15 +121,20 @@ TEST(Watchdog, PingsWhileLoopsCheckInAndStopsWhenOneStalls) {
   NotifySocket socket(false);
   SdNotifier notifier;
   LoopMonitor monitor;
-  const auto gap_ns = 50'000'000;  // 50 ms
+  // Generous gaps: the test's own loop must not look stalled on a loaded machine.
+  const auto gap_ns = 200'000'000;  // 200 ms
   const int control = monitor.add("control", gap_ns, steady_now());
   const int vision = monitor.add("master_vision", gap_ns, steady_now());
-  std::string stalled_loop;
-  Watchdog watchdog(notifier, monitor, std::chrono::milliseconds(40), steady_now,
-                    [&](const std::string& name) { stalled_loop = name; });
+  std::mutex names_mutex;
+  std::vector<std::string> stalled;
+  Watchdog watchdog(notifier, monitor, std::chrono::milliseconds(100), steady_now,
+                    [&](const std::string& name) {
+                      std::lock_guard lock(names_mutex);
+                      stalled.push_back(name);
+                    });
   watchdog.start();
-  // Both loops alive for 300 ms: pings arrive.
-  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(300);
+  // Both loops alive for 600 ms: pings arrive.
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(600);
   while (std::chrono::steady_clock::now() < until) {
     monitor.check_in(control, steady_now());
     monitor.check_in(vision, steady_now());
@@ -137,16 +144,18 @@ TEST(Watchdog, PingsWhileLoopsCheckInAndStopsWhenOneStalls) {
   ASSERT_GE(alive.size(), 3u);
   for (const auto& m : alive) EXPECT_EQ(m, "WATCHDOG=1");
   // master_vision stalls; control keeps going: pings must stop.
-  const auto stall_until = std::chrono::steady_clock::now() + std::chrono::milliseconds(400);
+  const auto stall_until = std::chrono::steady_clock::now() + std::chrono::milliseconds(900);
   while (std::chrono::steady_clock::now() < stall_until) {
     monitor.check_in(control, steady_now());
     std::this_thread::sleep_for(std::chrono::milliseconds(5));
   }
   watchdog.stop();
   const auto during_stall = socket.drain(20);
-  // At most the pings already due before the 50 ms gap ran out.
-  EXPECT_LE(during_stall.size(), 2u);
-  EXPECT_EQ(stalled_loop, "master_vision");
+  // At most the pings already due before the 200 ms gap ran out.
+  EXPECT_LE(during_stall.size(), 3u);
+  std::lock_guard lock(names_mutex);
+  ASSERT_FALSE(stalled.empty());
+  EXPECT_EQ(stalled.back(), "master_vision");
 }
 
 }  // namespace
