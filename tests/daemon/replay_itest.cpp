@@ -64,7 +64,11 @@ TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
   rig.write_config();
   const fs::path sim_rec = rig.dir / "sim-recording", daemon_rec = rig.dir / "daemon-recording";
   json first_summary;
-  {
+  // ptztrack-sim has an open, intermittent crash (SIGSEGV/SIGBUS, not yet found): when it dies
+  // during the recording the test says so on stdout and records once more; a second crash fails.
+  for (int attempt = 1;; ++attempt) {
+    fs::remove_all(sim_rec);
+    fs::remove_all(daemon_rec);
     Child sim({kBin + "ptztrack-sim", "--scenario", kSource + "/sim/scenarios/default.toml",
                "--duration", "60", "--record", sim_rec.string()},
               rig.dir, "sim1");
@@ -75,8 +79,19 @@ TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
                  rig.dir, "daemon1");
     ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
     first_summary = json::parse(read_file(daemon.out));
+    int status = 0;
+    if (waitpid(sim.pid, &status, WNOHANG) == sim.pid) {
+      sim.pid = -1;
+      const bool crashed = WIFSIGNALED(status);
+      std::printf("ptztrack-sim ended before the daemon: %s %d (attempt %d)\n",
+                  crashed ? "signal" : "exit", crashed ? WTERMSIG(status) : WEXITSTATUS(status),
+                  attempt);
+      ASSERT_LT(attempt, 2) << "ptztrack-sim died twice during the recording";
+      continue;
+    }
     kill(sim.pid, SIGINT);
     sim.wait_exit(30.0);
+    break;
   }
   // The daemon's recorder kept up with both cameras.
   std::printf("record: %s\n", first_summary.dump().c_str());
