@@ -24,45 +24,20 @@
 
 #include <nlohmann/json.hpp>
 
+#include "tests/sim/sim_process.hpp"
+
 namespace ptz::daemon::testing {
 
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
 
-inline const std::string kSource = PTZ_SOURCE_DIR;
+// The namespace, child-process and file helpers of the simulator's itests.
+using ::ptz::sim::testing::inside_namespace;
+using ::ptz::sim::testing::kSource;
+using ::ptz::sim::testing::read_file;
+using ::ptz::sim::testing::self_exe;
 inline const std::string kBin = std::string(PTZ_BINARY_DIR) + "/bin/";
-
-inline bool inside_namespace() {
-  const char* v = std::getenv("PTZ_NETNS_INSIDE");
-  return v && std::string(v) == "1";
-}
-
-inline std::string self_exe() {
-  char buf[4096] = {};
-  const ssize_t n = readlink("/proc/self/exe", buf, sizeof buf - 1);
-  return n > 0 ? std::string(buf, static_cast<size_t>(n)) : std::string();
-}
-
-// Outside the namespace: reruns this test inside a fresh one (tools/netns.sh) and returns.
-#define RUN_IN_NETNS(test_name)                                                         \
-  if (!::ptz::daemon::testing::inside_namespace()) {                                   \
-    if (std::system("unshare -rn true 2>/dev/null") != 0) {                            \
-      GTEST_SKIP() << "user + network namespaces are not permitted here";              \
-    }                                                                                  \
-    const std::string cmd = ::ptz::daemon::testing::kSource + "/tools/netns.sh " +     \
-                            ::ptz::daemon::testing::self_exe() +                       \
-                            " --gtest_filter=" + (test_name) + " >&2";                 \
-    ASSERT_EQ(std::system(cmd.c_str()), 0) << "failed inside the namespace (above)";   \
-    return;                                                                            \
-  }
-
-inline std::string read_file(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 inline void replace(std::string* text, const std::string& from, const std::string& to) {
   const size_t at = text->find(from);

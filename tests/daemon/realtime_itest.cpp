@@ -13,7 +13,7 @@ namespace {
 using namespace ptz::daemon::testing;
 
 TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
-  RUN_IN_NETNS("RealtimeRig.TracksAndRangesTheDefaultScenarioThroughTheRealProtocols");
+  PTZ_RUN_IN_NETNS("RealtimeRig.TracksAndRangesTheDefaultScenarioThroughTheRealProtocols");
   Rig rig;
   rig.write_config();
   Child sim({kBin + "ptztrack-sim", "--scenario", kSource + "/sim/scenarios/default.toml",
@@ -82,7 +82,7 @@ TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
 }
 
 TEST(RealtimeRig, WatchdogPingsStopWhileALoopStalls) {
-  RUN_IN_NETNS("RealtimeRig.WatchdogPingsStopWhileALoopStalls");
+  PTZ_RUN_IN_NETNS("RealtimeRig.WatchdogPingsStopWhileALoopStalls");
   Rig rig;
   rig.write_config();
   Child sim({kBin + "ptztrack-sim", "--scenario", kSource + "/sim/scenarios/default.toml",

@@ -59,7 +59,7 @@ const Sample* nearest(const std::vector<Sample>& b, double t, double within_s) {
 }
 
 TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
-  RUN_IN_NETNS("RecordReplay.ReplayingARecordingReproducesTheDaemonsTrackOutput");
+  PTZ_RUN_IN_NETNS("RecordReplay.ReplayingARecordingReproducesTheDaemonsTrackOutput");
   Rig rig;
   rig.write_config();
   const fs::path sim_rec = rig.dir / "sim-recording", daemon_rec = rig.dir / "daemon-recording";
