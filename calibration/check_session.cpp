@@ -82,14 +82,8 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
       qq.slave_current = rec->c.slave;
       const core::JointAngles want = centred_slave_joints(rec->c, fpx, OffsetUse::kFold);
       if (rig) {
-        Eigen::Vector3d o1, d1;
-        if (rig->master_ray(master, f, &o1, &d1)) {
-          const Eigen::Isometry3d wc = rig->rig().world_from_slave_camera(want);
-          const Eigen::Vector3d o2 = wc.translation(), d2 = wc.linear().col(2), w = o1 - o2;
-          const double b = d1.dot(d2), d = d1.dot(w), e = d2.dot(w), den = 1.0 - b * b;
-          const double s1 = den > 1e-12 ? (b * e - d) / den : 0.0;
-          if (s1 > 0) qq.range = core::RangeEstimate{s1, 0.0};
-        }
+        const RayPairRange range = ray_pair_range(*rig, master, f, want);
+        if (range.ok && range.master_m > 0) qq.range = core::RangeEstimate{range.master_m, 0.0};
       }
       const core::PointingResult r = stored.map->query(qq);
       if (!r.usable()) {
@@ -103,8 +97,9 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
       firsts.push_back(rec->first_offset_px);
       px.push_back(f.x());
       py.push_back(f.y());
-      du.push_back(core::angle_diff(r.slave.pan_rad, want.pan_rad) * std::cos(want.tilt_rad) * fpx);
-      dv.push_back(-(r.slave.tilt_rad - want.tilt_rad) * fpx);
+      const Eigen::Vector2d arrow = pointing_error_px(r.slave, want, fpx);
+      du.push_back(arrow.x());
+      dv.push_back(arrow.y());
       list.push_back(
           {{"master", {{"pan_rad", master.pan_rad}, {"tilt_rad", master.tilt_rad}}},
            {"master_pixel", {f.x(), f.y()}},
@@ -156,15 +151,9 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
       {"seconds", measurer.now_s() - t0},
       {"correspondences", list},
       {"warnings", warnings}};
-  Plot p;
-  p.title = "Drift of the stored calibration over the master image";
-  p.note = "arrows: stored model's pointing error in slave px x 10";
-  p.x_label = "master u (px)";
-  p.y_label = "master v (px)";
-  p.fixed_range = true;
-  p.x_min = -0.5, p.x_max = nominal.master_width - 0.5, p.y_min = -0.5,
-  p.y_max = nominal.master_height - 0.5;
-  p.y_down = true;
+  Plot p = master_image_plot("Drift of the stored calibration over the master image",
+                             "arrows: stored model's pointing error in slave px x 10",
+                             nominal.master_width, nominal.master_height);
   p.vector_scale = 10.0;
   PlotSeries s;
   s.x = px, s.y = py, s.dx = du, s.dy = dv;

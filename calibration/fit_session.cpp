@@ -43,15 +43,9 @@ double percentile(std::vector<double> v, double p) {
 
 // Closest-approach range from the master camera (0 if the rays do not meet in front).
 double triangulate_range(const core::RigModel& rig, const Correspondence& c, double fpx) {
-  Eigen::Vector3d o1, d1;
-  if (!rig.master_ray(c.master, c.master_pixel, &o1, &d1)) return 0.0;
-  const core::JointAngles s = centred_slave_joints(c, fpx, OffsetUse::kFold);
-  const Eigen::Isometry3d wc = rig.rig().world_from_slave_camera(s);
-  const Eigen::Vector3d o2 = wc.translation(), d2 = wc.linear().col(2), w = o1 - o2;
-  const double b = d1.dot(d2), d = d1.dot(w), e = d2.dot(w), den = 1.0 - b * b;
-  if (den < 1e-12) return 0.0;
-  const double s1 = (b * e - d) / den, s2 = (e - b * d) / den;
-  return s1 > 0 && s2 > 0 ? s1 : 0.0;
+  const RayPairRange r =
+      ray_pair_range(rig, c.master, c.master_pixel, centred_slave_joints(c, fpx, OffsetUse::kFold));
+  return r.ok && r.master_m > 0 && r.slave_m > 0 ? r.master_m : 0.0;
 }
 
 // Rejects data no model can use, with the reason.
@@ -245,8 +239,9 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
     const double e =
         core::angle_between(core::nominal_direction(r.slave), core::nominal_direction(want));
     err_mrad.push_back(e * 1e3);
-    du.push_back(core::angle_diff(r.slave.pan_rad, want.pan_rad) * std::cos(want.tilt_rad) * fpx);
-    dv.push_back(-(r.slave.tilt_rad - want.tilt_rad) * fpx);
+    const Eigen::Vector2d arrow = pointing_error_px(r.slave, want, fpx);
+    du.push_back(arrow.x());
+    dv.push_back(arrow.y());
     pan_deg.push_back(core::rad_to_deg(c.master.pan_rad));
     tilt_deg.push_back(core::rad_to_deg(c.master.tilt_rad));
     range_m.push_back(range);
@@ -297,15 +292,11 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
 
   ensure_directory(o.out_dir);
   {
-    Plot p;
-    p.title = std::string("Residuals of ") + core::to_string(cal.report.recommended) +
-              " over the master image";
-    p.note = "arrows: slave pointing error in slave px x 10 (pan right, tilt up = arrow up)";
-    p.x_label = "master u (px)";
-    p.y_label = "master v (px)";
-    p.fixed_range = true;
-    p.x_min = -0.5, p.x_max = n.master_width - 0.5, p.y_min = -0.5, p.y_max = n.master_height - 0.5;
-    p.y_down = true;
+    Plot p = master_image_plot(
+        std::string("Residuals of ") + core::to_string(cal.report.recommended) +
+            " over the master image",
+        "arrows: slave pointing error in slave px x 10 (pan right, tilt up = arrow up)",
+        n.master_width, n.master_height);
     p.vector_scale = 10.0;
     PlotSeries s;
     s.x = px, s.y = py, s.dx = du, s.dy = dv;

@@ -800,16 +800,10 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
        {"pairs.json", "report.json", "master_pixels.png", "offsets.png",
         "first_node_features.png"}}};
   {
-    Plot p;
-    p.title = "Correspondences over the master image";
-    p.note =
-        std::to_string(result.pairs.size()) + " pairs at " + std::to_string(nodes_done) + " nodes";
-    p.x_label = "master u (px)";
-    p.y_label = "master v (px)";
-    p.fixed_range = true;
-    p.x_min = -0.5, p.x_max = nominal.master_width - 0.5;
-    p.y_min = -0.5, p.y_max = nominal.master_height - 0.5;
-    p.y_down = true;
+    Plot p = master_image_plot(
+        "Correspondences over the master image",
+        std::to_string(result.pairs.size()) + " pairs at " + std::to_string(nodes_done) + " nodes",
+        nominal.master_width, nominal.master_height);
     PlotSeries s;
     for (const auto& r : result.pairs) {
       s.x.push_back(r.c.master_pixel.x());

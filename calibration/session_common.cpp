@@ -5,11 +5,14 @@
 
 #include <cerrno>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+
+#include "core/angles.hpp"
 
 namespace ptz::calibration {
 
@@ -70,6 +73,44 @@ std::string utc_now_iso8601() {
   char buf[32];
   std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%SZ", &tm);
   return buf;
+}
+
+Plot master_image_plot(const std::string& title, const std::string& note, int master_width,
+                       int master_height) {
+  Plot p;
+  p.title = title;
+  p.note = note;
+  p.x_label = "master u (px)";
+  p.y_label = "master v (px)";
+  p.fixed_range = true;
+  p.x_min = -0.5, p.x_max = master_width - 0.5;
+  p.y_min = -0.5, p.y_max = master_height - 0.5;
+  p.y_down = true;
+  return p;
+}
+
+RayPairRange ray_pair_range(const core::RigModel& rig, const core::JointAngles& master,
+                            const Eigen::Vector2d& master_pixel,
+                            const core::JointAngles& slave_centred) {
+  constexpr double kParallel = 1e-12;  // 1 - cos^2 of the angle between the rays
+  RayPairRange out;
+  Eigen::Vector3d o1, d1;
+  if (!rig.master_ray(master, master_pixel, &o1, &d1)) return out;
+  const Eigen::Isometry3d wc = rig.rig().world_from_slave_camera(slave_centred);
+  const Eigen::Vector3d o2 = wc.translation(), d2 = wc.linear().col(2), w = o1 - o2;
+  const double b = d1.dot(d2), d = d1.dot(w), e = d2.dot(w), den = 1.0 - b * b;
+  if (den < kParallel) return out;
+  out.ok = true;
+  out.master_m = (b * e - d) / den;
+  out.slave_m = (e - b * d) / den;
+  return out;
+}
+
+Eigen::Vector2d pointing_error_px(const core::JointAngles& pointed, const core::JointAngles& wanted,
+                                  double slave_focal_px) {
+  return {core::angle_diff(pointed.pan_rad, wanted.pan_rad) * std::cos(wanted.tilt_rad) *
+              slave_focal_px,
+          -(pointed.tilt_rad - wanted.tilt_rad) * slave_focal_px};
 }
 
 }  // namespace ptz::calibration

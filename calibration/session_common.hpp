@@ -2,9 +2,13 @@
 // throws for bad input, output-folder handling and atomic file writes. See docs/calibration.md.
 #pragma once
 
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 #include <stdexcept>
 #include <string>
+
+#include "calibration/plot.hpp"
+#include "core/pointing_map.hpp"
 
 namespace ptz::calibration {
 
@@ -25,5 +29,29 @@ void write_json_atomic(const std::string& path, const nlohmann::json& doc);
 nlohmann::json read_json_file(const std::string& path);
 // "2026-12-13T03:40:00Z"
 std::string utc_now_iso8601();
+
+// ---- pieces the pairs, fit and check sessions share ------------------------------------------
+
+// A plot over the master image: axes in master pixels (fixed to the image, y down).
+Plot master_image_plot(const std::string& title, const std::string& note, int master_width,
+                       int master_height);
+
+// Closest approach of a master ray (encoder angles + pixel, through the rig's master camera) and
+// the slave camera's boresight at `slave_centred` (encoder angles that centre the point): the
+// distances along both rays (m). ok is false when the master pixel has no ray or the rays are
+// parallel; a negative distance means the rays meet behind that camera.
+struct RayPairRange {
+  bool ok = false;
+  double master_m = 0.0, slave_m = 0.0;
+};
+RayPairRange ray_pair_range(const core::RigModel& rig, const core::JointAngles& master,
+                            const Eigen::Vector2d& master_pixel,
+                            const core::JointAngles& slave_centred);
+
+// Pointing error of `pointed` against `wanted` (slave encoder angles) as a slave-image vector
+// (px at focal length `slave_focal_px`): x along pan (right), y along tilt (tilt up = y up, i.e.
+// negative image rows), for residual arrows over an image.
+Eigen::Vector2d pointing_error_px(const core::JointAngles& pointed, const core::JointAngles& wanted,
+                                  double slave_focal_px);
 
 }  // namespace ptz::calibration
