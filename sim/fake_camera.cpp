@@ -3,6 +3,7 @@
 #include <arv.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cstring>
 #include <stdexcept>
@@ -105,6 +106,9 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
   if (source_) {  // replay: the recorded frame, as it was served
     drivers::TimeNs mid = now - exposure_ns / 2;
     const bool have = source_(data, static_cast<int>(width), static_cast<int>(height), &mid);
+    // Nothing recorded to show yet (no frame of this camera loaded): a black frame, not whatever
+    // the buffer held — the fake camera sends the buffer whatever the callback does.
+    if (!have) std::memset(data, 0, static_cast<size_t>(width) * height);
     // Stamped with its recorded exposure (on the replay's time line), not with when it is served.
     arv_buffer_set_timestamp(buffer, static_cast<guint64>(realtime_ns - (now - mid) - exposure_ns / 2));
     if (have) frames_.fetch_add(1);
@@ -113,10 +117,15 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
   const double t_end = static_cast<double>(now - start_ns_) * 1e-9;
   const double t_mid = t_end - 0.5 * spec_.exposure_s;
   std::vector<JointSample> hist;
+  std::array<core::JointAngles, 2> truth_joints{};
   {
+    // Everything read from the rig's joint history is copied here, under its mutex: the drive loop
+    // and the other camera step it concurrently (deque push/pop), and an unlocked read there used
+    // to crash the simulator (SIGSEGV / SIGBUS in std::deque iterator arithmetic).
     std::lock_guard lock(rig_->mutex());
     rig_->advance_to(t_end);
     hist = rig_->history(spec_.gimbal, t_mid - spec_.exposure_s, t_end);
+    if (truth_) truth_joints = sample_gimbal_joints(*rig_, t_mid);
   }
   const core::GimbalKinematics& kin = rig_->kinematics(spec_.gimbal);
   const std::uint64_t k = frames_.load();
@@ -144,6 +153,7 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
     rec.exposure_s = spec_.exposure_s;
     rec.hash = frame_hash(data, static_cast<size_t>(width) * height);
     rec.targets = truth_targets_;
+    rec.gimbal_joints = truth_joints;
     truth_->write_frame(rec, *rig_);
   }
   if (sink_) {

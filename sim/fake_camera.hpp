@@ -27,10 +27,10 @@ namespace ptz::sim {
 
 class FakeGvCamera {
  public:
-  // Replay: fills `out` (`bytes` = width x height the client asked for, `width` per row) with the
-  // frame to serve now; false when there is none (the buffer is then left as it is).
-  // Replay: fills `out` with the frame to serve and sets `exposure_mid_ns` (steady clock) to when
-  // it was exposed on the replay's time line, so its GigE timestamp says so.
+  // Replay: fills `out` (width x height bytes, the size the client asked for, `width` per row) with
+  // the frame to serve now and sets `exposure_mid_ns` (steady clock) to when it was exposed on the
+  // replay's time line, so its GigE timestamp says so; false when there is none (a black frame is
+  // sent then).
   using FrameSource = std::function<bool(std::uint8_t* out, int width, int height,
                                          drivers::TimeNs* exposure_mid_ns)>;
   // Recording: every frame exactly as served (pixels, id, exposure mid-point, receive time).

@@ -58,6 +58,7 @@ CycleResult InProcessCamera::take_latest(drivers::Frame* frame, drivers::TimeNs)
     r.exposure_s = spec.exposure_s;
     r.hash = frame_hash(frame->data.data(), frame->data.size());
     r.targets = truth_targets_;
+    r.gimbal_joints = sample_gimbal_joints(*rig_, t_mid);  // under rig_->mutex() (held above)
     truth_->write_frame(r, *rig_);
   }
   ++next_frame_;

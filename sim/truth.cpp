@@ -9,8 +9,7 @@ namespace {
 
 nlohmann::json vec(const Eigen::Vector3d& v) { return {v.x(), v.y(), v.z()}; }
 
-nlohmann::json pose_json(RigSim& rig, GimbalRole g, double t) {
-  const core::JointAngles j = rig.joints_at(g, t);
+nlohmann::json pose_json(const RigSim& rig, GimbalRole g, const core::JointAngles& j) {
   const Eigen::Isometry3d p = rig.kinematics(g).world_from_camera(j);
   const Eigen::Quaterniond q(p.rotation());
   return {{"pan_rad", j.pan_rad},
@@ -65,7 +64,11 @@ TruthWriter::TruthWriter(const std::string& path, const Scenario& scenario)
   out_ << h.dump() << '\n';
 }
 
-void TruthWriter::write_frame(const FrameTruthRecord& f, RigSim& rig) {
+std::array<core::JointAngles, 2> sample_gimbal_joints(const RigSim& rig, double t_s) {
+  return {rig.joints_at(GimbalRole::kMaster, t_s), rig.joints_at(GimbalRole::kSlave, t_s)};
+}
+
+void TruthWriter::write_frame(const FrameTruthRecord& f, const RigSim& rig) {
   nlohmann::json j = {{"type", "frame"},
                       {"camera", f.camera},
                       {"frame", f.frame_index},
@@ -74,8 +77,8 @@ void TruthWriter::write_frame(const FrameTruthRecord& f, RigSim& rig) {
                       {"exposure_mid_ns", f.exposure_mid_ns},
                       {"exposure_s", f.exposure_s},
                       {"hash", f.hash}};
-  j["gimbals"] = {{"master", pose_json(rig, GimbalRole::kMaster, f.t_mid_s)},
-                  {"slave", pose_json(rig, GimbalRole::kSlave, f.t_mid_s)}};
+  j["gimbals"] = {{"master", pose_json(rig, GimbalRole::kMaster, f.gimbal_joints[0])},
+                  {"slave", pose_json(rig, GimbalRole::kSlave, f.gimbal_joints[1])}};
   nlohmann::json targets = nlohmann::json::array();
   for (const auto& t : f.targets) {
     nlohmann::json o = {{"name", scenario_->targets[static_cast<size_t>(t.target_index)].name},

@@ -2,6 +2,7 @@
 // Thread-safe: cameras and the drive sampler write from their own threads.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <fstream>
 #include <mutex>
@@ -24,7 +25,15 @@ struct FrameTruthRecord {
   double exposure_s = 0.0;
   std::uint64_t hash = 0;           // frame_hash() of the frame bytes
   std::vector<TargetTruth> targets;
+  // Both gimbals' true joint angles at t_mid_s ([0] master, [1] slave), sampled by the caller with
+  // sample_gimbal_joints() while it holds rig.mutex(): the joint history is stepped by other
+  // threads (drive loop, the other camera), so the writer must not read it.
+  std::array<core::JointAngles, 2> gimbal_joints{};
 };
+
+// Both gimbals' joint angles at scenario time t_s, for FrameTruthRecord::gimbal_joints. The caller
+// holds rig.mutex() (or is the only thread touching the rig).
+std::array<core::JointAngles, 2> sample_gimbal_joints(const RigSim& rig, double t_s);
 
 // FNV-1a 64-bit hash of a byte buffer (frame hashes in truth files and determinism tests).
 std::uint64_t fnv1a64(const std::uint8_t* data, size_t size);
@@ -35,7 +44,9 @@ class TruthWriter {
  public:
   // Opens (truncates) `path`; throws std::runtime_error naming it when that fails. Writes a header.
   TruthWriter(const std::string& path, const Scenario& scenario);
-  void write_frame(const FrameTruthRecord& frame, RigSim& rig);
+  // Poses from frame.gimbal_joints through the rig's (immutable) kinematics; never touches the
+  // rig's joint history or drives, so it needs no lock beyond its own.
+  void write_frame(const FrameTruthRecord& frame, const RigSim& rig);
   void write_drive(const std::string& drive, double t_s, double true_rad, double encoder_rad,
                    double velocity_rad_s);
   void write_event(double t_s, const std::string& what);
