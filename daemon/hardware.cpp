@@ -8,6 +8,7 @@
 #include "drivers/canopen/canopen_bus.hpp"
 #include "drivers/canopen/socketcan_transport.hpp"
 #include "drivers/canopen/udp_transport.hpp"
+#include "drivers/async_axis.hpp"
 #include "drivers/modbus/modbus_axis.hpp"
 #include "drivers/modbus/modbus_link.hpp"
 #include "drivers/modbus/register_map.hpp"
@@ -168,7 +169,13 @@ std::unique_ptr<drivers::Axis> make_axis(RigHardware& hw, const Config& config,
   }
   auto link = modbus_link(hw, config, key, a.modbus_address);
   try {
-    return std::make_unique<modbus::ModbusAxis>(o, std::move(profile), std::move(link));
+    // Modbus is request/response: its transactions run on the axis's own thread so that a slow
+    // reply never blocks the control cycle (docs/daemon.md).
+    drivers::AsyncAxisOptions async;
+    async.rate_hz = options.control_rate_hz;
+    async.realtime_priority = options.realtime_priority;
+    return std::make_unique<drivers::AsyncAxis>(
+        std::make_unique<modbus::ModbusAxis>(o, std::move(profile), std::move(link)), async);
   } catch (const std::exception& e) {
     fail(config, key, e.what());
   }

@@ -42,6 +42,7 @@ void PipelineOptions::check() const {
 class TrackingPipeline::Aim final : public control::SlaveAim {
  public:
   explicit Aim(const TrackingPipeline& pipeline) : p_(pipeline) {}
+  void set_range_sigma(double sigma_m) { range_sigma_m_ = sigma_m; }
   bool slave_joints_for(const core::AzEl& target, double range_m,
                         core::JointAngles* slave_joints) const override {
     const PipelineModels& m = p_.models_;
@@ -56,7 +57,7 @@ class TrackingPipeline::Aim final : public control::SlaveAim {
     query.master_pixel = *pixel;
     query.slave_current = p_.last_slave_joints_;
     if (std::isfinite(range_m) && range_m > 0.0) {
-      query.range = core::RangeEstimate{range_m, p_.report_.range_sigma_m};
+      query.range = core::RangeEstimate{range_m, range_sigma_m_};
     }
     const core::PointingResult result = m.pointing_map->query(query);
     if (!result.usable()) return false;
@@ -65,7 +66,9 @@ class TrackingPipeline::Aim final : public control::SlaveAim {
   }
 
  private:
+  // Joint angles read here are written by the control thread itself (on_*_joints).
   const TrackingPipeline& p_;
+  double range_sigma_m_ = 0.0;
 };
 
 TrackingPipeline::TrackingPipeline(PipelineModels models, const PipelineOptions& options,
@@ -75,12 +78,12 @@ TrackingPipeline::TrackingPipeline(PipelineModels models, const PipelineOptions&
       master_poses_(models_.master_gimbal),
       slave_poses_(models_.slave_gimbal),
       detector_(*models_.master_camera, master_size, master_format, options.detector),
-      tracker_(options.tracker),
-      selector_(options.selection),
+      master_format_(master_format),
       locator_(options.locator),
       controller_(options.pointing),
       aim_(std::make_unique<Aim>(*this)),
-      master_format_(master_format) {
+      tracker_(options.tracker),
+      selector_(options.selection) {
   if (!models_.master_camera || !models_.slave_camera || !models_.pointing_map) {
     throw std::invalid_argument("pipeline: master camera, slave camera and pointing map are required");
   }
@@ -90,6 +93,7 @@ TrackingPipeline::TrackingPipeline(PipelineModels models, const PipelineOptions&
 TrackingPipeline::~TrackingPipeline() = default;
 
 void TrackingPipeline::on_master_joints(std::int64_t measured_at_ns, const core::JointAngles& joints) {
+  std::lock_guard lock(poses_mutex_);
   if (master_poses_.push({measured_at_ns, joints})) {
     last_master_joint_ns_ = measured_at_ns;
     last_master_joints_ = joints;
@@ -97,6 +101,7 @@ void TrackingPipeline::on_master_joints(std::int64_t measured_at_ns, const core:
 }
 
 void TrackingPipeline::on_slave_joints(std::int64_t measured_at_ns, const core::JointAngles& joints) {
+  std::lock_guard lock(poses_mutex_);
   if (slave_poses_.push({measured_at_ns, joints})) {
     last_slave_joint_ns_ = measured_at_ns;
     last_slave_joints_ = joints;
@@ -109,94 +114,164 @@ const tracking::Track* TrackingPipeline::selected_track() const {
 }
 
 bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposure_ns) {
-  const auto world_from_camera = master_poses_.world_from_camera_at(exposure_ns);
+  std::optional<Eigen::Matrix3d> world_from_camera;
+  std::optional<core::JointAngles> joints;
+  core::JointAngles master_now;
+  {
+    std::lock_guard lock(poses_mutex_);
+    world_from_camera = master_poses_.world_from_camera_at(exposure_ns);
+    joints = master_poses_.joints_at(exposure_ns);
+    master_now = last_master_joints_;
+  }
   if (!world_from_camera) return false;
   tracking::MasterFrame frame;
   frame.image = image;
   frame.exposure_ns = exposure_ns;
   frame.world_from_camera = *world_from_camera;
-  detections_ = &detector_.process(frame);
-  tracking::MasterView view{models_.master_camera.get(), *world_from_camera};
-  tracker_.update(exposure_ns, *detections_, &view);
-  last_master_exposure_ns_ = exposure_ns;
-  selector_.update(tracker_.tracks());
+  detections_ = &detector_.process(frame);  // the heavy part: no lock
 
-  // Keep the frame (and its full pose) for the cross-view match of the slave frames around it.
-  const cv::Mat* grey_full = &image;
-  if (const auto joints = master_poses_.joints_at(exposure_ns)) {
-    MasterSnapshot& snap = snapshots_[next_snapshot_];
-    next_snapshot_ = (next_snapshot_ + 1) % snapshots_.size();
-    // Grey at full resolution (raw Bayer demosaiced; OpenCV names the pattern by the second row).
+  // Grey at full resolution for the cross-view match (raw Bayer demosaiced; OpenCV names the
+  // pattern by the second row), made before the lock and swapped in under it.
+  bool grey_ok = false;
+  if (joints) {
     switch (master_format_) {
-      case tracking::PixelFormat::kMono8: image.copyTo(snap.image); break;
-      case tracking::PixelFormat::kBayerRG8: cv::cvtColor(image, snap.image, cv::COLOR_BayerBG2GRAY); break;
-      case tracking::PixelFormat::kBayerGR8: cv::cvtColor(image, snap.image, cv::COLOR_BayerGB2GRAY); break;
-      case tracking::PixelFormat::kBayerGB8: cv::cvtColor(image, snap.image, cv::COLOR_BayerGR2GRAY); break;
-      case tracking::PixelFormat::kBayerBG8: cv::cvtColor(image, snap.image, cv::COLOR_BayerRG2GRAY); break;
+      case tracking::PixelFormat::kMono8: image.copyTo(spare_snapshot_image_); break;
+      case tracking::PixelFormat::kBayerRG8: cv::cvtColor(image, spare_snapshot_image_, cv::COLOR_BayerBG2GRAY); break;
+      case tracking::PixelFormat::kBayerGR8: cv::cvtColor(image, spare_snapshot_image_, cv::COLOR_BayerGB2GRAY); break;
+      case tracking::PixelFormat::kBayerGB8: cv::cvtColor(image, spare_snapshot_image_, cv::COLOR_BayerGR2GRAY); break;
+      case tracking::PixelFormat::kBayerBG8: cv::cvtColor(image, spare_snapshot_image_, cv::COLOR_BayerRG2GRAY); break;
     }
-    snap.exposure_ns = exposure_ns;
-    snap.world_from_camera = models_.master_gimbal.world_from_camera(*joints);
-    snap.valid = snap.image.type() == CV_8UC1;
-    if (snap.valid) grey_full = &snap.image;
-    // A slave frame waiting for this master frame (or one that will not get a nearer one).
-    if (pending_.valid && snap.valid &&
-        static_cast<double>(exposure_ns - pending_.exposure_ns) / kNsPerS >= -options_.pair_max_dt_s) {
-      const MasterSnapshot* nearest = nearest_snapshot(pending_.exposure_ns);
-      if (nearest != nullptr) triangulate_pending(*nearest, true);
-    }
+    grey_ok = spare_snapshot_image_.type() == CV_8UC1;
   }
+  const cv::Mat grey_full = grey_ok ? spare_snapshot_image_ : image;  // header: survives the swap
 
-  master_goal_.reset();
-  const tracking::Track* track = selected_track();
-  if (track == nullptr) return true;
-  if (track->detection_index >= 0) {
-    // A fresh template of the target for the slave locator, from this frame.
-    const tracking::Detection& d = (*detections_)[static_cast<size_t>(track->detection_index)];
-    cv::resize(detector_.blob_mask(), mask_full_, image.size(), 0, 0, cv::INTER_NEAREST);
-    template_ = tracking::make_target_template(*grey_full, mask_full_, d.box_px,
-                                               models_.master_camera->pinhole().fx);
-    template_track_ = track->id;
+  tracking::MasterView view{models_.master_camera.get(), *world_from_camera};
+  std::optional<std::uint64_t> template_for;  // the selected track, when detected in this frame
+  cv::Rect2d template_box;
+  {
+    std::lock_guard lock(state_mutex_);
+    tracker_.update(exposure_ns, *detections_, &view);
+    last_master_exposure_ns_ = exposure_ns;
+    selector_.update(tracker_.tracks());
+
+    // Keep the frame (and its full pose) for the cross-view match of the slave frames around it.
+    if (joints) {
+      MasterSnapshot& snap = snapshots_[next_snapshot_];
+      next_snapshot_ = (next_snapshot_ + 1) % snapshots_.size();
+      cv::swap(snap.image, spare_snapshot_image_);
+      snap.exposure_ns = exposure_ns;
+      snap.world_from_camera = models_.master_gimbal.world_from_camera(*joints);
+      snap.valid = grey_ok;
+      // A slave frame waiting for this master frame (or one that will not get a nearer one).
+      if (pending_.valid && snap.valid &&
+          static_cast<double>(exposure_ns - pending_.exposure_ns) / kNsPerS >= -options_.pair_max_dt_s) {
+        const MasterSnapshot* nearest = nearest_snapshot(pending_.exposure_ns);
+        if (nearest != nullptr) triangulate_pending(*nearest, true);
+      }
+    }
+
+    master_goal_.reset();
+    if (const tracking::Track* track = selected_track()) {
+      if (track->detection_index >= 0) {
+        template_for = track->id;
+        template_box = (*detections_)[static_cast<size_t>(track->detection_index)].box_px;
+      }
+      const tracking::MoveRequest move = tracking::check_region(
+          *track, *models_.master_camera, *world_from_camera, options_.master_region);
+      if (move.needed) {
+        const core::InverseResult goal =
+            models_.master_gimbal.point_along(move.target_dir_in_world, master_now);
+        if (goal.ok()) master_goal_ = goal.joints;
+      }
+    }
+    publish_control_input();
   }
-  const tracking::MoveRequest move = tracking::check_region(
-      *track, *models_.master_camera, *world_from_camera, options_.master_region);
-  if (move.needed) {
-    const core::InverseResult goal =
-        models_.master_gimbal.point_along(move.target_dir_in_world, last_master_joints_);
-    if (goal.ok()) master_goal_ = goal.joints;
-  }
+  if (!template_for) return true;
+
+  // A fresh template of the target for the slave locator, from this frame (outside the lock).
+  cv::resize(detector_.blob_mask(), mask_full_, image.size(), 0, 0, cv::INTER_NEAREST);
+  tracking::TargetTemplate fresh = tracking::make_target_template(
+      grey_full, mask_full_, template_box, models_.master_camera->pinhole().fx);
+  std::lock_guard lock(state_mutex_);
+  template_ = std::move(fresh);
+  template_track_ = *template_for;
   return true;
 }
 
 bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t exposure_ns) {
-  const tracking::Track* track = selected_track();
-  if (track == nullptr || template_.patch.empty() || template_track_ != track->id) return false;
-  const auto slave_joints = slave_poses_.joints_at(exposure_ns);
-  const auto master_joints = master_poses_.joints_at(exposure_ns);
+  // What locating needs, copied under the state lock (the template's pixels are shared, never
+  // written: the master thread replaces the whole template).
+  tracking::Track track;
+  tracking::TargetTemplate target;
+  bool recent_range = false;
+  double last_range_m = 0.0;
+  std::int64_t master_exposure_ns = 0;
+  {
+    std::lock_guard lock(state_mutex_);
+    const tracking::Track* selected = selected_track();
+    if (selected == nullptr || template_.patch.empty() || template_track_ != selected->id) return false;
+    track = *selected;
+    target = template_;
+    recent_range =
+        report_.has_range() && report_.track_id == track.id &&
+        static_cast<double>(exposure_ns - report_.range_time_ns) / kNsPerS < options_.range_max_age_s;
+    last_range_m = report_.range_m;
+    master_exposure_ns = last_master_exposure_ns_;
+  }
+  std::optional<core::JointAngles> slave_joints, master_joints;
+  {
+    std::lock_guard lock(poses_mutex_);
+    slave_joints = slave_poses_.joints_at(exposure_ns);
+    master_joints = master_poses_.joints_at(exposure_ns);
+  }
   if (!slave_joints || !master_joints) return false;
   const Eigen::Isometry3d world_from_slave = models_.slave_gimbal.world_from_camera(*slave_joints);
   const Eigen::Isometry3d world_from_master =
       models_.master_gimbal.world_from_camera(*master_joints);
 
   // The master's view of the target, predicted to the slave's exposure (for the expected pixel).
-  const double dt_s = static_cast<double>(exposure_ns - last_master_exposure_ns_) / kNsPerS;
-  const core::AzEl predicted = track->filter.position_at(dt_s);
+  const double dt_s = static_cast<double>(exposure_ns - master_exposure_ns) / kNsPerS;
+  const core::AzEl predicted = track.filter.position_at(dt_s);
   const Eigen::Vector3d master_dir =
       core::direction_from_az_el(predicted.azimuth_rad, predicted.elevation_rad);
   const Eigen::Vector3d master_origin = world_from_master.translation();
-
-  const bool recent_range =
-      report_.has_range() && report_.track_id == track->id &&
-      static_cast<double>(exposure_ns - report_.range_time_ns) / kNsPerS < options_.range_max_age_s;
   const Eigen::Vector3d expected_point =
-      master_origin + master_dir * (recent_range ? report_.range_m : kFarRangeM);
+      master_origin + master_dir * (recent_range ? last_range_m : kFarRangeM);
   const auto expected_px = models_.slave_camera->project(world_from_slave.inverse() * expected_point);
   const Eigen::Vector2d centre(models_.slave_camera->pinhole().cx, models_.slave_camera->pinhole().cy);
   const tracking::SlaveLocation location =
-      locator_.locate(slave_gray, *models_.slave_camera, template_, expected_px.value_or(centre));
+      locator_.locate(slave_gray, *models_.slave_camera, target, expected_px.value_or(centre));
 
+  // The rest of the heavy part, still outside the lock: closed-loop offset, the slave ray and the
+  // view for the cross-view match.
+  Eigen::Vector3d slave_dir = Eigen::Vector3d::Zero();
+  core::InverseResult needed;
+  PendingSlave observation;
+  if (location.ok()) {
+    slave_dir = world_from_slave.rotation() * location.dir_in_slave_camera;
+    // Closed loop: the joint change that would have centred the target at this exposure.
+    needed = models_.slave_gimbal.point_along(slave_dir, *slave_joints);
+    // Range: the slave's measured ray (never the commanded direction) with the master ray to the
+    // same point, from the master frame exposed nearest in time (now, or when it arrives).
+    const Eigen::Vector2d rate = track.filter.velocity_rad_s();
+    const double angular_rate = std::hypot(rate.x() * std::cos(predicted.elevation_rad), rate.y());
+    observation.valid = true;
+    observation.track_id = track.id;
+    observation.exposure_ns = exposure_ns;
+    observation.view = tracking::make_slave_view(slave_gray, *models_.slave_camera, location,
+                                                 models_.master_camera->pinhole().fx,
+                                                 options_.cross_view);
+    observation.ray = core::Ray{
+        world_from_slave.translation(), slave_dir,
+        std::sqrt(std::pow(options_.slave_locate_sigma_px / models_.slave_camera->pinhole().fx, 2) +
+                  std::pow(options_.encoder_sigma_rad, 2) +
+                  std::pow(angular_rate * options_.timestamp_sigma_s, 2))};
+  }
+
+  std::lock_guard lock(state_mutex_);
   const double previous_range = report_.range_m, previous_sigma = report_.range_sigma_m;
   const auto previous_status = report_.triangulation;
-  report_.track_id = track->id;
+  report_.track_id = track.id;
   report_.located = location.status;
   report_.confidence = location.confidence;
   if (!location.ok()) {
@@ -204,14 +279,11 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
     report_.triangulation = recent_range ? previous_status : core::TriangulationStatus::kInvalidInput;
     report_.range_m = previous_range;
     report_.range_sigma_m = previous_sigma;
+    publish_control_input();
     return true;
   }
   report_.time_ns = exposure_ns;
   report_.slave_pixel = location.pixel;
-  const Eigen::Vector3d slave_dir = world_from_slave.rotation() * location.dir_in_slave_camera;
-
-  // Closed loop: the joint change that would have centred the target at this exposure.
-  const core::InverseResult needed = models_.slave_gimbal.point_along(slave_dir, *slave_joints);
   if (needed.ok()) {
     report_.offset_pan_rad = core::angle_diff(needed.joints.pan_rad, slave_joints->pan_rad);
     report_.offset_tilt_rad = needed.joints.tilt_rad - slave_joints->tilt_rad;
@@ -219,23 +291,7 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
                     exposure_ns};
     have_offset_ = true;
   }
-
-  // Range: the slave's measured ray (never the commanded direction) with the master ray to the
-  // same point, from the master frame exposed nearest in time (now, or when it arrives).
-  const Eigen::Vector2d rate = track->filter.velocity_rad_s();
-  const double angular_rate =
-      std::hypot(rate.x() * std::cos(predicted.elevation_rad), rate.y());
-  pending_.valid = true;
-  pending_.track_id = track->id;
-  pending_.exposure_ns = exposure_ns;
-  pending_.view = tracking::make_slave_view(slave_gray, *models_.slave_camera, location,
-                                            models_.master_camera->pinhole().fx,
-                                            options_.cross_view);
-  pending_.ray = core::Ray{
-      world_from_slave.translation(), slave_dir,
-      std::sqrt(std::pow(options_.slave_locate_sigma_px / models_.slave_camera->pinhole().fx, 2) +
-                std::pow(options_.encoder_sigma_rad, 2) +
-                std::pow(angular_rate * options_.timestamp_sigma_s, 2))};
+  pending_ = std::move(observation);
   // Paired now when the master frame is there; otherwise a provisional range with the nearest kept
   // master frame (moved by the track's rate, its uncertainty in sigma), refined when it arrives.
   const MasterSnapshot* snapshot = nearest_snapshot(exposure_ns);
@@ -244,6 +300,7 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
                         std::abs(static_cast<double>(snapshot->exposure_ns - exposure_ns)) / kNsPerS <=
                             options_.pair_max_dt_s);
   }
+  publish_control_input();
   return true;
 }
 
@@ -353,27 +410,74 @@ void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot, bool 
   ++report_.range_serial;
 }
 
+void TrackingPipeline::publish_control_input() {
+  ControlInput in;
+  if (const tracking::Track* track = selected_track()) {
+    in.has_track = true;
+    in.track_id = track->id;
+    in.estimate.direction = track->filter.position();
+    const Eigen::Vector2d rate = track->filter.velocity_rad_s();
+    in.estimate.azimuth_rate_rad_s = rate.x();
+    in.estimate.elevation_rate_rad_s = rate.y();
+    in.estimate.measured_at_ns = last_master_exposure_ns_;
+  }
+  in.has_range = report_.has_range();
+  in.range_track_id = report_.track_id;
+  in.range_time_ns = report_.range_time_ns;
+  in.range_m = report_.range_m;
+  in.range_sigma_m = report_.range_sigma_m;
+  in.has_offset = have_offset_ && in.has_track && report_.track_id == in.track_id;
+  in.offset = last_offset_;
+  in.master_goal = master_goal_;
+  std::lock_guard lock(control_input_mutex_);
+  control_input_ = in;
+}
+
 control::PointingCommand TrackingPipeline::control_step(std::int64_t now_ns, double dt_s) {
   if (!controller_started_) {
-    controller_.reset(last_slave_joints_);
+    controller_.reset(last_slave_joints_);  // written by this thread (on_slave_joints)
     controller_started_ = true;
   }
-  const tracking::Track* track = selected_track();
-  control::TrackEstimate estimate;
-  if (track != nullptr) {
-    estimate.direction = track->filter.position();
-    const Eigen::Vector2d rate = track->filter.velocity_rad_s();
-    estimate.azimuth_rate_rad_s = rate.x();
-    estimate.elevation_rate_rad_s = rate.y();
-    estimate.measured_at_ns = last_master_exposure_ns_;
-    const bool recent =
-        report_.has_range() && report_.track_id == track->id &&
-        static_cast<double>(now_ns - report_.range_time_ns) / kNsPerS < options_.range_max_age_s;
-    if (recent) estimate.range_m = report_.range_m;
+  ControlInput in;
+  {
+    std::lock_guard lock(control_input_mutex_);
+    in = control_input_;
   }
-  const control::SlaveOffset* offset =
-      have_offset_ && track != nullptr && report_.track_id == track->id ? &last_offset_ : nullptr;
-  return controller_.step(now_ns, dt_s, track != nullptr ? &estimate : nullptr, offset, *aim_);
+  control::TrackEstimate estimate = in.estimate;
+  if (in.has_track && in.has_range && in.range_track_id == in.track_id &&
+      static_cast<double>(now_ns - in.range_time_ns) / kNsPerS < options_.range_max_age_s) {
+    estimate.range_m = in.range_m;
+  }
+  aim_->set_range_sigma(in.range_sigma_m);
+  return controller_.step(now_ns, dt_s, in.has_track ? &estimate : nullptr,
+                          in.has_offset ? &in.offset : nullptr, *aim_);
+}
+
+std::optional<core::JointAngles> TrackingPipeline::master_goal() const {
+  std::lock_guard lock(control_input_mutex_);
+  return control_input_.master_goal;
+}
+
+void TrackingPipeline::select(std::optional<std::uint64_t> track_id) {
+  std::lock_guard lock(state_mutex_);
+  selector_.set_operator_choice(track_id);
+  publish_control_input();
+}
+
+std::optional<std::uint64_t> TrackingPipeline::selected() const {
+  std::lock_guard lock(state_mutex_);
+  return selector_.selected();
+}
+
+TargetReport TrackingPipeline::report_snapshot() const {
+  std::lock_guard lock(state_mutex_);
+  return report_;
+}
+
+std::optional<tracking::Track> TrackingPipeline::selected_track_snapshot() const {
+  std::lock_guard lock(state_mutex_);
+  const tracking::Track* track = selected_track();
+  return track != nullptr ? std::optional<tracking::Track>(*track) : std::nullopt;
 }
 
 }  // namespace ptz::daemon

@@ -1,6 +1,9 @@
-// The tracking pipeline of ptztrackd, free of threads and clocks so that the same code runs in the
-// real-time daemon (one call per thread: master vision, slave vision, control) and on the
-// simulator's virtual clock.
+// The tracking pipeline of ptztrackd, free of clocks so that the same code runs in the real-time
+// daemon and on the simulator's virtual clock. Three callers may run concurrently, one thread each:
+// master vision (on_master_frame), slave vision (on_slave_frame) and control (on_*_joints, select,
+// control_step, master_goal). The heavy work (detection, locating, template cuts) runs outside any
+// lock; the shared state is updated under a short lock, and control reads a small published copy,
+// so a control cycle never waits for a frame.
 //
 //   master frame + master pose at exposure -> Detector -> Tracker (world az/el) -> TargetSelector
 //   slave frame + slave pose at exposure   -> SlaveLocator (template from the master) ->
@@ -16,6 +19,7 @@
 #include <array>
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <optional>
 #include <vector>
 
@@ -121,13 +125,20 @@ class TrackingPipeline {
   // selected target or no pose for this exposure.
   bool on_slave_frame(const cv::Mat& slave_gray, std::int64_t exposure_ns);
 
-  // Control tick: the slave set-point (inside the soft limits). Real-time safe.
+  // Control tick: the slave set-point (inside the soft limits). Real-time safe: takes only the
+  // lock of the published control input (a copy of a few numbers).
   control::PointingCommand control_step(std::int64_t now_ns, double dt_s);
   // Where the master should point to keep the selected target in its region, if it must move.
-  std::optional<core::JointAngles> master_goal() const { return master_goal_; }
+  std::optional<core::JointAngles> master_goal() const;
 
-  void select(std::optional<std::uint64_t> track_id) { selector_.set_operator_choice(track_id); }
-  std::optional<std::uint64_t> selected() const { return selector_.selected(); }
+  void select(std::optional<std::uint64_t> track_id);
+  std::optional<std::uint64_t> selected() const;
+
+  // Copies, safe while the vision threads run.
+  TargetReport report_snapshot() const;
+  std::optional<tracking::Track> selected_track_snapshot() const;
+
+  // References into the state: single-threaded callers only (virtual clock, tests).
   const std::vector<tracking::Track>& tracks() const { return tracker_.tracks(); }
   const std::vector<tracking::Detection>& detections() const { return *detections_; }
   const TargetReport& report() const { return report_; }
@@ -151,36 +162,67 @@ class TrackingPipeline {
     tracking::SlaveView view;
     core::Ray ray;
   };
+  // What control_step needs from the vision threads, published after every state change.
+  struct ControlInput {
+    bool has_track = false;
+    std::uint64_t track_id = 0;
+    control::TrackEstimate estimate;  // without range
+    bool has_range = false;
+    std::uint64_t range_track_id = 0;
+    std::int64_t range_time_ns = 0;
+    double range_m = 0.0, range_sigma_m = 0.0;
+    bool has_offset = false;
+    control::SlaveOffset offset;
+    std::optional<core::JointAngles> master_goal;
+  };
+  // State lock held for all of these.
   const MasterSnapshot* nearest_snapshot(std::int64_t t_ns) const;
   // `final`: the best pairing this slave frame gets (else provisional: the observation stays
   // pending for the master frame exposed nearer to it).
   void triangulate_pending(const MasterSnapshot& snapshot, bool final);
+  void publish_control_input();
 
   PipelineModels models_;
   PipelineOptions options_;
+
+  // Encoder samples: written by control, read by both vision threads.
+  mutable std::mutex poses_mutex_;
   tracking::PoseBuffer master_poses_, slave_poses_;
+  std::int64_t last_master_joint_ns_ = 0, last_slave_joint_ns_ = 0;
+  core::JointAngles last_master_joints_, last_slave_joints_;
+
+  // Master vision thread only.
   tracking::Detector detector_;
-  tracking::Tracker tracker_;
-  tracking::TargetSelector selector_;
+  const std::vector<tracking::Detection>* detections_ = nullptr;
+  cv::Mat mask_full_, spare_snapshot_image_;
+  tracking::PixelFormat master_format_ = tracking::PixelFormat::kMono8;
+
+  // Slave vision thread only.
   tracking::SlaveLocator locator_;
+
+  // Control thread only.
   control::PointingController controller_;
   std::unique_ptr<Aim> aim_;
-  const std::vector<tracking::Detection>* detections_ = nullptr;
+  bool controller_started_ = false;
+
+  // Shared tracking state (state lock).
+  mutable std::mutex state_mutex_;
+  tracking::Tracker tracker_;
+  tracking::TargetSelector selector_;
   tracking::TargetTemplate template_;
   std::uint64_t template_track_ = 0;
   std::optional<core::JointAngles> master_goal_;
   TargetReport report_;
   std::int64_t last_master_exposure_ns_ = 0;
-  std::int64_t last_master_joint_ns_ = 0, last_slave_joint_ns_ = 0;
-  core::JointAngles last_master_joints_, last_slave_joints_;
   control::SlaveOffset last_offset_;
   bool have_offset_ = false;
-  bool controller_started_ = false;
-  cv::Mat mask_full_;
-  tracking::PixelFormat master_format_ = tracking::PixelFormat::kMono8;
   std::array<MasterSnapshot, 2> snapshots_;
   size_t next_snapshot_ = 0;
   PendingSlave pending_;
+
+  // The control input, published under its own lock (held only to copy it).
+  mutable std::mutex control_input_mutex_;
+  ControlInput control_input_;
 };
 
 }  // namespace ptz::daemon

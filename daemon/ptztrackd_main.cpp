@@ -102,12 +102,14 @@ int run_rig(const ptz::daemon::Config& config, ptz::daemon::RealtimeOptions opti
   std::string faults;
   for (const auto& f : s.faults) faults += (faults.empty() ? "" : "; ") + f;
   std::printf("{\"mode\":\"realtime\",\"seconds\":%.1f,\"latency_p50_ms\":%.2f,"
-              "\"latency_p99_ms\":%.2f,\"fps_master\":%.2f,\"fps_slave\":%.2f,"
+              "\"latency_p99_ms\":%.2f,\"vision_p50_ms\":%.2f,\"vision_p99_ms\":%.2f,"
+              "\"realtime_granted\":%s,\"fps_master\":%.2f,\"fps_slave\":%.2f,"
               "\"master_frames\":%llu,\"slave_frames\":%llu,\"dropped\":%llu,"
               "\"drop_fraction\":%.4f,\"control_overruns\":%llu,\"control_cycles\":%llu,"
               "\"setpoints_outside_limits\":%llu,\"cpu_ms_per_frame\":%.2f,\"recorded_frames\":%llu,"
               "\"record_dropped_frames\":%llu,\"recorded_mb\":%.1f,\"cpu_s\":%.2f,\"faults\":\"%s\"}\n",
-              s.wall_s, s.latency_p50_ms, s.latency_p99_ms, s.fps_master, s.fps_slave,
+              s.wall_s, s.latency_p50_ms, s.latency_p99_ms, s.vision_p50_ms, s.vision_p99_ms,
+              s.realtime_granted ? "true" : "false", s.fps_master, s.fps_slave,
               static_cast<unsigned long long>(s.master_frames),
               static_cast<unsigned long long>(s.slave_frames),
               static_cast<unsigned long long>(s.master_dropped + s.slave_dropped + s.camera_missing),
@@ -154,6 +156,7 @@ int main(int argc, char** argv) {
         return 2;
       }
       rt.realtime_priority = static_cast<int>(p);
+      rt.vision_realtime_priority = static_cast<int>(p / 2);
     } else if (arg == "--version") {
       std::cout << "ptztrackd " << kRelease << "\n";
       return 0;

@@ -14,6 +14,7 @@
 #include <fstream>
 #include <sstream>
 #include <mutex>
+#include <shared_mutex>
 #include <optional>
 #include <stdexcept>
 #include <thread>
@@ -136,7 +137,7 @@ enum class Mode : int { kTracking, kManual, kPark, kIdle };
 
 // One selected-target sample from slave vision, for the I/O thread.
 struct TrackSample {
-  bool active = false;  // the open sample (pipeline lock)
+  bool active = false;  // the open sample (open-sample lock)
   std::uint64_t seq = 0;
   std::uint64_t track_id = 0;
   std::int64_t exposure_ns = 0;
@@ -159,6 +160,7 @@ struct RealtimeDaemon::Impl {
   Impl(Config c, RigHardware hw, PipelineModels m, RealtimeOptions o)
       : config(std::move(c)), hardware(std::move(hw)), models(std::move(m)), options(std::move(o)),
         latencies(1 << 15),
+        vision_times(1 << 15),
         local_frame(core::Geodetic{config.site.latitude_rad * kRadToDeg,
                                    config.site.longitude_rad * kRadToDeg, config.site.height_m}) {
     pipeline_options.pointing = config.pointing;
@@ -230,26 +232,30 @@ struct RealtimeDaemon::Impl {
   }
 
   void master_vision_loop(int slot) {
+    if (options.realtime_priority > 0) try_realtime(options.vision_realtime_priority);
     drivers::Frame frame;
     while (!stopping.load()) {
       monitor.check_in(slot, now_ns());
       if (!master_box.take(&frame, std::chrono::milliseconds(100))) continue;
       const cv::Mat image(frame.height, frame.width, CV_8UC1, frame.data.data());
-      std::lock_guard lock(pipeline_mutex);
+      std::shared_lock life(pipeline_life);
       if (pipeline->on_master_frame(image, frame.exposure_mid_ns)) {
         master_processed.fetch_add(1);
         pending_master_received_ns.store(frame.received_ns);
+        vision_times.add(static_cast<double>(now_ns() - frame.received_ns) * 1e-6);
       }
+      std::lock_guard lock(open_mutex);
       take_range();  // this master frame may complete the open slave sample's range
     }
   }
 
   // The open sample's range: the pipeline pairs a slave frame with the master frame exposed
   // nearest it, which may be processed after the slave frame (a provisional range until then).
-  // Pipeline lock held.
+  // Open-sample lock held (then the pipeline's state lock: always in this order).
   void take_range() {
-    const TargetReport& report = pipeline->report();
-    if (!open.active || report.range_serial == open_serial) return;
+    if (!open.active) return;
+    const TargetReport report = pipeline->report_snapshot();
+    if (report.range_serial == open_serial) return;
     open_serial = report.range_serial;
     if (report.range_time_ns != open.exposure_ns || report.track_id != open.track_id) return;
     open.report = report;
@@ -271,6 +277,7 @@ struct RealtimeDaemon::Impl {
   }
 
   void slave_vision_loop(int slot) {
+    if (options.realtime_priority > 0) try_realtime(options.vision_realtime_priority);
     drivers::Frame frame;
     while (!stopping.load()) {
       monitor.check_in(slot, now_ns());
@@ -278,38 +285,39 @@ struct RealtimeDaemon::Impl {
       const cv::Mat image(frame.height, frame.width, CV_8UC1, frame.data.data());
       TrackSample finished;
       bool finished_has_range = false, have_finished = false;
+      std::shared_lock life(pipeline_life);
+      slave_processed.fetch_add(1);
       {
-        std::lock_guard lock(pipeline_mutex);
-        slave_processed.fetch_add(1);
         // A new slave frame closes the previous sample: its range is final now.
+        std::lock_guard lock(open_mutex);
         if (open.active) {
           finished = open;
           finished_has_range = open_has_range;
           have_finished = true;
           open.active = false;
         }
-        const tracking::Track* selected = nullptr;
-        if (pipeline->on_slave_frame(image, frame.exposure_mid_ns) && pipeline->selected()) {
-          for (const auto& t : pipeline->tracks()) {
-            if (t.id == *pipeline->selected()) selected = &t;
-          }
-        }
-        if (selected != nullptr) {
-          open = TrackSample{};
-          open.active = true;
-          open.track_id = selected->id;
-          open.exposure_ns = frame.exposure_mid_ns;
-          open.unix_ns = unix_now_ns() - (now_ns() - frame.exposure_mid_ns);
-          // Without a range: the track predicted to the exposure (the car moves ~85 mrad/s).
-          open.direction = selected->filter.position_at(
-              static_cast<double>(frame.exposure_mid_ns - selected->last_seen_ns) * 1e-9);
-          open.report = pipeline->report();
-          open.quality = std::clamp(open.report.confidence, 0.0, 1.0);
-          open_has_range = false;
-          open_serial = 0;
-          take_range();
-        }
       }
+      std::optional<tracking::Track> selected;
+      if (pipeline->on_slave_frame(image, frame.exposure_mid_ns)) {
+        selected = pipeline->selected_track_snapshot();
+      }
+      if (selected) {
+        std::lock_guard lock(open_mutex);
+        open = TrackSample{};
+        open.active = true;
+        open.track_id = selected->id;
+        open.exposure_ns = frame.exposure_mid_ns;
+        open.unix_ns = unix_now_ns() - (now_ns() - frame.exposure_mid_ns);
+        // Without a range: the track predicted to the exposure (the car moves ~85 mrad/s).
+        open.direction = selected->filter.position_at(
+            static_cast<double>(frame.exposure_mid_ns - selected->last_seen_ns) * 1e-9);
+        open.report = pipeline->report_snapshot();
+        open.quality = std::clamp(open.report.confidence, 0.0, 1.0);
+        open_has_range = false;
+        open_serial = 0;
+        take_range();
+      }
+      life.unlock();
       if (have_finished) publish(finished, finished_has_range);
     }
   }
@@ -378,7 +386,7 @@ struct RealtimeDaemon::Impl {
 
       Mode m = static_cast<Mode>(mode.load());
       if (m == Mode::kTracking && restart_pipeline.exchange(false)) {
-        std::lock_guard lock(pipeline_mutex);
+        std::unique_lock life(pipeline_life);  // waits for the vision threads' current frames
         make_pipeline();
       }
       control::PointingCommand cmd;
@@ -386,7 +394,7 @@ struct RealtimeDaemon::Impl {
       std::uint64_t master_seen = 0;
       std::int64_t master_received = 0;
       {
-        std::lock_guard lock(pipeline_mutex);
+        std::shared_lock life(pipeline_life);  // never waits: only this thread takes it exclusively
         pipeline->on_master_joints(states[0].measured_at_ns, {states[0].position_rad, states[1].position_rad});
         pipeline->on_slave_joints(states[2].measured_at_ns, {states[2].position_rad, states[3].position_rad});
         if (m == Mode::kTracking) {
@@ -826,6 +834,8 @@ struct RealtimeDaemon::Impl {
     summary.control_overruns = m_overruns->value();
     summary.setpoints_outside_limits = m_limit_refusals->value();
     std::tie(summary.latency_p50_ms, summary.latency_p99_ms) = latencies.p50_p99();
+    std::tie(summary.vision_p50_ms, summary.vision_p99_ms) = vision_times.p50_p99();
+    summary.realtime_granted = realtime_granted;
     summary.fps_master = static_cast<double>(summary.master_frames) / summary.wall_s;
     summary.fps_slave = static_cast<double>(summary.slave_frames) / summary.wall_s;
     const std::uint64_t frames = summary.master_frames + summary.slave_frames;
@@ -902,12 +912,15 @@ struct RealtimeDaemon::Impl {
   RealtimeOptions options;
   PipelineOptions pipeline_options;
   std::unique_ptr<TrackingPipeline> pipeline;
-  std::mutex pipeline_mutex;
+  // The pipeline object's lifetime: every thread uses it under a shared lock; control replaces it
+  // (tracking restarted) under the exclusive lock. Its state has its own locks (daemon/pipeline.hpp).
+  std::shared_mutex pipeline_life;
   FrameMailbox master_box, slave_box;
   std::atomic<std::int64_t> last_master_frame_ns{0}, last_slave_frame_ns{0};
   std::atomic<std::uint64_t> master_processed{0}, slave_processed{0};
   std::atomic<std::int64_t> pending_master_received_ns{0};
   LatencyRing latencies;
+  LatencyRing vision_times;
   std::atomic<int> mode{static_cast<int>(Mode::kIdle)};
   std::atomic<bool> restart_pipeline{false};
   std::atomic<int> select_request{kNoRequest};
@@ -917,10 +930,11 @@ struct RealtimeDaemon::Impl {
   std::atomic<int> axis_drive[4] = {};
   std::atomic<bool> drive_fault_latched{false}, fault_from_control{false};
   std::atomic<bool> stopping{false};
-  bool realtime_granted = false;
+  std::atomic<bool> realtime_granted{false};
   bool parked_ok = false;
 
-  TrackSample open;  // the last slave frame's sample, until its range is final (pipeline lock)
+  std::mutex open_mutex;  // guards open, open_has_range, open_serial
+  TrackSample open;  // the last slave frame's sample, until its range is final
   bool open_has_range = false;
   std::uint64_t open_serial = 0;
   std::mutex sample_mutex;

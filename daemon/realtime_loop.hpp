@@ -10,8 +10,9 @@
 //                                   gauges, systemd notify and watchdog
 //
 // Mailboxes hold the latest value (a newer frame replaces an unprocessed one and counts a drop).
-// The pipeline is shared by vision and control under one mutex; control holds it only for the
-// set-point computation (tens of microseconds) — the one lock the control cycle takes.
+// The pipeline locks its own state briefly (daemon/pipeline.hpp); the control cycle only copies
+// the published control input and never waits for a frame. Modbus axes run their transactions on
+// their own threads (drivers/async_axis.hpp), so no bus round trip blocks the cycle either.
 #pragma once
 
 #include <atomic>
@@ -29,7 +30,11 @@ namespace ptz::daemon {
 
 struct RealtimeOptions {
   double duration_s = 0.0;           // 0: until stop() (SIGTERM)
-  int realtime_priority = 20;        // SCHED_FIFO priority of the control thread (0: none)
+  // SCHED_FIFO priorities where permitted (0: none): control, bus and camera threads at
+  // realtime_priority; the two vision threads below it, above every normal process (so the
+  // frame-to-set-point latency does not depend on what else the machine runs).
+  int realtime_priority = 20;
+  int vision_realtime_priority = 10;
   double master_move_interval_s = 1.0;  // at most one master re-centring move per interval
   double camera_lost_after_s = 0.5;  // no frame for this long: hold the slave, report the fault
   std::string track_log;             // write every TRACK line here as well ("" = no)
@@ -47,6 +52,8 @@ struct RealtimeSummary {
   std::uint64_t control_cycles = 0, control_overruns = 0;
   std::uint64_t setpoints_outside_limits = 0;             // must stay 0
   double latency_p50_ms = -1.0, latency_p99_ms = -1.0;    // frame arrival -> slave set-point
+  double vision_p50_ms = -1.0, vision_p99_ms = -1.0;      // frame arrival -> master frame processed
+  bool realtime_granted = false;                          // the control thread got SCHED_FIFO
   double fps_master = 0.0, fps_slave = 0.0;
   double cpu_ms_per_frame = 0.0;
   std::vector<std::string> faults;                        // every fault seen, in order

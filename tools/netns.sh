@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
 # Runs a command inside a private network namespace whose loopback carries the simulator's camera
 # addresses (127.0.0.2 and up), so that several Aravis fake cameras can each bind their own address.
-# No root needed: `unshare -rn` maps the caller to root in a new user + network namespace.
+# No root needed: `unshare -rn` maps the caller to root in a new user + network namespace. Run as
+# root, only the network namespace is new (`unshare -n`): the daemon keeps the real root's right
+# to SCHED_FIFO, which a user namespace refuses (docs/daemon.md#real-time-priorities).
 #
 #   tools/netns.sh [-n COUNT] -- COMMAND [ARGS...]
 #   tools/netns.sh bash -c 'build/bin/ptztrack-sim --scenario sim/scenarios/default.toml & sleep 3; arv-tool-0.8'
@@ -21,6 +23,9 @@ if (($# == 0)); then
   exit 64
 fi
 if [[ "${PTZ_NETNS_INSIDE:-}" != "1" ]]; then
+  if [[ "$(id -u)" == "0" ]] && unshare -n true 2>/dev/null; then
+    exec unshare -n env PTZ_NETNS_INSIDE=1 "$0" -n "$count" -- "$@"
+  fi
   exec unshare -rn env PTZ_NETNS_INSIDE=1 "$0" -n "$count" -- "$@"
 fi
 ip link set lo up

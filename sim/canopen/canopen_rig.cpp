@@ -46,7 +46,8 @@ CanopenRig::~CanopenRig() { stop(); }
 void CanopenRig::start() {
   if (drives_.empty() || host_) return;
   try {
-    hub_ = std::make_unique<dc::UdpCanHub>(options_.hub_port, options_.hub_address);
+    hub_ = std::make_unique<dc::UdpCanHub>(options_.hub_port, options_.hub_address,
+                                           options_.device_priority);
   } catch (const std::exception& e) {
     throw std::runtime_error("CANopen UDP hub on " + options_.hub_address + ":" +
                              std::to_string(options_.hub_port) + ": " + e.what() +
@@ -66,7 +67,7 @@ void CanopenRig::start() {
     models.push_back(e.model);
   }
   host_ = std::make_unique<SlaveHost>(std::make_unique<dc::UdpCanTransport>(t), std::move(slaves),
-                                      std::move(models), &rig_.mutex());
+                                      std::move(models), &rig_.mutex(), options_.device_priority);
 }
 
 void CanopenRig::stop() {

@@ -45,6 +45,7 @@ constexpr std::int64_t kI16Max = std::numeric_limits<std::int16_t>::max();
 constexpr int kBitsPerByte = 8;
 constexpr int kMaxPdoBits = 64;
 constexpr TimeNs kHostPollNs = 1'000'000;
+constexpr int kMaxFramesPerAdvance = 256;  // a flood of frames still lets the slaves advance
 constexpr double kMsPerS = 1000.0;
 
 std::int64_t saturate_i32(double v) {
@@ -657,15 +658,21 @@ void SlaveHost::run() {
   out.reserve(64);
   while (!stop_.load()) {
     CanFrame frame;
-    const auto status = transport_->receive(&frame, kHostPollNs);
+    auto status = transport_->receive(&frame, kHostPollNs);
     const TimeNs now = dc::steady_now_ns();
     out.clear();
     {
       std::lock_guard lock(*mutex_);
-      for (auto& s : slaves_) {
-        if (status == dc::TransportStatus::kOk) s->on_frame(frame, now, &out);
-        s->advance(now, &out);
+      // Every frame already waiting is taken before the slaves judge their timeouts: a real
+      // drive's CAN controller receives in hardware, so a host thread the OS ran late must not
+      // turn heartbeats that arrived in time into "heartbeat lost".
+      int taken = 0;
+      while (status == dc::TransportStatus::kOk) {
+        for (auto& s : slaves_) s->on_frame(frame, now, &out);
+        if (++taken == kMaxFramesPerAdvance) break;
+        status = transport_->receive(&frame, 0);
       }
+      for (auto& s : slaves_) s->advance(now, &out);
     }
     for (const auto& f : out) transport_->send(f);
   }

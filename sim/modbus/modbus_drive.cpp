@@ -1,5 +1,7 @@
 #include "sim/modbus/modbus_drive.hpp"
 
+#include "drivers/canopen/transport.hpp"
+
 #include <arpa/inet.h>
 #include <fcntl.h>
 #include <modbus/modbus.h>
@@ -530,6 +532,7 @@ ServerCounters ModbusServer::counters() const {
 }
 
 void ModbusServer::run() {
+  (void)drivers::canopen::set_realtime_priority(options_.realtime_priority);
   const bool tcp = options_.transport == dm::Transport::kTcp;
   const auto step_us = static_cast<long>(options_.step_s * 1e6);
   TimeNs last_ns = now_ns();

@@ -126,6 +126,9 @@ struct ModbusServerOptions {
   int port = 0;            // TCP; 0 picks a free port (see port())
   double step_s = 0.001;   // model step / select period
   std::uint64_t seed = 1;  // noise bytes
+  // SCHED_FIFO priority of the server thread where permitted (0: none); see
+  // sim::canopen::CanopenRigOptions::device_priority.
+  int realtime_priority = 0;
   void check() const;
 };
 
