@@ -180,6 +180,8 @@ struct RealtimeDaemon::Impl {
                                       "Selected target's offset from the slave image centre");
     m_range_sigma = &metrics.gauge("ptztrack_range_sigma_meters", "1-sigma of the last range");
     m_overruns = &metrics.counter("ptztrack_control_overruns_total", "Control cycles that overran");
+    m_frame_steps = &metrics.counter("ptztrack_control_frame_steps_total",
+                                     "Set-points computed at once for a new master frame");
     m_cycles = &metrics.counter("ptztrack_control_cycles_total", "Control cycles run");
     m_limit_refusals = &metrics.counter("ptztrack_setpoints_outside_limits_total",
                                         "Set-points refused for leaving the soft limits");
@@ -243,6 +245,11 @@ struct RealtimeDaemon::Impl {
         master_processed.fetch_add(1);
         pending_master_received_ns.store(frame.received_ns);
         vision_times.add(static_cast<double>(now_ns() - frame.received_ns) * 1e-6);
+        {
+          std::lock_guard lock(estimate_mutex);
+          new_estimate = true;
+        }
+        estimate_ready.notify_one();
       }
       std::lock_guard lock(open_mutex);
       take_range();  // this master frame may complete the open slave sample's range
@@ -337,22 +344,65 @@ struct RealtimeDaemon::Impl {
     Mode last_mode = Mode::kIdle;
     std::uint64_t last_master_seen = 0;
     std::int64_t next_master_move_ns = 0;
-    timespec next{};
-    clock_gettime(CLOCK_MONOTONIC, &next);
-    while (!stopping.load()) {
-      next.tv_nsec += period;
-      while (next.tv_nsec >= kNsPerS) {
-        next.tv_nsec -= kNsPerS;
-        ++next.tv_sec;
+    std::int64_t last_step_ns = now_ns();
+    // A master frame just processed gets its slave set-point at once instead of at the next
+    // cycle (half a period less latency on average): the same control step, with the time since
+    // the last one as dt, between the fixed-rate cycles that read the drives.
+    auto frame_step = [&](std::int64_t t) {
+      const bool cameras_ok = t - last_master_frame_ns.load() <
+                                  static_cast<std::int64_t>(options.camera_lost_after_s * 1e9) &&
+                              t - last_slave_frame_ns.load() <
+                                  static_cast<std::int64_t>(options.camera_lost_after_s * 1e9);
+      if (static_cast<Mode>(mode.load()) != Mode::kTracking || last_mode != Mode::kTracking ||
+          drive_fault_latched.load() || !cameras_ok) {
+        return;
       }
-      clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, nullptr);
-      const std::int64_t deadline = next.tv_sec * kNsPerS + next.tv_nsec;
+      control::PointingCommand cmd;
+      std::uint64_t master_seen = 0;
+      std::int64_t master_received = 0;
+      {
+        std::shared_lock life(pipeline_life);
+        cmd = pipeline->control_step(t, static_cast<double>(t - last_step_ns) * 1e-9);
+        master_seen = master_processed.load();
+        master_received = pending_master_received_ns.load();
+      }
+      last_step_ns = t;
+      m_frame_steps->add();
+      const double pan = cmd.setpoint.pan_rad, tilt = cmd.setpoint.tilt_rad;
+      if (pan < sp.limits().min_rad || pan > sp.limits().max_rad || tilt < st.limits().min_rad ||
+          tilt > st.limits().max_rad) {
+        m_limit_refusals->add();
+        return;
+      }
+      sp.write_position(pan);
+      st.write_position(tilt);
+      slave_setpoint_pan.store(pan);
+      slave_setpoint_tilt.store(tilt);
+      if (master_seen != last_master_seen && master_received > 0) {
+        const double latency_s = static_cast<double>(now_ns() - master_received) * 1e-9;
+        m_latency->observe(latency_s);
+        latencies.add(latency_s * 1e3);
+        last_master_seen = master_seen;
+      }
+    };
+    std::int64_t deadline = now_ns();
+    while (!stopping.load()) {
+      deadline += period;
+      for (;;) {
+        {
+          std::unique_lock lock(estimate_mutex);
+          estimate_ready.wait_until(lock, Clock::time_point(std::chrono::nanoseconds(deadline)),
+                                    [&] { return new_estimate || stopping.load(); });
+          if (!new_estimate) break;  // the deadline: the regular cycle
+          new_estimate = false;
+        }
+        if (now_ns() >= deadline) break;
+        frame_step(now_ns());
+      }
       std::int64_t t = now_ns();
       if (t - deadline > period) {
         m_overruns->add();
-        // Skip the missed cycles instead of running them back to back.
-        next.tv_sec = t / kNsPerS;
-        next.tv_nsec = t % kNsPerS;
+        deadline = t;  // skip the missed cycles instead of running them back to back
       }
       m_cycles->add();
       monitor.check_in(slot, t);
@@ -402,7 +452,8 @@ struct RealtimeDaemon::Impl {
             pipeline->select(choice < 0 ? std::nullopt
                                         : std::optional<std::uint64_t>(static_cast<std::uint64_t>(choice)));
           }
-          cmd = pipeline->control_step(t, dt);
+          cmd = pipeline->control_step(t, static_cast<double>(t - last_step_ns) * 1e-9);
+          last_step_ns = t;
           master_goal = pipeline->master_goal();
           master_seen = master_processed.load();
           master_received = pending_master_received_ns.load();
@@ -921,6 +972,10 @@ struct RealtimeDaemon::Impl {
   std::atomic<std::int64_t> pending_master_received_ns{0};
   LatencyRing latencies;
   LatencyRing vision_times;
+  // Master vision -> control: a new estimate to point with (control_loop's frame step).
+  std::mutex estimate_mutex;
+  std::condition_variable estimate_ready;
+  bool new_estimate = false;
   std::atomic<int> mode{static_cast<int>(Mode::kIdle)};
   std::atomic<bool> restart_pipeline{false};
   std::atomic<int> select_request{kNoRequest};
@@ -970,6 +1025,7 @@ struct RealtimeDaemon::Impl {
   double started_cpu = 0.0;
 
   Histogram* m_latency = nullptr;
+  Counter* m_frame_steps = nullptr;
   Counter *m_frames_master = nullptr, *m_frames_slave = nullptr, *m_overruns = nullptr,
           *m_cycles = nullptr, *m_limit_refusals = nullptr;
   Gauge *m_drops_master = nullptr, *m_drops_slave = nullptr, *m_fps_master = nullptr,
