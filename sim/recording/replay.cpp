@@ -76,7 +76,7 @@ ReplaySource::ReplaySource(const std::string& dir) : reader_(dir) {
 ReplaySource::~ReplaySource() { stop(); }
 
 void ReplaySource::start(TimeNs start_ns) {
-  start_ns_ = start_ns;
+  start_ns_.store(start_ns);
   thread_ = std::thread([this] { loader(); });
 }
 

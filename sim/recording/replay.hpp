@@ -77,13 +77,17 @@ class ReplaySource {
     std::uint64_t last_frame_id = 0;
   };
   void loader();
-  TimeNs replay_time(TimeNs recorded) const { return start_ns_ + (recorded - rec_start_ns_); }
+  TimeNs replay_time(TimeNs recorded) const {
+    return start_ns_.load(std::memory_order_relaxed) + (recorded - rec_start_ns_);
+  }
 
   RecordingReader reader_;
   std::string scenario_toml_, scenario_source_;
   std::vector<std::string> camera_names_;
   TimeNs rec_start_ns_ = 0;
-  TimeNs start_ns_ = 0;
+  // Set by start() while the fake cameras may already call fill_frame() (they start first; nothing
+  // is loaded before start(), so the value only matters after it).
+  std::atomic<TimeNs> start_ns_{0};
   TimeNs last_record_ns_ = 0;  // replay time of the last record read
 
   mutable std::mutex mutex_;
