@@ -5,10 +5,14 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+#if defined(__GNUC__) && defined(__x86_64__)
+#include <immintrin.h>
+#endif
 #include <cmath>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
+#include <utility>
 
 #if defined(__GNUC__)
 #define PTZ_FLATTEN __attribute__((flatten))
@@ -351,60 +355,209 @@ inline TriangulationT<T> triangulate_impl(const RayT<T>& ray_a, const RayT<T>& r
   return r;
 }
 
-// Hot path: `flatten` inlines the Eigen expression templates that -O2 would otherwise leave as
-// calls (measured 2.5x faster); the DLT's SVD and the covariance stay out of line (noinline).
-template <typename T>
-PTZ_FLATTEN TriangulationT<T> triangulate(const RayT<T>& a, const RayT<T>& b,
-                                          const TriangulationOptions& options) {
-  return triangulate_impl(a, b, options);
+// ---------------------------------------------------------------------------------------------
+// Mid2 in double: the default method's fast path (docs/geometry.md, "Fast path"). The same
+// quantities as triangulate_impl() + mid2_covariance(), with the work cut to what the result
+// needs:
+//  - three divide/square-root rounds instead of twelve scalar operations: 1/|c|^2; one packed
+//    square root for both depths (1/|c| = |c| / |c|^2, no divide); one packed reciprocal of the
+//    depths; one packed square root for the range and its sigma (sigma_r^2 = sum (x.w)^2 / |x|^2,
+//    so u = x / r is never formed);
+//  - the tangent basis identities e0 = v0 x c_hat = (k v0 - v1) / |c| and e1 = v1 x c_hat =
+//    (v0 - k v1) / |c| (unit v0, v1): with g0.e0 = -l0 k / |c| and h1.e1 = l1 k / |c| the v0 part
+//    of w01 and the v1 part of w11 cancel exactly, so w01 = alpha v1 and w11 = beta v0 and the
+//    covariance is w00 w00^T + w10 w10^T + alpha^2 v1 v1^T + beta^2 v0 v0^T;
+//  - x.v0 and x.v1 of the cheirality test are reused for the range sigma.
+// Compiled twice: with AVX2+FMA (chosen at run time) and for the baseline ISA.
+namespace {
+#if defined(__SSE2__)
+#define PTZ_TRIANGULATION_FAST_MID2 1
+
+// (sqrt(a), sqrt(b)) with one packed instruction (a, b >= 0).
+inline void sqrt2(double a, double b, double* ra, double* rb) {
+  const __m128d v = _mm_sqrt_pd(_mm_set_pd(b, a));
+  *ra = _mm_cvtsd_f64(v);
+  *rb = _mm_cvtsd_f64(_mm_unpackhi_pd(v, v));
+}
+// (1/a, 1/b) with one packed instruction.
+inline void recip2(double a, double b, double* ra, double* rb) {
+  const __m128d v = _mm_div_pd(_mm_set1_pd(1.0), _mm_set_pd(b, a));
+  *ra = _mm_cvtsd_f64(v);
+  *rb = _mm_cvtsd_f64(_mm_unpackhi_pd(v, v));
+}
+
+// Writes the result into *r, which holds a default-constructed TriangulationT (NaN point, zero
+// covariance) on entry. Statuses are decided by the same tests, in the same order, as in
+// triangulate_impl().
+__attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray& ray_b,
+                                                     const TriangulationOptions& options,
+                                                     Triangulation* r) {
+  using V = Eigen::Vector3d;
+  if (!ray_ok(ray_a) || !ray_ok(ray_b)) return;  // kInvalidInput
+  const V t = ray_b.origin - ray_a.origin;
+  const double t2 = t.squaredNorm();
+  if (!(t2 > 0.0) || !std::isfinite(t2)) return;  // coincident origins (or overflow)
+  const V v0 = unit(ray_a.direction);
+  const V v1 = unit(ray_b.direction);
+  const V c = v0.cross(v1);
+  const double c2 = c.squaredNorm();
+  const double d = v0.dot(v1);
+  const double eps = std::numeric_limits<double>::epsilon();
+  const double cn = sqrt_nonneg(c2);
+  r->sin_parallax = cn;
+  r->cos_parallax = d;
+  if (!(c2 > kParallelEps * kParallelEps * eps * eps)) {
+    r->status = TriangulationStatus::kParallel;
+    return;
+  }
+  // Latency: 1/|c|^2 and the square roots of |t x v1|^2, |t x v0|^2 start together.
+  const double inv_c2 = 1.0 / c2;
+  const double inv_cn = cn * inv_c2;
+  const V t_x_v1 = t.cross(v1), t_x_v0 = t.cross(v0);
+  const double s_num = t_x_v1.dot(c), u_num = t_x_v0.dot(c);
+  double n_v1, n_v0;  // |t x v1|, |t x v0|
+  sqrt2(t_x_v1.squaredNorm(), t_x_v0.squaredNorm(), &n_v1, &n_v0);
+  const double l0 = n_v1 * inv_cn, l1 = n_v0 * inv_cn;  // Mid2 depths by the law of sines
+  const V x = 0.5 * (l0 * v0 + t + l1 * v1);
+  r->point = ray_a.origin + x;
+  const double xv0 = x.dot(v0), xv1 = x.dot(v1), tv1 = t.dot(v1);
+  if (!(s_num > 0.0) || !(u_num > 0.0) || !(xv0 > 0.0) || !(xv1 - tv1 > 0.0)) {
+    r->status = TriangulationStatus::kBehindCamera;
+    return;
+  }
+  const double sa = ray_a.sigma_rad, sb = ray_b.sigma_rad;
+  const double tan_min2 =
+      std::max(options.min_parallax_rad * options.min_parallax_rad,
+               options.min_parallax_sigmas * options.min_parallax_sigmas * (sa * sa + sb * sb));
+  if (!(c2 >= kPrecisionParallaxEps * kPrecisionParallaxEps * eps * eps) ||
+      (d > 0.0 && c2 < d * d * tan_min2)) {
+    r->status = TriangulationStatus::kLowParallax;
+    return;
+  }
+  r->status = TriangulationStatus::kValid;
+  const double r2 = x.squaredNorm();
+  if (!options.compute_covariance) {
+    r->range_m = sqrt_nonneg(r2);
+    return;
+  }
+  const double inv_r2 = 1.0 / r2;  // off the critical path: r2 is ready long before s below
+  double inv_n_v1, inv_n_v0;
+  recip2(n_v1, n_v0, &inv_n_v1, &inv_n_v0);
+  const double inv_l0 = cn * inv_n_v1, inv_l1 = cn * inv_n_v0;
+  const double tv0 = t.dot(v0), tc = t.dot(c) * inv_cn;
+  const double te0 = u_num * inv_cn, te1 = s_num * inv_cn;
+  const double h0c = -tc * tv0 * inv_l1 * inv_c2;
+  const double h0e = -(te0 * tv0 * inv_l1 * inv_cn + l1 * d) * inv_cn;
+  const double g1c = -tc * tv1 * inv_l0 * inv_c2;
+  const double g1e = (l0 * d - te1 * tv1 * inv_l0 * inv_cn) * inv_cn;
+  const double ha = 0.5 * sa, hb = 0.5 * sb;
+  const V w00 = (ha * l0 * inv_cn) * c + (ha * h0c) * v1;
+  const V w10 = (hb * l1 * inv_cn) * c + (hb * g1c) * v0;
+  const double alpha = ha * (h0e - l0 * inv_cn), beta = hb * (l1 * inv_cn + g1e);
+  const V a2v1 = (alpha * alpha) * v1, b2v0 = (beta * beta) * v0;
+  Mat3<double>& cv = r->covariance;
+  for (int i = 0; i < 3; ++i) {
+    for (int j = i; j < 3; ++j) {
+      const double e = w00[i] * w00[j] + w10[i] * w10[j] + a2v1[i] * v1[j] + b2v0[i] * v0[j];
+      cv(i, j) = e;
+      cv(j, i) = e;
+    }
+  }
+  const double p0 = x.dot(w00), p1 = alpha * xv1, p2 = x.dot(w10), p3 = beta * xv0;
+  sqrt2(r2, (p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3) * inv_r2, &r->range_m, &r->range_sigma_m);
 }
 
 #if defined(__GNUC__) && defined(__x86_64__)
+__attribute__((target("avx2,fma"), flatten)) Triangulation mid2_single_avx2(
+    const Ray& a, const Ray& b, const TriangulationOptions& options) {
+  Triangulation r;
+  mid2_fast(a, b, options, &r);
+  return r;
+}
+#endif
+PTZ_FLATTEN Triangulation mid2_single_generic(const Ray& a, const Ray& b,
+                                              const TriangulationOptions& options) {
+  Triangulation r;
+  mid2_fast(a, b, options, &r);
+  return r;
+}
+using Mid2SingleFn = Triangulation (*)(const Ray&, const Ray&, const TriangulationOptions&);
+Mid2SingleFn pick_mid2_single() {
+#if defined(__GNUC__) && defined(__x86_64__)
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return mid2_single_avx2;
+#endif
+  return mid2_single_generic;
+}
+// Chosen once, at load time (no guard on the per-call path).
+const Mid2SingleFn kMid2Single = pick_mid2_single();
+#endif  // __SSE2__
+
+}  // namespace
+
+// Hot path: `flatten` inlines the Eigen expression templates that -O2 would otherwise leave as
+// calls; the DLT's SVD and the non-default covariances stay out of line (noinline).
+template <typename T>
+PTZ_FLATTEN TriangulationT<T> triangulate(const RayT<T>& a, const RayT<T>& b,
+                                          const TriangulationOptions& options) {
+#if defined(PTZ_TRIANGULATION_FAST_MID2)
+  if constexpr (std::is_same_v<T, double>) {
+    if (options.method == TriangulationMethod::kMid2) {
+      // Static initialisers of other translation units may call in before kMid2Single is set.
+      return kMid2Single ? kMid2Single(a, b, options) : mid2_single_generic(a, b, options);
+    }
+  }
+#endif
+  return triangulate_impl(a, b, options);
+}
+
+#if defined(__GNUC__) && defined(__x86_64__) && defined(PTZ_TRIANGULATION_FAST_MID2)
 #define PTZ_TRIANGULATION_LANES 1
 namespace {
-// Mid2 over kLanes pairs at once (structure of arrays in GCC vector registers): the same formulas,
-// in the same order, as triangulate_impl() + mid2_covariance(), evaluated branch-free for every
-// lane, then each lane's status picked in the same order of checks. Independent pairs fill the
-// pipeline instead of waiting on one pair's divide/sqrt chain; with AVX2 (runtime-dispatched) four
-// doubles per instruction.
-constexpr int kLanes = 4;
+// Mid2 over kLanes pairs at once (structure of arrays in AVX2 registers, chosen at run time): the
+// formulas of mid2_fast(), in the same order, evaluated branch-free for every lane, then each
+// lane's status picked by the same checks in the same order. Independent pairs fill the pipeline
+// instead of waiting on one pair's divide/square-root chain. Without AVX2 the batch runs
+// mid2_fast() pair by pair.
+// Four lanes of AVX2; masks are the vector comparisons' integer vectors. (Eight lanes with
+// AVX-512 measured slower here: the divide/square-root unit, not the width, is the limit.)
 typedef double V4 __attribute__((vector_size(32)));
 typedef long long M4 __attribute__((vector_size(32)));
 
-// Lane-wise square root built as one vector expression (element stores into a vector in memory
-// would stall on store forwarding); a macro because AVX-sized vectors passed by value would
-// change the ABI of the non-AVX code.
-#define PTZ_LANES_SQRT(x) \
-  (V4{sqrt_nonneg((x)[0]), sqrt_nonneg((x)[1]), sqrt_nonneg((x)[2]), sqrt_nonneg((x)[3])})
+// Lane-wise square root: one vsqrtpd in the caller's vector width (inline asm, so the template
+// needs no target attribute of its own; only instantiated inside AVX2 / AVX-512 functions).
+template <typename V>
+__attribute__((always_inline)) inline void sqrtv(const V& x, V* out) {
+  asm("vsqrtpd %1, %0" : "=v"(*out) : "v"(x));
+}
 
+// One field of kN consecutive rays as a vector, built as one expression (element stores into
+// vectors in memory would stall on store forwarding).
+template <typename V, size_t... kI>
+__attribute__((always_inline)) inline void gather(const Ray* r, size_t offset,
+                                                  std::index_sequence<kI...>, V* out) {
+  *out = V{reinterpret_cast<const double*>(r + kI)[offset]...};
+}
+
+template <typename V, typename M>
 __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* rb,
                                                       Triangulation* out,
                                                       const TriangulationOptions& options) {
-  // Gathered as whole-vector expressions (element stores into vectors in memory would stall on
-  // store forwarding).
-#define PTZ_GATHER(f) (V4{f(0), f(1), f(2), f(3)})
+  constexpr int kN = static_cast<int>(sizeof(V) / sizeof(double));
+  using V4 = V;  // the formulas below read as in the four-lane original
+  using M4 = M;
+  const auto lanes = std::make_index_sequence<kN>{};
+  static_assert(sizeof(Ray) == 7 * sizeof(double), "Ray: origin, direction, sigma");
   V4 oa[3], da[3], ob[3], db[3];
-  for (int k = 0; k < 3; ++k) {
-#define PTZ_OA(l) ra[l].origin[k]
-#define PTZ_DA(l) ra[l].direction[k]
-#define PTZ_OB(l) rb[l].origin[k]
-#define PTZ_DB(l) rb[l].direction[k]
-    oa[k] = PTZ_GATHER(PTZ_OA);
-    da[k] = PTZ_GATHER(PTZ_DA);
-    ob[k] = PTZ_GATHER(PTZ_OB);
-    db[k] = PTZ_GATHER(PTZ_DB);
+  for (size_t k = 0; k < 3; ++k) {
+    gather(ra, k, lanes, &oa[k]);
+    gather(ra, 3 + k, lanes, &da[k]);
+    gather(rb, k, lanes, &ob[k]);
+    gather(rb, 3 + k, lanes, &db[k]);
   }
-#define PTZ_SA(l) ra[l].sigma_rad
-#define PTZ_SB(l) rb[l].sigma_rad
-  const V4 sa = PTZ_GATHER(PTZ_SA), sb = PTZ_GATHER(PTZ_SB);
-#undef PTZ_OA
-#undef PTZ_DA
-#undef PTZ_OB
-#undef PTZ_DB
-#undef PTZ_SA
-#undef PTZ_SB
-#undef PTZ_GATHER
-  const V4 zero = {0.0, 0.0, 0.0, 0.0};
+  V4 sa, sb;
+  gather(ra, 6, lanes, &sa);
+  gather(rb, 6, lanes, &sb);
+  const V4 zero = V4{} * 0.0;
   const V4 one = zero + 1.0, half = zero + 0.5;
   const double eps = std::numeric_limits<double>::epsilon();
   // ray_ok(): finite (x - x == 0), sigma >= 0, non-zero direction; then non-coincident origins.
@@ -424,17 +577,25 @@ __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* 
   const V4 tol = zero + 4.0 * eps;
   const M4 a_unit = ~((na2 - one > tol) | (one - na2 > tol));
   const M4 b_unit = ~((nb2 - one > tol) | (one - nb2 > tol));
-  const V4 na = PTZ_LANES_SQRT(na2), nb = PTZ_LANES_SQRT(nb2);
-  V4 v0[3], v1[3];
-  for (int k = 0; k < 3; ++k) {
-    v0[k] = a_unit ? da[k] : da[k] / na;
-    v1[k] = b_unit ? db[k] : db[k] / nb;
+  V4 v0[3] = {da[0], da[1], da[2]}, v1[3] = {db[0], db[1], db[2]};
+  // The divide/square-root unit is the bottleneck: normalise only when a lane needs it.
+  bool all_unit = true;
+  for (int l = 0; l < kN; ++l) all_unit = all_unit && a_unit[l] != 0 && b_unit[l] != 0;
+  if (!all_unit) {
+    V4 na, nb;
+    sqrtv(na2, &na);
+    sqrtv(nb2, &nb);
+    for (int k = 0; k < 3; ++k) {
+      v0[k] = a_unit ? da[k] : da[k] / na;
+      v1[k] = b_unit ? db[k] : db[k] / nb;
+    }
   }
   const V4 c[3] = {v0[1] * v1[2] - v0[2] * v1[1], v0[2] * v1[0] - v0[0] * v1[2],
                    v0[0] * v1[1] - v0[1] * v1[0]};
   const V4 c2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
   const V4 d = v0[0] * v1[0] + v0[1] * v1[1] + v0[2] * v1[2];
-  const V4 cn = PTZ_LANES_SQRT(c2);
+  V4 cn;
+  sqrtv(c2, &cn);
   const M4 not_parallel = c2 > zero + kParallelEps * kParallelEps * eps * eps;
   const V4 inv_c2 = one / c2;
   const V4 txv1[3] = {t[1] * v1[2] - t[2] * v1[1], t[2] * v1[0] - t[0] * v1[2],
@@ -443,114 +604,107 @@ __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* 
                       t[0] * v0[1] - t[1] * v0[0]};
   const V4 s_num = txv1[0] * c[0] + txv1[1] * c[1] + txv1[2] * c[2];
   const V4 u_num = txv0[0] * c[0] + txv0[1] * c[1] + txv0[2] * c[2];
-  const V4 l0_2 = (txv1[0] * txv1[0] + txv1[1] * txv1[1] + txv1[2] * txv1[2]) * inv_c2;
-  const V4 l1_2 = (txv0[0] * txv0[0] + txv0[1] * txv0[1] + txv0[2] * txv0[2]) * inv_c2;
-  const V4 l0 = PTZ_LANES_SQRT(l0_2), l1 = PTZ_LANES_SQRT(l1_2);
+  V4 l0, l1;  // Mid2 depths by the law of sines
+  sqrtv(V4((txv1[0] * txv1[0] + txv1[1] * txv1[1] + txv1[2] * txv1[2]) * inv_c2), &l0);
+  sqrtv(V4((txv0[0] * txv0[0] + txv0[1] * txv0[1] + txv0[2] * txv0[2]) * inv_c2), &l1);
   V4 x[3];
   for (int k = 0; k < 3; ++k) x[k] = half * (l0 * v0[k] + t[k] + l1 * v1[k]);
   const V4 xv0 = x[0] * v0[0] + x[1] * v0[1] + x[2] * v0[2];
-  const V4 xtv1 = (x[0] - t[0]) * v1[0] + (x[1] - t[1]) * v1[1] + (x[2] - t[2]) * v1[2];
-  const M4 in_front = (s_num > zero) & (u_num > zero) & (xv0 > zero) & (xtv1 > zero);
+  const V4 xv1 = x[0] * v1[0] + x[1] * v1[1] + x[2] * v1[2];
+  const V4 tv1 = t[0] * v1[0] + t[1] * v1[1] + t[2] * v1[2];
+  const M4 in_front = (s_num > zero) & (u_num > zero) & (xv0 > zero) & (xv1 - tv1 > zero);
   const V4 sigma_p2 = sa * sa + sb * sb;
-  // Thresholds in double, as in triangulate_impl().
+  // Thresholds in double, as in mid2_fast().
   const V4 min_rad2 = zero + options.min_parallax_rad * options.min_parallax_rad;
   const V4 sig_thr2 = (zero + options.min_parallax_sigmas * options.min_parallax_sigmas) * sigma_p2;
   const V4 tan_min2 = min_rad2 > sig_thr2 ? min_rad2 : sig_thr2;
   const M4 low = ~(c2 >= zero + kPrecisionParallaxEps * kPrecisionParallaxEps * eps * eps) |
                  ((d > zero) & (c2 < d * d * tan_min2));
   const V4 r2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-  const V4 range = PTZ_LANES_SQRT(r2);
 
-  // mid2_covariance(), lane-wise (garbage in lanes that are not valid; never stored there).
+  // The covariance of mid2_fast(), lane-wise (garbage in lanes that are not valid; never stored).
   V4 cov[6] = {};
-  V4 range_sigma = zero + std::numeric_limits<double>::quiet_NaN();
+  V4 range, range_sigma = zero + std::numeric_limits<double>::quiet_NaN();
   if (options.compute_covariance) {
-    const V4 inv_cn = one / cn;
-    const V4 ch[3] = {c[0] * inv_cn, c[1] * inv_cn, c[2] * inv_cn};
-    const V4 e0[3] = {v0[1] * ch[2] - v0[2] * ch[1], v0[2] * ch[0] - v0[0] * ch[2],
-                      v0[0] * ch[1] - v0[1] * ch[0]};
-    const V4 e1[3] = {v1[1] * ch[2] - v1[2] * ch[1], v1[2] * ch[0] - v1[0] * ch[2],
-                      v1[0] * ch[1] - v1[1] * ch[0]};
-    const V4 tc = t[0] * ch[0] + t[1] * ch[1] + t[2] * ch[2];
+    const V4 inv_r2 = one / r2;
+    const V4 inv_cn = cn * inv_c2;
+    const V4 inv_l0l1 = one / (l0 * l1);  // one divide for both reciprocals
+    const V4 inv_l0 = l1 * inv_l0l1, inv_l1 = l0 * inv_l0l1;
     const V4 tv0 = t[0] * v0[0] + t[1] * v0[1] + t[2] * v0[2];
-    const V4 tv1 = t[0] * v1[0] + t[1] * v1[1] + t[2] * v1[2];
-    const V4 inv_l0 = one / l0, inv_l1 = one / l1;
+    const V4 tc = (t[0] * c[0] + t[1] * c[1] + t[2] * c[2]) * inv_cn;
     const V4 te0 = u_num * inv_cn, te1 = s_num * inv_cn;
-    const V4 icn2 = inv_cn * inv_cn;
-    const V4 h0c = -tc * tv0 * inv_l1 * icn2;
-    const V4 g0e = -l0 * d * inv_cn;
+    const V4 h0c = -tc * tv0 * inv_l1 * inv_c2;
     const V4 h0e = -(te0 * tv0 * inv_l1 * inv_cn + l1 * d) * inv_cn;
-    const V4 g1c = -tc * tv1 * inv_l0 * icn2;
+    const V4 g1c = -tc * tv1 * inv_l0 * inv_c2;
     const V4 g1e = (l0 * d - te1 * tv1 * inv_l0 * inv_cn) * inv_cn;
-    const V4 h1e = l1 * d * inv_cn;
     const V4 ha = half * sa, hb = half * sb;
-    V4 w[4][3];
+    const V4 k00c = ha * l0 * inv_cn, k00v = ha * h0c, k10c = hb * l1 * inv_cn, k10v = hb * g1c;
+    const V4 alpha = ha * (h0e - l0 * inv_cn), beta = hb * (l1 * inv_cn + g1e);
+    const V4 a2 = alpha * alpha, b2 = beta * beta;
+    V4 w00[3], w10[3], a2v1[3], b2v0[3];
     for (int k = 0; k < 3; ++k) {
-      w[0][k] = ha * (l0 * ch[k] + h0c * v1[k]);
-      w[1][k] = ha * (l0 * e0[k] + g0e * v0[k] + h0e * v1[k]);
-      w[2][k] = hb * (l1 * ch[k] + g1c * v0[k]);
-      w[3][k] = hb * (l1 * e1[k] + g1e * v0[k] + h1e * v1[k]);
+      w00[k] = k00c * c[k] + k00v * v1[k];
+      w10[k] = k10c * c[k] + k10v * v0[k];
+      a2v1[k] = a2 * v1[k];
+      b2v0[k] = b2 * v0[k];
     }
     int e = 0;
     for (int i = 0; i < 3; ++i) {
       for (int j = i; j < 3; ++j) {
-        cov[e++] = w[0][i] * w[0][j] + w[1][i] * w[1][j] + w[2][i] * w[2][j] + w[3][i] * w[3][j];
+        cov[e++] = w00[i] * w00[j] + w10[i] * w10[j] + a2v1[i] * v1[j] + b2v0[i] * v0[j];
       }
     }
-    const V4 u[3] = {x[0] / range, x[1] / range, x[2] / range};
-    V4 p2 = zero;
-    for (int q = 0; q < 4; ++q) {
-      const V4 p = u[0] * w[q][0] + u[1] * w[q][1] + u[2] * w[q][2];
-      p2 += p * p;
-    }
-    range_sigma = PTZ_LANES_SQRT(p2);
+    const V4 p0 = x[0] * w00[0] + x[1] * w00[1] + x[2] * w00[2];
+    const V4 p2 = x[0] * w10[0] + x[1] * w10[1] + x[2] * w10[2];
+    const V4 p1 = alpha * xv1, p3 = beta * xv0;
+    sqrtv(V4((p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3) * inv_r2), &range_sigma);
   }
+  sqrtv(r2, &range);
 
-  constexpr int kCovIndex[3][3] = {{0, 1, 2}, {1, 3, 4}, {2, 4, 5}};
-  for (int l = 0; l < kLanes; ++l) {
-    Triangulation r;
-    if (input_ok[l] != 0) {
+  const M4 all_valid = input_ok & not_parallel & in_front & ~low;
+  // Unrolled: lane indices become constants (extracts instead of indexed loads).
+#pragma GCC unroll 8
+  for (int l = 0; l < kN; ++l) {
+    Triangulation& r = out[l];
+    if (all_valid[l] != 0) {
+      // Every field written once (no default construction first).
+      r.status = TriangulationStatus::kValid;
+      r.point = ra[l].origin + Eigen::Vector3d(x[0][l], x[1][l], x[2][l]);
+      r.range_m = range[l];
       r.sin_parallax = cn[l];
       r.cos_parallax = d[l];
-      if (not_parallel[l] == 0) {
-        r.status = TriangulationStatus::kParallel;
-      } else {
-        r.point = ra[l].origin + Eigen::Vector3d(x[0][l], x[1][l], x[2][l]);
-        if (in_front[l] == 0) {
-          r.status = TriangulationStatus::kBehindCamera;
-        } else if (low[l] != 0) {
-          r.status = TriangulationStatus::kLowParallax;
-        } else {
-          r.status = TriangulationStatus::kValid;
-          r.range_m = range[l];
-          if (options.compute_covariance) {
-            for (int i = 0; i < 3; ++i) {
-              for (int j = 0; j < 3; ++j) r.covariance(i, j) = cov[kCovIndex[i][j]][l];
-            }
-            r.range_sigma_m = range_sigma[l];
-          }
-        }
-      }
+      r.grazing_rad = std::numeric_limits<double>::quiet_NaN();
+      r.range_sigma_m = range_sigma[l];
+      const double c00 = cov[0][l], c01 = cov[1][l], c02 = cov[2][l];
+      const double c11 = cov[3][l], c12 = cov[4][l], c22 = cov[5][l];
+      r.covariance << c00, c01, c02, c01, c11, c12, c02, c12, c22;
+      continue;
     }
-    out[l] = r;
+    r = Triangulation{};
+    if (input_ok[l] == 0) continue;
+    r.sin_parallax = cn[l];
+    r.cos_parallax = d[l];
+    if (not_parallel[l] == 0) {
+      r.status = TriangulationStatus::kParallel;
+      continue;
+    }
+    r.point = ra[l].origin + Eigen::Vector3d(x[0][l], x[1][l], x[2][l]);
+    r.status = in_front[l] == 0 ? TriangulationStatus::kBehindCamera
+                                : TriangulationStatus::kLowParallax;
   }
 }
 
-__attribute__((target("avx2,fma"))) void mid2_batch_avx2(const Ray* a, const Ray* b,
-                                                          Triangulation* out, size_t blocks,
-                                                          const TriangulationOptions& options) {
-  for (size_t k = 0; k < blocks; ++k) {
-    mid2_block(a + k * kLanes, b + k * kLanes, out + k * kLanes, options);
-  }
+// Returns the number of pairs done (whole blocks).
+__attribute__((target("avx2,fma"))) size_t mid2_batch_avx2(const Ray* a, const Ray* b,
+                                                            Triangulation* out, size_t n,
+                                                            const TriangulationOptions& options) {
+  constexpr size_t kN = 4;
+  for (size_t k = 0; k + kN <= n; k += kN) mid2_block<V4, M4>(a + k, b + k, out + k, options);
+  return n / kN * kN;
 }
-void mid2_batch_generic(const Ray* a, const Ray* b, Triangulation* out, size_t blocks,
-                        const TriangulationOptions& options) {
-  for (size_t k = 0; k < blocks; ++k) {
-    mid2_block(a + k * kLanes, b + k * kLanes, out + k * kLanes, options);
-  }
-}
+
+
 }  // namespace
-#undef PTZ_LANES_SQRT
 #endif
 
 template <typename T>
@@ -563,17 +717,13 @@ PTZ_FLATTEN void triangulate_batch(std::span<const RayT<T>> a, std::span<const R
   if constexpr (std::is_same_v<T, double>) {
     if (options.method == TriangulationMethod::kMid2) {
       static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-      const size_t blocks = n / kLanes;
       if (avx2) {
-        mid2_batch_avx2(a.data(), b.data(), out.data(), blocks, options);
-      } else {
-        mid2_batch_generic(a.data(), b.data(), out.data(), blocks, options);
+        done = mid2_batch_avx2(a.data(), b.data(), out.data(), n, options);
       }
-      done = blocks * kLanes;
     }
   }
 #endif
-  for (size_t i = done; i < n; ++i) out[i] = triangulate_impl(a[i], b[i], options);
+  for (size_t i = done; i < n; ++i) out[i] = triangulate(a[i], b[i], options);
 }
 
 template <typename T>

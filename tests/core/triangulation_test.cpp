@@ -451,3 +451,56 @@ TEST(Triangulation, BatchMatchesSingleCalls) {
 
 }  // namespace
 }  // namespace ptz::core
+
+namespace ptz::core {
+namespace {
+
+// The default (Mid2, double) fast path's closed-form covariance and range sigma against a
+// numeric Jacobian over many random geometries: long and short baselines, non-unit directions,
+// unequal sigmas (the cancellations w01 = alpha v1, w11 = beta v0 and sigma_r^2 = sum (x.w)^2 /
+// |x|^2 of docs/geometry.md, "Fast path").
+TEST(Triangulation, Mid2FastPathCovarianceMatchesNumericJacobianEverywhere) {
+  std::mt19937_64 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int checked = 0;
+  for (int i = 0; i < 200; ++i) {
+    const Eigen::Vector3d oa(u(rng) * 100, u(rng) * 100, u(rng) * 10);
+    const double baseline = std::pow(10.0, 2.0 * u(rng));  // 1 cm .. 100 m
+    const Eigen::Vector3d ob = oa + baseline * Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+    const double range = std::pow(10.0, 1.0 + 1.5 * (u(rng) + 1.0));  // 10 m .. 10 km
+    const Eigen::Vector3d target = oa + range * Eigen::Vector3d(u(rng), u(rng), u(rng)).normalized();
+    Ray a = ray_to(oa, target, 1e-4 * (1.5 + u(rng)));
+    Ray b = ray_to(ob, target, 3e-4 * (1.5 + u(rng)));
+    b.direction = perturb(b.direction, 1e-5, rng) * (i % 2 ? 3.0 : 1.0);  // a miss; not unit
+    const Triangulation t = triangulate(a, b);
+    if (!t.valid()) continue;
+    ++checked;
+    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+    const double h = 1e-7;
+    for (int ray = 0; ray < 2; ++ray) {
+      const Ray& r = ray == 0 ? a : b;
+      const Eigen::Vector3d d = r.direction.normalized();
+      const Eigen::Vector3d e0 = perpendicular(d), e1 = d.cross(e0);
+      for (const Eigen::Vector3d& e : {e0, e1}) {
+        Ray p = r, q = r;
+        p.direction = (d + h * e).normalized();
+        q.direction = (d - h * e).normalized();
+        const Eigen::Vector3d xp = ray == 0 ? triangulate(p, b).point : triangulate(a, p).point;
+        const Eigen::Vector3d xq = ray == 0 ? triangulate(q, b).point : triangulate(a, q).point;
+        const Eigen::Vector3d col = (xp - xq) / (2 * std::atan(h));
+        cov += r.sigma_rad * r.sigma_rad * col * col.transpose();
+      }
+    }
+    SCOPED_TRACE(testing::Message() << "geometry " << i << " B " << baseline << " R " << range);
+    EXPECT_LT((cov - t.covariance).norm(), 1e-4 * cov.norm());
+    EXPECT_LT((t.covariance - t.covariance.transpose()).norm(), 1e-12 * cov.norm());
+    const Eigen::Vector3d along = (t.point - a.origin).normalized();
+    EXPECT_NEAR(t.range_sigma_m, std::sqrt(along.dot(t.covariance * along)),
+                1e-9 * t.range_sigma_m);
+    EXPECT_NEAR(t.range_m, (t.point - a.origin).norm(), 1e-9 * t.range_m);
+  }
+  EXPECT_GT(checked, 100);
+}
+
+}  // namespace
+}  // namespace ptz::core
