@@ -43,7 +43,9 @@ void usage() {
                "  select ID            (-1: automatic)\n"
                "  slew PAN_DEG TILT_DEG\n"
                "  park\n"
-               "  tracking on|off\n");
+               "  tracking on|off\n"
+               "  record NAME          (into the daemon's recordings folder)\n"
+               "  record --stop\n");
 }
 
 class Connection {
@@ -266,6 +268,10 @@ int main(int argc, char** argv) {
     request = {{"class", "PARK"}};
   } else if (cmd == "tracking" && words.size() == 2 && (words[1] == "on" || words[1] == "off")) {
     request = {{"class", "TRACKING"}, {"enable", words[1] == "on"}};
+  } else if (cmd == "record" && words.size() == 2 && words[1] == "--stop") {
+    request = {{"class", "RECORD"}, {"enable", false}};
+  } else if (cmd == "record" && words.size() == 2) {
+    request = {{"class", "RECORD"}, {"enable", true}, {"name", words[1]}};
   } else {
     usage();
     return kExitUsage;

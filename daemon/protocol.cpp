@@ -128,10 +128,40 @@ ParsedRequest parse_request(const std::string& line, const std::string& token) {
         read_bool(obj, "enable", true, &r.enable, &error)) {
       result.request = r;
     }
+  } else if (name == "RECORD") {
+    RecordRequest r;
+    if (only_keys(obj, {"class", "token", "enable", "name"}, &error) && authorised() &&
+        read_bool(obj, "enable", true, &r.enable, &error)) {
+      const auto n = obj.find("name");
+      if (r.enable) {
+        if (n == obj.end() || !n->is_string()) {
+          error = "RECORD with \"enable\": true needs a \"name\" (a folder name)";
+        } else if (!valid_recording_name(n->get<std::string>())) {
+          error = "'name' must be 1-64 characters of A-Z a-z 0-9 . _ - and not start with '.'";
+        } else {
+          r.name = n->get<std::string>();
+          result.request = r;
+        }
+      } else if (n != obj.end()) {
+        error = "'name' is for starting a recording only";
+      } else {
+        result.request = r;
+      }
+    }
   } else {
     error = "unknown class '" + name.substr(0, 64) + "'";
   }
   return result;
+}
+
+bool valid_recording_name(const std::string& name) {
+  if (name.empty() || name.size() > 64 || name.front() == '.') return false;
+  for (const char c : name) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '.' || c == '_' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
 }
 
 void LineSplitter::feed(std::string& input, std::vector<Line>* out) {

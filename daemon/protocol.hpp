@@ -15,7 +15,7 @@
 namespace ptz::daemon {
 
 inline constexpr int kProtocolMajor = 1;
-inline constexpr int kProtocolMinor = 1;  // 1.1: TRACK mono_ns
+inline constexpr int kProtocolMinor = 2;  // 1.1: TRACK mono_ns; 1.2: RECORD
 inline constexpr size_t kMaxRequestBytes = 4096;
 
 struct WatchRequest { bool enable = true; };
@@ -24,9 +24,14 @@ struct SelectRequest { int track_id = -1; };         // -1: back to the automati
 struct SlewRequest { double pan_rad = 0.0, tilt_rad = 0.0; };  // slave joint angles
 struct ParkRequest {};
 struct TrackingRequest { bool enable = true; };      // start/stop tracking
+// Start recording into NAME under the daemon's recordings folder, or stop the recording.
+struct RecordRequest {
+  bool enable = true;
+  std::string name;  // [A-Za-z0-9._-], 1..64 characters, not starting with '.'; start only
+};
 
 using Request = std::variant<WatchRequest, PollRequest, SelectRequest, SlewRequest, ParkRequest,
-                             TrackingRequest>;
+                             TrackingRequest, RecordRequest>;
 
 struct ParsedRequest {
   std::optional<Request> request;  // empty on error
@@ -37,6 +42,8 @@ struct ParsedRequest {
 // Parses one request line (without the newline). `token` is the daemon's command token; commands
 // that move the rig must carry it. Checks types and ranges; never throws.
 ParsedRequest parse_request(const std::string& line, const std::string& token);
+// A recording's folder name as RECORD accepts it (no path: it stays inside the recordings folder).
+bool valid_recording_name(const std::string& name);
 
 // Per-connection line splitter: feeds raw bytes, yields complete lines, and turns a line longer than
 // kMaxRequestBytes into one error (the rest of that line is discarded as it arrives, without

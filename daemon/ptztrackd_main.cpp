@@ -20,7 +20,8 @@ namespace {
 constexpr const char* kRelease = "0.1.0";
 
 void usage(std::ostream& out) {
-  out << "usage: ptztrackd --config FILE [--duration S] [--track-log FILE] [--record DIR] [--rt-priority N]\n"
+  out << "usage: ptztrackd --config FILE [--duration S] [--track-log FILE] [--record DIR]\n"
+         "                 [--record-root DIR] [--rt-priority N]\n"
          "                 run the rig (until SIGTERM, or for S seconds, then print a summary)\n"
          "       ptztrackd --check-config FILE   validate FILE and exit (0 if valid)\n"
          "       ptztrackd --simulate SCENARIO [--duration S]\n"
@@ -148,6 +149,8 @@ int main(int argc, char** argv) {
       rt.track_log = argv[++i];
     } else if (arg == "--record" && i + 1 < argc) {
       rt.record_dir = argv[++i];
+    } else if (arg == "--record-root" && i + 1 < argc) {
+      rt.record_root = argv[++i];
     } else if (arg == "--rt-priority" && i + 1 < argc) {
       char* end = nullptr;
       const long p = std::strtol(argv[++i], &end, 10);

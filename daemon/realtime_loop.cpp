@@ -13,6 +13,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <sstream>
+#include <filesystem>
 #include <mutex>
 #include <shared_mutex>
 #include <optional>
@@ -228,7 +229,9 @@ struct RealtimeDaemon::Impl {
       if (!camera->take_latest(&frame, 100'000'000).is_ok()) continue;
       if (frame.status == drivers::FrameStatus::kFailed) continue;
       last_ns->store(now_ns());
-      if (recorder) recorder->record_frame(static_cast<std::uint16_t>(camera_index), frame);
+      if (auto* r = live_recorder.load(std::memory_order_acquire)) {
+        r->record_frame(static_cast<std::uint16_t>(camera_index), frame);
+      }
       box->put(&frame);
     }
   }
@@ -414,7 +417,9 @@ struct RealtimeDaemon::Impl {
       bool drive_fault = false;
       for (int i = 0; i < 4; ++i) {
         if (axes[i]->read(&states[i]).is_ok()) {
-          if (recorder) recorder->record_axis(static_cast<std::uint16_t>(i), states[i]);
+          if (auto* r = live_recorder.load(std::memory_order_acquire)) {
+            r->record_axis(static_cast<std::uint16_t>(i), states[i]);
+          }
           m_drive_state[i]->set(static_cast<double>(states[i].drive_state));
           axis_state[i].store(states[i].position_rad);
           axis_drive[i].store(static_cast<int>(states[i].drive_state));
@@ -588,9 +593,20 @@ struct RealtimeDaemon::Impl {
   json health_json() {
     const auto [p50, p99] = latencies.p50_p99();
     const std::uint64_t drops = master_box.dropped() + slave_box.dropped() + driver_missing();
-    return {{"class", "HEALTH"},       {"fps_master", fps_master},  {"fps_slave", fps_slave},
-            {"drops", drops},          {"latency_p50_ms", p50},     {"latency_p99_ms", p99},
-            {"overruns", m_overruns->value()}, {"faults", faults_now()}};
+    json health = {{"class", "HEALTH"},       {"fps_master", fps_master},  {"fps_slave", fps_slave},
+                   {"drops", drops},          {"latency_p50_ms", p50},     {"latency_p99_ms", p99},
+                   {"overruns", m_overruns->value()}, {"faults", faults_now()}};
+    // The live recording: its folder and what the writer has done so far (null: not recording).
+    health["recording"] = nullptr;
+    if (const auto* r = live_recorder.load(std::memory_order_acquire)) {
+      const auto st = r->stats();
+      std::lock_guard lock(recordings_mutex);
+      health["recording"] = {{"dir", recording_dir},
+                             {"frames", st.frames_written},
+                             {"dropped_frames", st.frames_dropped},
+                             {"mb", static_cast<double>(st.bytes_written) / 1e6}};
+    }
+    return health;
   }
 
   std::uint64_t driver_missing() const {
@@ -641,6 +657,10 @@ struct RealtimeDaemon::Impl {
               mode.store(static_cast<int>(Mode::kIdle));
             }
             client_server->send(id, to_line(ack_message("TRACKING")));
+          } else if constexpr (std::is_same_v<T, RecordRequest>) {
+            const std::string failed = handle_record(r);
+            client_server->send(id, to_line(failed.empty() ? ack_message("RECORD")
+                                                            : error_message("RECORD: " + failed)));
           }
         },
         *parsed.request);
@@ -700,8 +720,8 @@ struct RealtimeDaemon::Impl {
           *track_log << line;
           track_log->flush();
         }
-        if (recorder) {
-          recorder->record_text(sim::recording::TextStream::kDaemonOutput, s.exposure_ns,
+        if (auto* r = live_recorder.load(std::memory_order_acquire)) {
+          r->record_text(sim::recording::TextStream::kDaemonOutput, s.exposure_ns,
                                 line.substr(0, line.size() - 1));
         }
         const Eigen::Vector2d err(s.report.offset_pan_rad, s.report.offset_tilt_rad);
@@ -744,7 +764,8 @@ struct RealtimeDaemon::Impl {
   // --- lifecycle -----------------------------------------------------------------------------
   // The recording's manifest holds what replay and a person need: configuration, calibration,
   // cameras (stream index = camera index) and axes (stream index = axis index). docs/recording.md.
-  void start_recorder() {
+  // Starts recording into `dir` (which must not exist). Throws std::runtime_error naming it.
+  void start_recorder(const std::string& dir) {
     auto text = [](const std::string& path) {
       std::ifstream in(path);
       std::stringstream ss;
@@ -773,10 +794,47 @@ struct RealtimeDaemon::Impl {
                      {"axes", json::array({"master_pan", "master_tilt", "slave_pan", "slave_tilt"})},
                      {"text_streams", {{"0", "daemon output (TRACK lines)"}}}};
     sim::recording::RecorderOptions o;
-    o.dir = options.record_dir;
+    o.dir = dir;
     o.disk_budget_bytes = options.record_budget_bytes;
-    recorder = std::make_unique<sim::recording::Recorder>(o, std::move(manifest));
+    std::lock_guard lock(recordings_mutex);
+    if (live_recorder.load() != nullptr) {
+      throw std::runtime_error("already recording into " + recording_dir);
+    }
+    recordings.push_back(std::make_unique<sim::recording::Recorder>(o, std::move(manifest)));
+    recording_dir = dir;
+    live_recorder.store(recordings.back().get(), std::memory_order_release);
+    std::fprintf(stderr, "ptztrackd: recording into %s\n", dir.c_str());
   }
+
+  // Stops the live recording, if any. Its queue is written on a thread of its own so that the
+  // caller (the I/O thread) keeps answering; producers see no recorder from here on.
+  bool stop_recorder() {
+    std::lock_guard lock(recordings_mutex);
+    sim::recording::Recorder* r = live_recorder.exchange(nullptr, std::memory_order_acq_rel);
+    if (r == nullptr) return false;
+    std::fprintf(stderr, "ptztrackd: recording into %s stopped\n", recording_dir.c_str());
+    recording_stoppers.emplace_back([r] { r->stop(); });
+    return true;
+  }
+
+  // RECORD from a client: NAME inside the recordings folder.
+  std::string handle_record(const RecordRequest& r) {
+    if (!r.enable) return stop_recorder() ? "" : "not recording";
+    if (options.record_root.empty()) {
+      return "no recordings folder configured (ptztrackd --record-root DIR)";
+    }
+    std::error_code ec;
+    std::filesystem::create_directories(options.record_root, ec);
+    if (ec) return options.record_root + ": cannot create the recordings folder: " + ec.message();
+    const std::string dir = (std::filesystem::path(options.record_root) / r.name).string();
+    try {
+      start_recorder(dir);
+    } catch (const std::exception& e) {
+      return e.what();
+    }
+    return "";
+  }
+
 
   void start() {
     if (!config.outputs.token_file.empty()) token = read_token_file(config.outputs.token_file);
@@ -784,7 +842,7 @@ struct RealtimeDaemon::Impl {
       track_log = std::make_unique<std::ofstream>(options.track_log, std::ios::trunc);
       if (!*track_log) throw std::runtime_error(options.track_log + ": cannot open the track log");
     }
-    if (!options.record_dir.empty()) start_recorder();
+    if (!options.record_dir.empty()) start_recorder(options.record_dir);
     notifier.status("configuring devices");
     for (drivers::Axis* a : hardware.axes()) {
       a->configure();
@@ -895,13 +953,18 @@ struct RealtimeDaemon::Impl {
       std::lock_guard lock(faults_mutex);
       summary.faults = all_faults;
     }
-    if (recorder) {
-      recorder->stop();
-      const auto st = recorder->stats();
-      summary.recorded_frames = st.frames_written;
-      summary.record_dropped_frames = st.frames_dropped;
-      summary.recorded_mb = static_cast<double>(st.bytes_written) / 1e6;
-      if (!st.error.empty()) std::fprintf(stderr, "ptztrackd: recording: %s\n", st.error.c_str());
+    stop_recorder();
+    {
+      std::lock_guard lock(recordings_mutex);
+      for (auto& t : recording_stoppers) t.join();
+      recording_stoppers.clear();
+      for (const auto& r : recordings) {  // every recording of this run, from --record or RECORD
+        const auto st = r->stats();
+        summary.recorded_frames += st.frames_written;
+        summary.record_dropped_frames += st.frames_dropped;
+        summary.recorded_mb += static_cast<double>(st.bytes_written) / 1e6;
+        if (!st.error.empty()) std::fprintf(stderr, "ptztrackd: recording: %s\n", st.error.c_str());
+      }
     }
     for (const auto* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) {
       const drivers::CameraCounters k = c->counters();
@@ -1005,7 +1068,13 @@ struct RealtimeDaemon::Impl {
   bool have_last_position = false, velocity_valid = false;
   double fps_master = 0.0, fps_slave = 0.0;
   std::unique_ptr<std::ofstream> track_log;
-  std::unique_ptr<sim::recording::Recorder> recorder;
+  // Recordings (--record, RECORD requests): producers use the live one through the atomic;
+  // every one made stays alive until the run ends, so a producer never holds a dangling pointer.
+  std::atomic<sim::recording::Recorder*> live_recorder{nullptr};
+  std::mutex recordings_mutex;  // guards the three below
+  std::vector<std::unique_ptr<sim::recording::Recorder>> recordings;
+  std::vector<std::thread> recording_stoppers;
+  std::string recording_dir;
 
   std::mutex faults_mutex;
   std::vector<std::string> active_faults, all_faults;

@@ -39,6 +39,8 @@ struct RealtimeOptions {
   double camera_lost_after_s = 0.5;  // no frame for this long: hold the slave, report the fault
   std::string track_log;             // write every TRACK line here as well ("" = no)
   std::string record_dir;            // record frames, encoder samples and outputs here ("" = no)
+  // Where RECORD requests from clients put their recordings ("" refuses them).
+  std::string record_root = "/var/lib/ptztrack/recordings";
   std::uint64_t record_budget_bytes = 8ull << 30;  // disk budget (oldest segments dropped)
   std::string release = "0.1.0";
 };

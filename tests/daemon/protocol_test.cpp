@@ -14,7 +14,7 @@ const std::string kToken = "0123456789abcdef0123";
 
 TEST(Protocol, VersionGreetingIsVersioned) {
   EXPECT_EQ(to_line(version_message("0.1.0")),
-            "{\"class\":\"VERSION\",\"proto_major\":1,\"proto_minor\":1,\"release\":\"0.1.0\"}\n");
+            "{\"class\":\"VERSION\",\"proto_major\":1,\"proto_minor\":2,\"release\":\"0.1.0\"}\n");
 }
 
 TEST(Protocol, WatchAndPollNeedNoToken) {
@@ -45,6 +45,31 @@ TEST(Protocol, SlewIsCheckedAndConvertedToRadians) {
   EXPECT_EQ(parse_request(prefix + R"("pan_deg":"east","tilt_deg":0})", kToken).error,
             "'pan_deg' must be a number");
   EXPECT_EQ(parse_request(prefix + R"("tilt_deg":0})", kToken).error, "'pan_deg' is required");
+}
+
+TEST(Protocol, RecordStartsInANamedFolderAndStops) {
+  const std::string prefix = R"({"class":"RECORD","token":")" + kToken + "\",";
+  const ParsedRequest start = parse_request(prefix + R"("enable":true,"name":"run-2026.12_a"})", kToken);
+  ASSERT_TRUE(start.request.has_value()) << start.error;
+  EXPECT_TRUE(std::get<RecordRequest>(*start.request).enable);
+  EXPECT_EQ(std::get<RecordRequest>(*start.request).name, "run-2026.12_a");
+  const ParsedRequest stop = parse_request(prefix + R"("enable":false})", kToken);
+  ASSERT_TRUE(stop.request.has_value()) << stop.error;
+  EXPECT_FALSE(std::get<RecordRequest>(*stop.request).enable);
+  EXPECT_EQ(parse_request(R"({"class":"RECORD","enable":false})", kToken).error,
+            "RECORD needs a \"token\"");
+  // No path may leave the recordings folder.
+  for (const char* bad : {R"("../etc")", R"("a/b")", R"(".hidden")", R"("")", R"("x y")"}) {
+    const ParsedRequest r = parse_request(prefix + R"("enable":true,"name":)" + bad + "}", kToken);
+    EXPECT_FALSE(r.request.has_value()) << bad;
+    EXPECT_NE(r.error.find("'name' must be"), std::string::npos) << bad << ": " << r.error;
+  }
+  EXPECT_FALSE(valid_recording_name(std::string(65, 'a')));
+  EXPECT_TRUE(valid_recording_name(std::string(64, 'a')));
+  EXPECT_NE(parse_request(prefix + R"("enable":true})", kToken).error.find("needs a \"name\""),
+            std::string::npos);
+  EXPECT_EQ(parse_request(prefix + R"("enable":false,"name":"x"})", kToken).error,
+            "'name' is for starting a recording only");
 }
 
 TEST(Protocol, MalformedRequestsGetReasons) {

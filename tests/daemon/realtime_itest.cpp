@@ -81,6 +81,66 @@ TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
   EXPECT_GE(score.range_fraction(), 0.6);
 }
 
+// RECORD through the client protocol (ptztrack-ctl): a named recording starts and stops while the
+// daemon runs; paths out of the recordings folder, a second start and a stop with nothing live are
+// refused with a reason; every frame the recorder got is written.
+TEST(RealtimeRig, RecordRequestsStartAndStopARecording) {
+  PTZ_RUN_IN_NETNS("RealtimeRig.RecordRequestsStartAndStopARecording");
+  Rig rig;
+  rig.write_config();
+  const fs::path token = rig.dir / "token";
+  std::ofstream(token) << "record-test-token-0123456789\n";
+  fs::permissions(token, fs::perms::owner_read | fs::perms::owner_write);
+  std::string text = read_file(rig.config);
+  replace(&text, "token_file = \"\"", "token_file = \"" + token.string() + "\"");
+  std::ofstream(rig.config) << text;
+
+  Child sim({kBin + "ptztrack-sim", "--scenario", kSource + "/sim/scenarios/default.toml",
+             "--duration", "40"},
+            rig.dir, "sim");
+  ASSERT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
+  const fs::path root = rig.dir / "recordings";
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "12",
+                "--record-root", root.string()},
+               rig.dir, "daemon");
+  ASSERT_TRUE(daemon.wait_stderr("tracking; clients on", 30.0)) << read_file(daemon.err);
+  auto ctl = [&](const std::string& words) {
+    const fs::path out = rig.dir / "ctl.out";
+    const int rc = std::system((kBin + "ptztrack-ctl --token-file " + token.string() + " " + words +
+                                " > " + out.string() + " 2>&1").c_str());
+    return std::make_pair(WIFEXITED(rc) ? WEXITSTATUS(rc) : -1, read_file(out));
+  };
+  auto [rc_bad, bad] = ctl("record ../outside");
+  EXPECT_NE(rc_bad, 0) << bad;
+  EXPECT_NE(bad.find("'name' must be"), std::string::npos) << bad;
+  auto [rc_idle_stop, idle_stop] = ctl("record --stop");
+  EXPECT_NE(rc_idle_stop, 0);
+  EXPECT_NE(idle_stop.find("not recording"), std::string::npos) << idle_stop;
+  auto [rc_start, start] = ctl("record run1");
+  ASSERT_EQ(rc_start, 0) << start;
+  auto [rc_again, again] = ctl("record run2");
+  EXPECT_NE(rc_again, 0);
+  EXPECT_NE(again.find("already recording"), std::string::npos) << again;
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  auto [rc_status, status] = ctl("status");
+  EXPECT_EQ(rc_status, 0);
+  EXPECT_NE(status.find("run1"), std::string::npos) << "HEALTH names the live recording: " << status;
+  auto [rc_stop, stop] = ctl("record --stop");
+  EXPECT_EQ(rc_stop, 0) << stop;
+  // The same name again: the folder exists, so the recorder refuses it (nothing is overwritten).
+  auto [rc_reuse, reuse] = ctl("record run1");
+  EXPECT_NE(rc_reuse, 0) << reuse;
+  ASSERT_EQ(daemon.wait_exit(60.0), 0) << read_file(daemon.err);
+
+  EXPECT_TRUE(fs::exists(root / "run1" / "manifest.json"));
+  EXPECT_FALSE(fs::exists(root / "run2"));
+  EXPECT_FALSE(fs::exists(rig.dir / "outside"));
+  const json summary = json::parse(read_file(daemon.out));
+  // ~3 s of both cameras at 30 fps.
+  EXPECT_GT(summary["recorded_frames"].get<int>(), 100) << summary.dump();
+  EXPECT_EQ(summary["record_dropped_frames"].get<int>(), 0) << summary.dump();
+}
+
 TEST(RealtimeRig, WatchdogPingsStopWhileALoopStalls) {
   PTZ_RUN_IN_NETNS("RealtimeRig.WatchdogPingsStopWhileALoopStalls");
   Rig rig;

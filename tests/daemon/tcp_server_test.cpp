@@ -83,7 +83,7 @@ TEST(TcpServer, GreetsAndAnswersEachLine) {
   ProtocolEcho echo;
   const int fd = connect_to(echo.port());
   EXPECT_EQ(read_lines(fd, 1),
-            "{\"class\":\"VERSION\",\"proto_major\":1,\"proto_minor\":1,\"release\":\"test\"}\n");
+            "{\"class\":\"VERSION\",\"proto_major\":1,\"proto_minor\":2,\"release\":\"test\"}\n");
   send_all(fd, "{\"class\":\"POLL\"}\n{\"class\":\"NOPE\"}\n");
   EXPECT_EQ(read_lines(fd, 2),
             "{\"class\":\"ACK\",\"request\":\"ok\"}\n"
