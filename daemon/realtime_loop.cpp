@@ -431,8 +431,13 @@ struct RealtimeDaemon::Impl {
       }
       if (drive_fault && !drive_fault_latched.exchange(true)) {
         // Drive fault: stop the other axes and report; the operator clears it (docs/daemon.md).
+        // The drives in fault now are the cause (the others go to quick stop on our command).
+        for (int i = 0; i < 4; ++i) {
+          latched_drive[i].store(static_cast<int>(states[i].drive_state));
+          latched_error[i] = states[i].error_text;  // read by io after fault_from_control
+        }
         for (drivers::Axis* a : axes) a->quick_stop();
-        fault_from_control.store(true);
+        fault_from_control.store(true, std::memory_order_release);
       }
       const bool cameras_ok = now_ns() - last_master_frame_ns.load() <
                                   static_cast<std::int64_t>(options.camera_lost_after_s * 1e9) &&
@@ -701,14 +706,16 @@ struct RealtimeDaemon::Impl {
       else clear_fault("camera master: no frames");
       if (t - last_slave_frame_ns.load() > lost_after) fault("camera slave: no frames");
       else clear_fault("camera slave: no frames");
-      if (fault_from_control.exchange(false)) {
+      if (fault_from_control.exchange(false, std::memory_order_acquire)) {
+        // The drives that were in fault or quick stop when the control loop stopped the rig.
         const char* names[] = {"master.pan", "master.tilt", "slave.pan", "slave.tilt"};
         for (int i = 0; i < 4; ++i) {
-          const int d = axis_drive[i].load();
+          const int d = latched_drive[i].load();
           if (d == static_cast<int>(drivers::DriveState::kFault) ||
               d == static_cast<int>(drivers::DriveState::kQuickStop)) {
             fault(std::string("drive ") + names[i] + ": " +
-                  drive_word(static_cast<drivers::DriveState>(d)) + " (rig stopped)");
+                  drive_word(static_cast<drivers::DriveState>(d)) +
+                  (latched_error[i].empty() ? "" : " (" + latched_error[i] + ")") + ", rig stopped");
           }
         }
       }
@@ -1046,6 +1053,9 @@ struct RealtimeDaemon::Impl {
   std::atomic<double> slave_setpoint_pan{0.0}, slave_setpoint_tilt{0.0};
   std::atomic<double> axis_state[4] = {};
   std::atomic<int> axis_drive[4] = {};
+  // Drive states when a fault stopped the rig: written once by control, then read by io.
+  std::atomic<int> latched_drive[4] = {};
+  std::string latched_error[4];
   std::atomic<bool> drive_fault_latched{false}, fault_from_control{false};
   std::atomic<bool> stopping{false};
   std::atomic<bool> realtime_granted{false};
