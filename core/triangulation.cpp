@@ -661,36 +661,37 @@ __attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* 
   }
   sqrtv(r2, &range);
 
+  // Every output field selected lane-wise, then stored without a branch (lanes of one block mix
+  // valid and invalid results at random in low-parallax scenes: branches would mispredict).
   const M4 all_valid = input_ok & not_parallel & in_front & ~low;
+  const M4 has_point = input_ok & not_parallel;
+  const V4 nan = zero + std::numeric_limits<double>::quiet_NaN();
+  const auto code = [](TriangulationStatus s) { return static_cast<double>(static_cast<int>(s)); };
+  const V4 status =
+      input_ok ? (not_parallel ? (in_front ? (low ? zero + code(TriangulationStatus::kLowParallax)
+                                                  : zero + code(TriangulationStatus::kValid))
+                                           : zero + code(TriangulationStatus::kBehindCamera))
+                               : zero + code(TriangulationStatus::kParallel))
+               : zero + code(TriangulationStatus::kInvalidInput);
+  V4 point[3];
+  for (int k = 0; k < 3; ++k) point[k] = has_point ? oa[k] + x[k] : nan;
+  const V4 sin_out = input_ok ? cn : nan, cos_out = input_ok ? d : nan;
+  const V4 range_out = all_valid ? range : nan, sigma_out = all_valid ? range_sigma : nan;
+  for (int e = 0; e < 6; ++e) cov[e] = all_valid ? cov[e] : zero;
   // Unrolled: lane indices become constants (extracts instead of indexed loads).
 #pragma GCC unroll 8
   for (int l = 0; l < kN; ++l) {
     Triangulation& r = out[l];
-    if (all_valid[l] != 0) {
-      // Every field written once (no default construction first).
-      r.status = TriangulationStatus::kValid;
-      r.point = ra[l].origin + Eigen::Vector3d(x[0][l], x[1][l], x[2][l]);
-      r.range_m = range[l];
-      r.sin_parallax = cn[l];
-      r.cos_parallax = d[l];
-      r.grazing_rad = std::numeric_limits<double>::quiet_NaN();
-      r.range_sigma_m = range_sigma[l];
-      const double c00 = cov[0][l], c01 = cov[1][l], c02 = cov[2][l];
-      const double c11 = cov[3][l], c12 = cov[4][l], c22 = cov[5][l];
-      r.covariance << c00, c01, c02, c01, c11, c12, c02, c12, c22;
-      continue;
-    }
-    r = Triangulation{};
-    if (input_ok[l] == 0) continue;
-    r.sin_parallax = cn[l];
-    r.cos_parallax = d[l];
-    if (not_parallel[l] == 0) {
-      r.status = TriangulationStatus::kParallel;
-      continue;
-    }
-    r.point = ra[l].origin + Eigen::Vector3d(x[0][l], x[1][l], x[2][l]);
-    r.status = in_front[l] == 0 ? TriangulationStatus::kBehindCamera
-                                : TriangulationStatus::kLowParallax;
+    r.status = static_cast<TriangulationStatus>(static_cast<int>(status[l]));
+    r.point = Eigen::Vector3d(point[0][l], point[1][l], point[2][l]);
+    r.range_m = range_out[l];
+    r.range_sigma_m = sigma_out[l];
+    r.sin_parallax = sin_out[l];
+    r.cos_parallax = cos_out[l];
+    r.grazing_rad = std::numeric_limits<double>::quiet_NaN();
+    const double c00 = cov[0][l], c01 = cov[1][l], c02 = cov[2][l];
+    const double c11 = cov[3][l], c12 = cov[4][l], c22 = cov[5][l];
+    r.covariance << c00, c01, c02, c01, c11, c12, c02, c12, c22;
   }
 }
 
