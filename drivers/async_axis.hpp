@@ -11,6 +11,7 @@
 #pragma once
 
 #include <array>
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <memory>
@@ -53,7 +54,7 @@ class AsyncAxis final : public Axis {
   CycleResult fault_reset() override;
 
   // Whether the worker got the SCHED_FIFO priority it asked for (false when none was asked).
-  bool realtime_granted() const { return realtime_granted_; }
+  bool realtime_granted() const { return realtime_granted_.load(); }
 
  private:
   enum class Command : std::uint8_t { kModeProfile, kModeCyclic, kModeHoming, kHome, kQuickStop, kFaultReset };
@@ -65,7 +66,7 @@ class AsyncAxis final : public Axis {
   std::unique_ptr<Axis> inner_;
   AsyncAxisOptions options_;
   std::thread worker_;
-  bool realtime_granted_ = false;
+  std::atomic<bool> realtime_granted_{false};
 
   std::mutex mutex_;
   std::condition_variable wake_;
