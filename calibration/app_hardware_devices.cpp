@@ -1,16 +1,26 @@
 #include "calibration/app_hardware_devices.hpp"
 
+#include <algorithm>
 #include <chrono>
 
 #include "calibration/intrinsics_session.hpp"
 #include "calibration/session_common.hpp"
 
 namespace ptz::calibration {
+namespace {
+constexpr double kSessionBusRateHz = 50.0;  // CANopen SYNC and Modbus polls per second
+}  // namespace
 
-HardwareRig::HardwareRig(const std::string& config_file, const HardwareNominalOptions& o) {
+HardwareRig::HardwareRig(const std::string& config_file, const HardwareNominalOptions& o,
+                         int realtime_priority) {
   try {
     config_ = daemon::load_config(config_file);
-    hw_ = daemon::open_rig_hardware(config_);
+    daemon::HardwareOptions ho;
+    // The session only waits for the drives to settle: a SYNC / poll rate far below the
+    // daemon's control rate is enough and keeps the request/response Modbus link unhurried.
+    ho.control_rate_hz = std::min(config_.service.control_rate_hz, kSessionBusRateHz);
+    ho.realtime_priority = realtime_priority;
+    hw_ = daemon::open_rig_hardware(config_, ho);
   } catch (const std::exception& e) {
     throw SessionError(std::string("--config ") + config_file + ": " + e.what());
   }

@@ -23,8 +23,14 @@ struct HardwareNominalOptions {
 class HardwareRig {
  public:
   // Loads the configuration, opens, configures and activates every device; throws SessionError
-  // naming the device that does not answer.
-  HardwareRig(const std::string& config_file, const HardwareNominalOptions& options);
+  // naming the device that does not answer. The CANopen bus and the Modbus polls run at 50 Hz
+  // (at most the configuration's control rate), and the bus's cycle thread (SYNC, the master
+  // heartbeat the drives watch: 50 ms) and the camera stream threads ask for SCHED_FIFO
+  // `realtime_priority` as in ptztrackd (0: none; refused quietly without the privilege): image
+  // processing on a loaded machine must not starve them.
+  HardwareRig(const std::string& config_file, const HardwareNominalOptions& options,
+              int realtime_priority = kDefaultRealtimePriority);
+  static constexpr int kDefaultRealtimePriority = 20;  // ptztrackd's default (--rt-priority)
   ~HardwareRig();
   RigDevices devices();
   const RigNominal& nominal() const { return nominal_; }

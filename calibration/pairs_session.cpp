@@ -23,6 +23,7 @@ constexpr int kCorrectionWindow = 40;  // pairs in the running-median model corr
 constexpr double kMaxGuessRangeM = 5000;   // ground intersections farther than this use the default
 constexpr int kPeakExclusionPx = 4;        // coarse scale: a second peak must lie farther than this
 constexpr double kAmbiguityMargin = 0.04;  // ... and be this much lower in NCC
+constexpr double kRewriteIntervalS = 0.5;  // set-points sent again while an axis is not at rest
 
 std::string deg(double rad) {
   char b[32];
@@ -152,7 +153,8 @@ void PairsOptions::check() const {
     throw SessionError("pairs: features_per_node must be in 1..cells_x*cells_y");
   if (template_radius_px < 4) throw SessionError("pairs: template_radius_px must be >= 4");
   if (!(tolerance_px > 0) || max_iterations < 1) throw SessionError("pairs: tolerance/iterations");
-  if (!(slew_timeout_s > 0) || !(frame_timeout_s > 0))
+  if (max_drive_recoveries < 0) throw SessionError("pairs: max_drive_recoveries must be >= 0");
+  if (!(slew_timeout_s > 0) || !(frame_timeout_s > 0) || !(axis_timeout_s >= 0))
     throw SessionError("pairs: timeouts must be > 0");
   if (out_dir.empty()) throw SessionError("pairs: --out is required");
 }
@@ -207,6 +209,9 @@ struct PairMeasurer::Impl {
   PairsOptions o;
   std::unique_ptr<core::BrownConradyCamera> master_model, slave_model;
   drivers::Frame frame;
+  std::map<drivers::Axis*, double> setpoints;  // last set-point of each axis (for recoveries)
+  int recoveries = 0;
+  std::vector<std::string> recovery_notes;
 
   double now_s() const { return static_cast<double>(d->now_ns()) / kNsPerS; }
 
@@ -233,15 +238,53 @@ struct PairMeasurer::Impl {
     }
   }
 
-  drivers::AxisState read(drivers::Axis* a, const char* what) {
+  // A failed read is tried again after the next frame of `cam` (the wait: a frame period on a
+  // rig, an advance of the virtual clock in the simulator), until at least max_frame_failures
+  // tries and axis_timeout_s since the first failure: a fieldbus reply lost on a loaded machine
+  // (Modbus: 50 ms response timeout) is not a drive that does not answer.
+  drivers::AxisState read(drivers::Axis* a, drivers::Camera* cam, const char* what) {
     drivers::AxisState s;
+    double first_failure_s = -1.0;
     for (int failures = 0;;) {
       const auto r = a->read(&s);
       if (r.is_ok()) return s;
-      if (++failures >= o.max_frame_failures || r.status == drivers::CycleStatus::kDeactivate) {
-        throw SessionError(std::string(what) + " (" + a->name() + "): does not answer: " + r.error);
+      if (s.drive_state == drivers::DriveState::kFault && recover(a, r.error)) continue;
+      const double now = now_s();
+      if (first_failure_s < 0) first_failure_s = now;
+      ++failures;
+      // (kDeactivate included: a Modbus link marked down reconnects within milliseconds.)
+      if (failures >= o.max_frame_failures && now - first_failure_s >= o.axis_timeout_s) {
+        char b[96];
+        std::snprintf(b, sizeof b, " (%d tries in %.2f s)", failures, now - first_failure_s);
+        throw SessionError(std::string(what) + " (" + a->name() + "): does not answer: " + r.error +
+                           b);
       }
+      take(cam, what);
     }
+  }
+
+  // A drive that faulted (a CANopen drive that missed the master heartbeat on a loaded machine:
+  // EMCY 0x8130) is reset, enabled and given its set-point again, at most
+  // PairsOptions::max_drive_recoveries times per session; each recovery is reported.
+  bool recover(drivers::Axis* a, const std::string& why) {
+    if (recoveries >= o.max_drive_recoveries) return false;
+    ++recoveries;
+    recovery_notes.push_back(a->name() + ": " + why + ": fault reset and re-enabled");
+    try {
+      const auto fr = a->fault_reset();
+      if (!fr.is_ok()) throw std::runtime_error(fr.error);
+      a->activate();
+      const auto m = a->set_mode(drivers::AxisMode::kProfilePosition);
+      if (!m.is_ok()) throw std::runtime_error(m.error);
+      const auto it = setpoints.find(a);
+      if (it != setpoints.end()) {
+        const auto w = a->write_position(it->second);
+        if (!w.is_ok()) throw std::runtime_error(w.error);
+      }
+    } catch (const std::exception& e) {
+      throw SessionError(a->name() + ": drive fault (" + why + "), recovery failed: " + e.what());
+    }
+    return true;
   }
 
   // Returns false if a set-point is outside the axis's soft limits (feature unreachable).
@@ -252,18 +295,30 @@ struct PairMeasurer::Impl {
     for (const auto& [axis, value] : cmd) {
       const auto& lim = axis->limits();
       if (value < lim.min_rad || value > lim.max_rad) return false;
-      const auto r = axis->write_position(value);
-      if (!r.is_ok()) {
-        throw SessionError(std::string(who) + " (" + axis->name() + "): set-point " + deg(value) +
-                           " refused: " + r.error);
+      setpoints[axis] = value;
+      // A lost reply (Modbus response timeout) is tried again after a frame, like a failed read;
+      // a set-point outside the limits is refused by the driver every time.
+      for (int failures = 0;;) {
+        const auto r = axis->write_position(value);
+        if (r.is_ok()) break;
+        if (++failures >= o.max_frame_failures || r.status == drivers::CycleStatus::kDeactivate) {
+          throw SessionError(std::string(who) + " (" + axis->name() + "): set-point " + deg(value) +
+                             " refused (" + std::to_string(failures) + " tries): " + r.error);
+        }
+        take(cam, who);
       }
     }
     const double t0 = now_s();
+    // Only samples measured after the set-points went out count (an axis polled on its own thread
+    // returns its newest sample, which may predate the command).
+    const drivers::TimeNs commanded_at = d->now_ns();
+    double last_write_s = now_s();
     drivers::TimeNs settled_at = 0;
     while (true) {
       take(cam, who);
-      const auto sp = read(pan, who), st = read(tilt, who);
-      const bool rest = std::abs(sp.velocity_rad_s) < o.settle_velocity_rad_s &&
+      const auto sp = read(pan, cam, who), st = read(tilt, cam, who);
+      const bool fresh = sp.measured_at_ns > commanded_at && st.measured_at_ns > commanded_at;
+      const bool rest = fresh && std::abs(sp.velocity_rad_s) < o.settle_velocity_rad_s &&
                         std::abs(st.velocity_rad_s) < o.settle_velocity_rad_s &&
                         std::abs(sp.position_rad - target.pan_rad) < o.settle_position_rad &&
                         std::abs(st.position_rad - target.tilt_rad) < o.settle_position_rad;
@@ -273,6 +328,13 @@ struct PairMeasurer::Impl {
         measured->tilt_rad = st.position_rad;
       }
       if (settled_at != 0 && frame.exposure_mid_ns > settled_at) break;
+      // Not there yet: the set-points again now and then (an axis polled on its own thread
+      // reports a set-point whose write was lost only with the next write; the drives take a
+      // repeated target as the same move).
+      if (!rest && now_s() - last_write_s > kRewriteIntervalS) {
+        for (const auto& [axis, value] : cmd) axis->write_position(value);
+        last_write_s = now_s();
+      }
       if (now_s() - t0 > o.slew_timeout_s) {
         throw SessionError(std::string(who) + ": did not settle within " +
                            std::to_string(o.slew_timeout_s) + " s at pan " + deg(target.pan_rad) +
@@ -281,7 +343,7 @@ struct PairMeasurer::Impl {
       }
     }
     // Encoder reading at rest, after the frame (the drives hold position).
-    const auto sp = read(pan, who), st = read(tilt, who);
+    const auto sp = read(pan, cam, who), st = read(tilt, cam, who);
     measured->pan_rad = sp.position_rad;
     measured->tilt_rad = st.position_rad;
     to_grey(frame, grey);
@@ -419,6 +481,10 @@ PairMeasurer::PairMeasurer(RigDevices& devices, const RigNominal& nominal,
 }
 
 double PairMeasurer::now_s() const { return impl_->now_s(); }
+
+const std::vector<std::string>& PairMeasurer::drive_recoveries() const {
+  return impl_->recovery_notes;
+}
 
 void PairMeasurer::master_to(const core::JointAngles& target, cv::Mat* grey,
                              core::JointAngles* measured) {
@@ -746,6 +812,7 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
     }
   }
   result.total_seconds = measurer.now_s() - t0;
+  for (const auto& note : measurer.drive_recoveries()) result.warnings.push_back(note);
   const size_t primary = result.pairs.size();
   if (o.link_nodes) result.linked = measurer.link_nodes(node_images, &result.pairs);
   result.compute_seconds =
@@ -789,6 +856,7 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
       {"seconds_per_correspondence", result.seconds_per_correspondence},
       {"seconds_goal", 2.0},
       {"compute_seconds", result.compute_seconds},
+      {"drive_recoveries", measurer.drive_recoveries().size()},
       {"iterations_mean", mean(iters)},
       {"iterations_max", iters.empty() ? 0.0 : *std::max_element(iters.begin(), iters.end())},
       {"first_offset_px_median", median(first)},

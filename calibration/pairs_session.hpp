@@ -89,7 +89,9 @@ struct PairsOptions {
   double slew_timeout_s = 15.0;         // an axis that does not settle within this: SessionError
   double frame_timeout_s = 2.0;         // per take_latest call
   int max_frame_failures = 5;           // consecutive failures before SessionError
-  int max_nodes = 0;                    // 0: all (tests)
+  int max_drive_recoveries = 20;        // faulted drives reset and re-enabled per session
+  double axis_timeout_s = 2.0;  // failed axis reads for this long (and 5 tries): SessionError
+  int max_nodes = 0;            // 0: all (tests)
   // After the grid: find every recorded feature again in the other nodes' master images (master
   // patch, NCC within link_search_radius_px of where the current model puts it) and record it
   // there with the same slave measurement and point_id: rotation-only constraints on the master
@@ -150,6 +152,8 @@ class PairMeasurer {
   core::JointAngles predict_nominal(const core::JointAngles& master,
                                     const Eigen::Vector2d& pixel) const;
   double now_s() const;
+  // Drives that faulted and were reset and re-enabled, with the fault (one line each).
+  const std::vector<std::string>& drive_recoveries() const;
   // The linking step (PairsOptions::link_nodes): sets point_id of pairs[0..n) to their index and
   // appends the linked observations. Returns how many.
   int link_nodes(const std::vector<NodeImage>& images, std::vector<PairRecord>* pairs);

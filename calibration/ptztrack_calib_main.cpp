@@ -1,17 +1,17 @@
 // ptztrack-calib: offline calibration sessions (docs/calibration.md).
 //
-//   ptztrack-calib intrinsics --images DIR --board 9x6 --square S --out DIR [--charuco --dictionary
-//   D] ptztrack-calib zoom --step ENC=DIR ... [--holdout ENC=DIR ...] --board 9x6 --square S --out
-//   DIR ptztrack-calib pairs (--sim SCENARIO.toml | --config rig.toml) --out DIR [--grid
-//   P0:STEP:N,T0:STEP:N] ptztrack-calib fit --pairs DIR/pairs.json --out DIR [--calibration FILE]
-//   [--truth-scenario S.toml] ptztrack-calib check (--sim S.toml | --config rig.toml) --calibration
-//   FILE --out DIR
+//   ptztrack-calib intrinsics --images DIR --board 9x6 --square S --out DIR [--charuco ...]
+//   ptztrack-calib zoom --step ENC=DIR ... [--holdout ENC=DIR ...] --board 9x6 --square S --out DIR
+//   ptztrack-calib pairs (--sim SCENARIO.toml | --config rig.toml) --out DIR [--grid ...]
+//   ptztrack-calib fit --pairs DIR/pairs.json --out DIR [--calibration FILE] [--truth-scenario S]
+//   ptztrack-calib check (--sim S.toml | --config rig.toml) --calibration FILE --out DIR
 //
 // Exit status: 0 done, 2 bad input or a failed measurement (the message names what and where),
 // 1 anything else. An existing calibration file is only replaced by a successful `fit`.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <sstream>
@@ -181,6 +181,7 @@ PairsOptions pairs_options(const Args& a) {
   o.max_nodes = static_cast<int>(a.number("max-nodes", 0));
   o.slew_timeout_s = a.number("slew-timeout", o.slew_timeout_s);
   o.frame_timeout_s = a.number("frame-timeout", o.frame_timeout_s);
+  o.axis_timeout_s = a.number("axis-timeout", o.axis_timeout_s);
   o.out_dir = a.get("out");
   return o;
 }
@@ -212,7 +213,7 @@ ptz::sim::Scenario load_scenario_or_fail(const std::string& path) {
 }
 #endif
 
-[[maybe_unused]] void print_pairs(const PairsResult& r, const std::string& out) {
+void print_pairs(const PairsResult& r, const std::string& out) {
   std::printf(
       "pairs: %zu correspondences of %d features (%d rejected), %d linked observations in other "
       "nodes\n",
@@ -227,8 +228,11 @@ ptz::sim::Scenario load_scenario_or_fail(const std::string& path) {
   std::printf("wrote %s/pairs.json, report.json, master_pixels.png, offsets.png\n", out.c_str());
 }
 
-int cmd_pairs(const Args& a) {
-  const PairsOptions o = pairs_options(a);
+// Runs `run` on the rig the arguments name: --sim SCENARIO.toml (the simulator in process, on its
+// virtual clock) or --config RIG.toml (the daemon's configuration: real protocols). `session`
+// names the subcommand in messages.
+int on_rig(const Args& a, const std::string& session,
+           const std::function<int(RigDevices&, const RigNominal&)>& run) {
   if (a.has("sim")) {
 #ifdef PTZ_CALIB_HAVE_SIM
     const ptz::sim::Scenario scenario = load_scenario_or_fail(a.get("sim"));
@@ -236,24 +240,31 @@ int cmd_pairs(const Args& a) {
     RigDevices d = sim.devices();
     SimNominalOptions no;
     no.master_focal_guess_px = a.number("master-focal-guess", no.master_focal_guess_px);
-    const RigNominal n = sim_nominal(scenario, no);
-    print_pairs(run_pairs_session(d, n, o), o.out_dir);
-    return 0;
+    return run(d, sim_nominal(scenario, no));
 #else
-    throw SessionError("pairs --sim: this build has no simulator");
+    throw SessionError(session + " --sim: this build has no simulator");
 #endif
   }
   if (a.has("config")) {
 #ifdef PTZ_CALIB_HAVE_HARDWARE
-    HardwareRig hw(a.get("config"), hardware_options(a));
+    HardwareRig hw(
+        a.get("config"), hardware_options(a),
+        static_cast<int>(a.number("rt-priority", HardwareRig::kDefaultRealtimePriority)));
     RigDevices d = hw.devices();
-    print_pairs(run_pairs_session(d, hw.nominal(), o), o.out_dir);
-    return 0;
+    return run(d, hw.nominal());
 #else
-    throw SessionError("pairs --config: this build has no hardware back-end (daemon)");
+    throw SessionError(session + " --config: this build has no hardware back-end (daemon)");
 #endif
   }
-  throw SessionError("pairs: --sim SCENARIO.toml or --config RIG.toml is required");
+  throw SessionError(session + ": --sim SCENARIO.toml or --config RIG.toml is required");
+}
+
+int cmd_pairs(const Args& a) {
+  const PairsOptions o = pairs_options(a);
+  return on_rig(a, "pairs", [&](RigDevices& d, const RigNominal& n) {
+    print_pairs(run_pairs_session(d, n, o), o.out_dir);
+    return 0;
+  });
 }
 
 int cmd_fit(const Args& a) {
@@ -306,33 +317,16 @@ int cmd_check(const Args& a) {
   o.pairs.out_dir = o.out_dir;
   o.nodes = static_cast<int>(a.number("nodes", o.nodes));
   o.drift_threshold_mrad = a.number("threshold-mrad", o.drift_threshold_mrad);
-  [[maybe_unused]] auto report = [&](const CheckResult& r) {
+  auto report = [&](const CheckResult& r) {
     std::printf("check: %d correspondences re-measured; drift rms %.3f mrad, max %.3f mrad; %s\n",
                 r.count, r.rms_mrad, r.max_mrad,
                 r.drifted ? "DRIFTED: recalibrate" : "within threshold");
     std::printf("wrote %s/report.json, drift.png\n", o.out_dir.c_str());
     return r.drifted ? 3 : 0;
   };
-  if (a.has("sim")) {
-#ifdef PTZ_CALIB_HAVE_SIM
-    const ptz::sim::Scenario scenario = load_scenario_or_fail(a.get("sim"));
-    SimRigDevices sim(scenario);
-    RigDevices d = sim.devices();
-    return report(run_check_session(d, sim_nominal(scenario), o));
-#else
-    throw SessionError("check --sim: this build has no simulator");
-#endif
-  }
-  if (a.has("config")) {
-#ifdef PTZ_CALIB_HAVE_HARDWARE
-    HardwareRig hw(a.get("config"), hardware_options(a));
-    RigDevices d = hw.devices();
-    return report(run_check_session(d, hw.nominal(), o));
-#else
-    throw SessionError("check --config: this build has no hardware back-end (daemon)");
-#endif
-  }
-  throw SessionError("check: --sim SCENARIO.toml or --config RIG.toml is required");
+  return on_rig(a, "check", [&](RigDevices& d, const RigNominal& n) {
+    return report(run_check_session(d, n, o));
+  });
 }
 
 }  // namespace
