@@ -230,6 +230,22 @@ bench::SuiteResult run(const bench::SuiteArgs& args) {
                            {"rms_mrad", n ? std::sqrt(sum_sq / n) * 1e3 : 0.0}});
         }
         m["errors_exact_range"] = exact;
+        // The range-noise floor: the *true* rig (truth kinematics and lens) queried with the same
+        // noisy ranges (sigma 5 %) — what no fitted model can beat; the fitted model's own error
+        // adds to it in quadrature.
+        const core::RigModel truth_model(rig.truth(), rig.master_camera_ptr(), fit.map->plane());
+        const auto truth_rows = evaluate(truth_model, rig, sets);
+        json floor = json::array();
+        for (double f : kRangeFactors) {
+          floor.push_back({{"range_factor", f}, {"rms_mrad", rms_at(truth_rows, f, true) * 1e3}});
+        }
+        m["errors_truth_model_with_range"] = floor;
+        // The fitted calibration plane (true: normal (0, 1, 0), offset = plane distance). With
+        // every point at one depth and a horizontal baseline a tilt of the plane about the
+        // baseline and a roll of the slave base explain the data alike (docs/pointing-map.md).
+        const Eigen::Vector3d n = fit.map->plane().normal;
+        m["fitted_plane_normal"] = {n.x(), n.y(), n.z()};
+        m["fitted_plane_offset_m"] = fit.map->plane().offset_m;
         m["fit_iterations"] = fit.iterations;
         m["fit_rms_master_px"] = fit.rms_master_px;
         m["fit_rms_slave_mrad"] = fit.rms_slave_rad * 1e3;
