@@ -416,7 +416,8 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
   const V t_x_v1 = t.cross(v1), t_x_v0 = t.cross(v0);
   const double s_num = t_x_v1.dot(c), u_num = t_x_v0.dot(c);
   double n_v1, n_v0;  // |t x v1|, |t x v0|
-  sqrt2(t_x_v1.squaredNorm(), t_x_v0.squaredNorm(), &n_v1, &n_v0);
+  const double n2_v1 = t_x_v1.squaredNorm(), n2_v0 = t_x_v0.squaredNorm();
+  sqrt2(n2_v1, n2_v0, &n_v1, &n_v0);
   const double l0 = n_v1 * inv_cn, l1 = n_v0 * inv_cn;  // Mid2 depths by the law of sines
   const V x = 0.5 * (l0 * v0 + t + l1 * v1);
   r->point = ray_a.origin + x;
@@ -440,19 +441,28 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
     r->range_m = sqrt_nonneg(r2);
     return;
   }
-  const double inv_r2 = 1.0 / r2;  // off the critical path: r2 is ready long before s below
-  double inv_n_v1, inv_n_v0;
-  recip2(n_v1, n_v0, &inv_n_v1, &inv_n_v0);
-  const double inv_l0 = cn * inv_n_v1, inv_l1 = cn * inv_n_v0;
-  const double tv0 = t.dot(v0), tc = t.dot(c) * inv_cn;
+  // Off the critical path: 1/|t x v|^2 runs beside the square roots (1/|t x v| = |t x v| /
+  // |t x v|^2), and the dot products of x with v0, v1, c and |x|^2 for the sigma are expanded in
+  // the depths (x = (l0 v0 + t + l1 v1) / 2, c perpendicular to v0 and v1) instead of waiting
+  // for x. The statuses above use x itself.
+  double inv_n2_v1, inv_n2_v0;
+  recip2(n2_v1, n2_v0, &inv_n2_v1, &inv_n2_v0);
+  const double inv_l0 = cn * n_v1 * inv_n2_v1, inv_l1 = cn * n_v0 * inv_n2_v0;
+  const double tv0 = t.dot(v0), tc_raw = t.dot(c), tc = tc_raw * inv_cn;
+  const double xv0s = 0.5 * (l0 + tv0 + l1 * d), xv1s = 0.5 * (l0 * d + tv1 + l1);
+  const double xc = 0.5 * tc_raw;
+  const double r2s =
+      0.25 * (l0 * l0 + l1 * l1 + t2 + 2.0 * (l0 * tv0 + l1 * tv1 + l0 * l1 * d));
+  const double inv_r2 = 1.0 / r2s;
   const double te0 = u_num * inv_cn, te1 = s_num * inv_cn;
   const double h0c = -tc * tv0 * inv_l1 * inv_c2;
   const double h0e = -(te0 * tv0 * inv_l1 * inv_cn + l1 * d) * inv_cn;
   const double g1c = -tc * tv1 * inv_l0 * inv_c2;
   const double g1e = (l0 * d - te1 * tv1 * inv_l0 * inv_cn) * inv_cn;
   const double ha = 0.5 * sa, hb = 0.5 * sb;
-  const V w00 = (ha * l0 * inv_cn) * c + (ha * h0c) * v1;
-  const V w10 = (hb * l1 * inv_cn) * c + (hb * g1c) * v0;
+  const double k00c = ha * l0 * inv_cn, k00v = ha * h0c, k10c = hb * l1 * inv_cn, k10v = hb * g1c;
+  const V w00 = k00c * c + k00v * v1;
+  const V w10 = k10c * c + k10v * v0;
   const double alpha = ha * (h0e - l0 * inv_cn), beta = hb * (l1 * inv_cn + g1e);
   const V a2v1 = (alpha * alpha) * v1, b2v0 = (beta * beta) * v0;
   Mat3<double>& cv = r->covariance;
@@ -463,7 +473,8 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
       cv(j, i) = e;
     }
   }
-  const double p0 = x.dot(w00), p1 = alpha * xv1, p2 = x.dot(w10), p3 = beta * xv0;
+  const double p0 = k00c * xc + k00v * xv1s, p1 = alpha * xv1s;  // x.w00, x.w01
+  const double p2 = k10c * xc + k10v * xv0s, p3 = beta * xv0s;   // x.w10, x.w11
   sqrt2(r2, (p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3) * inv_r2, &r->range_m, &r->range_sigma_m);
 }
 
