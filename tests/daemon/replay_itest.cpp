@@ -64,11 +64,7 @@ TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
   rig.write_config();
   const fs::path sim_rec = rig.dir / "sim-recording", daemon_rec = rig.dir / "daemon-recording";
   json first_summary;
-  // ptztrack-sim has an open, intermittent crash (SIGSEGV/SIGBUS, not yet found): when it dies
-  // during the recording the test says so on stdout and records once more; a second crash fails.
-  for (int attempt = 1;; ++attempt) {
-    fs::remove_all(sim_rec);
-    fs::remove_all(daemon_rec);
+  {
     Child sim({kBin + "ptztrack-sim", "--scenario", kSource + "/sim/scenarios/default.toml",
                "--duration", "60", "--record", sim_rec.string()},
               rig.dir, "sim1");
@@ -79,19 +75,18 @@ TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
                  rig.dir, "daemon1");
     ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
     first_summary = json::parse(read_file(daemon.out));
+    // The simulator served the whole run: still alive when the daemon is done (it used to crash
+    // now and then, SIGSEGV/SIGBUS: truth poses read from the joint history without the rig's
+    // mutex; tests/sim/truth_threads_test.cpp), and it ends cleanly on SIGINT.
     int status = 0;
-    if (waitpid(sim.pid, &status, WNOHANG) == sim.pid) {
-      sim.pid = -1;
-      const bool crashed = WIFSIGNALED(status);
-      std::printf("ptztrack-sim ended before the daemon: %s %d (attempt %d)\n",
-                  crashed ? "signal" : "exit", crashed ? WTERMSIG(status) : WEXITSTATUS(status),
-                  attempt);
-      ASSERT_LT(attempt, 2) << "ptztrack-sim died twice during the recording";
-      continue;
-    }
+    const bool ended = waitpid(sim.pid, &status, WNOHANG) == sim.pid;
+    if (ended) sim.pid = -1;
+    ASSERT_FALSE(ended) << "ptztrack-sim ended before the daemon: "
+        << (WIFSIGNALED(status) ? "signal " + std::to_string(WTERMSIG(status))
+                                : "exit " + std::to_string(WEXITSTATUS(status)))
+        << "\n" << read_file(sim.err);
     kill(sim.pid, SIGINT);
-    sim.wait_exit(30.0);
-    break;
+    EXPECT_EQ(sim.wait_exit(30.0), 0) << read_file(sim.err);
   }
   // The daemon's recorder kept up with both cameras.
   std::printf("record: %s\n", first_summary.dump().c_str());
