@@ -1,0 +1,185 @@
+// A calibration session through the real protocols, then the daemon on its result.
+//
+// ptztrack-sim serves the default scenario's rig (GigE Vision fake cameras on 127.0.0.2/.3, CANopen
+// CiA 402 master drives over the UDP frame hub, Modbus TCP slave drives) in a private network
+// namespace; `ptztrack-calib pairs --config` drives it with the daemon's own configuration
+// (config/sim.toml, calibration paths pointed into the test's folder), then `fit` makes the
+// calibration file and is compared with the scenario's truth. Second phase: ptztrackd tracks the
+// default scenario's car once on the fitted calibration and once on the simulator's truth
+// (`ptztrack-sim-calibration`), each run scored against the truth file the same way
+// (daemon::TruthIndex, as `ptztrack-ctl watch --truth` does). docs/calibration.md.
+#include <gtest/gtest.h>
+
+#ifdef PTZ_CALIB_HAVE_HARDWARE  // the daemon's hardware back-end (and its truth scoring) is built
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "daemon/truth_compare.hpp"
+#include "tests/daemon/e2e_support.hpp"
+
+namespace {
+
+using namespace ptz::daemon::testing;
+
+// The session's master grid (encoder angles, deg) for the protocol run: 3 x 2 nodes over the
+// sector the default scenario's car crosses (keeps the test near 90 s of real time).
+const std::string kGrid = "-40:40:3,-8:6:2";
+const std::string kCalibrationScenario = kSource + "/sim/scenarios/default.toml";
+// What the session knows of the rig before it starts (datasheet and survey; docs/calibration.md):
+// the slave gimbal 3 m east of the master (tape survey), the master 8 m above the ground, a
+// datasheet focal length 0.7 % off the truth (1108 px).
+const std::string kSlaveBase = "3.004,-0.006,0.003";
+const std::string kMasterHeight = "8";
+const std::string kMasterFocalGuess = "1100";
+// Daemon phase: the car enters the master image ~12.7 s into the scenario and leaves ~45 s in.
+constexpr int kSimSeconds = 60;
+constexpr int kDaemonSeconds = 38;
+
+// config/sim.toml with the calibration files replaced.
+fs::path write_daemon_config(const fs::path& dir, const std::string& name,
+                             const fs::path& calibration, const fs::path& slave_intrinsics) {
+  std::string text = read_file(fs::path(kSource) / "config" / "sim.toml");
+  replace(&text, "file = \"../build/sim/calibration.json\"",
+          "file = \"" + calibration.string() + "\"");
+  replace(&text, "slave_intrinsics = \"../build/sim/slave_intrinsics.yaml\"",
+          "slave_intrinsics = \"" + slave_intrinsics.string() + "\"");
+  const fs::path config = dir / (name + ".toml");
+  std::ofstream(config) << text;
+  return config;
+}
+
+int run(const std::string& cmd) {
+  std::printf("$ %s\n", cmd.c_str());
+  std::fflush(stdout);
+  const int rc = std::system(cmd.c_str());
+  return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+}
+
+struct TrackRun {
+  ptz::daemon::TruthScore score;
+  json summary;
+};
+
+// One daemon run against a fresh simulator (the scenario's clock starts with the simulator).
+TrackRun track(const fs::path& dir, const std::string& name, const fs::path& config) {
+  std::fflush(stdout);  // the children's freopen would write out a copy of unflushed output
+  TrackRun out;
+  const fs::path truth = dir / (name + "_truth.jsonl"), tracks = dir / (name + "_tracks.jsonl");
+  Child sim({kBin + "ptztrack-sim", "--scenario", kSource + "/sim/scenarios/default.toml",
+             "--duration", std::to_string(kSimSeconds), "--truth", truth.string()},
+            dir, name + "_sim");
+  EXPECT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
+  Child daemon({kBin + "ptztrackd", "--config", config.string(), "--duration",
+                std::to_string(kDaemonSeconds), "--track-log", tracks.string()},
+               dir, name + "_daemon");
+  EXPECT_EQ(daemon.wait_exit(kDaemonSeconds + 60.0), 0) << read_file(daemon.err);
+  try {
+    out.summary = json::parse(read_file(daemon.out));
+  } catch (const json::exception& e) {
+    ADD_FAILURE() << name << ": daemon summary: " << e.what() << "\n" << read_file(daemon.out);
+  }
+  ptz::daemon::TruthIndex index(truth.string(), 1280, 800);
+  out.score = index.score_run(read_tracks(tracks));
+  std::printf(
+      "%s: acquire %.2f s, central quarter %.1f %% of %d, pointing p50 %.1f p95 %.1f px, range "
+      "within 2 sigma %.1f %% of %d\n",
+      name.c_str(), out.score.time_to_acquire_s(), 100 * out.score.central_fraction(),
+      out.score.slave_frames_after_acquisition, out.score.pointing_error_p50_px,
+      out.score.pointing_error_p95_px, 100 * out.score.range_fraction(), out.score.range_samples);
+  return out;
+}
+
+TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
+  PTZ_RUN_IN_NETNS("CalibrationRig.PairsFitAndTrackThroughTheRealProtocols");
+  const fs::path dir =
+      fs::temp_directory_path() / ("ptztrack-calib-e2e-" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "truth");
+  // The slave's intrinsics at its working zoom stand in for a `zoom` session (the simulator's lens
+  // table); the truth calibration is the comparison run's. The session reads only the slave
+  // intrinsics: its calibration file is a placeholder (daemon::load_config wants it to exist).
+  ASSERT_EQ(run(kBin + "ptztrack-sim-calibration --scenario " + kSource +
+                "/sim/scenarios/default.toml --out " + (dir / "truth").string() + " >/dev/null"),
+            0);
+  const fs::path slave_intrinsics = dir / "truth" / "slave_intrinsics.yaml";
+  std::ofstream(dir / "placeholder.json") << "{}\n";
+  const fs::path session_config =
+      write_daemon_config(dir, "session", dir / "placeholder.json", slave_intrinsics);
+
+  // ---- phase 1: pairs through the protocols, then fit
+  {
+    std::fflush(stdout);
+    Child sim({kBin + "ptztrack-sim", "--scenario", kCalibrationScenario, "--duration", "600"}, dir,
+              "calib_sim");
+    ASSERT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
+    const int rc =
+        run(kBin + "ptztrack-calib pairs --config " + session_config.string() + " --slave-base " +
+            kSlaveBase + " --master-height " + kMasterHeight + " --master-focal-guess " +
+            kMasterFocalGuess + " --grid " + kGrid + " --out " + (dir / "pairs").string());
+    ASSERT_EQ(rc, 0) << "pairs --config failed; simulator stderr:\n" << read_file(sim.err);
+  }
+  const json pairs_report = json::parse(read_file(dir / "pairs" / "report.json"));
+  std::printf("pairs report: %s\n", pairs_report.dump().c_str());
+  EXPECT_GE(pairs_report["correspondences"].get<int>(), 12);
+  const fs::path fitted = dir / "fit" / "calibration.json";
+  ASSERT_EQ(run(kBin + "ptztrack-calib fit --pairs " + (dir / "pairs" / "pairs.json").string() +
+                " --out " + (dir / "fit").string() + " --calibration " + fitted.string() +
+                " --truth-scenario " + kCalibrationScenario),
+            0);
+  const json fit = json::parse(read_file(dir / "fit" / "report.json"));
+  const json& sel = fit["selection"];
+  const double budget = sel["budget_mrad"].get<double>();
+  double selected_held_out = -1, rig_held_out = -1;
+  for (const auto& c : sel["candidates"]) {
+    const double h = c["held_out"]["rms_mrad"].get<double>();
+    if (c["model"] == sel["recommended"]) selected_held_out = h;
+    if (c["model"] == "RigModel") rig_held_out = h;
+  }
+  const json& truth = fit["truth_comparison"];
+  std::printf("fit: recommended %s, held-out rms %.3f mrad (RigModel %.3f), budget %.3f mrad\n",
+              sel["recommended"].get<std::string>().c_str(), selected_held_out, rig_held_out,
+              budget);
+  std::printf("truth comparison: %s\n", truth.dump().c_str());
+  EXPECT_TRUE(sel["recommended_within_budget"].get<bool>());
+  EXPECT_GE(selected_held_out, 0.0);
+  EXPECT_LE(selected_held_out, budget);
+  EXPECT_GE(rig_held_out, 0.0);
+  EXPECT_LE(rig_held_out, budget);
+  // Master focal length: the issue's 0.2 %.
+  EXPECT_LE(std::abs(truth["master_focal_px"]["error_fraction_fx"].get<double>()), 0.002);
+  EXPECT_LE(std::abs(truth["master_focal_px"]["error_fraction_fy"].get<double>()), 0.002);
+
+  // ---- phase 2: the daemon on the fitted calibration, then on the truth
+  const fs::path fitted_config = write_daemon_config(dir, "fitted", fitted, slave_intrinsics);
+  const fs::path truth_config =
+      write_daemon_config(dir, "truth_cal", dir / "truth" / "calibration.json", slave_intrinsics);
+  const TrackRun on_fit = track(dir, "fitted", fitted_config);
+  const TrackRun on_truth = track(dir, "truth", truth_config);
+  std::fflush(stdout);
+  std::printf(
+      "daemon on fitted vs truth calibration: central quarter %.1f %% vs %.1f %%, range "
+      "within 2 sigma %.1f %% vs %.1f %%, acquisition %.2f s vs %.2f s\n",
+      100 * on_fit.score.central_fraction(), 100 * on_truth.score.central_fraction(),
+      100 * on_fit.score.range_fraction(), 100 * on_truth.score.range_fraction(),
+      on_fit.score.time_to_acquire_s(), on_truth.score.time_to_acquire_s());
+  // The daemon runs on the fitted file (it holds the RigModel ranging needs) and keeps its
+  // set-points inside the limits. The scored figures are printed, not asserted: the fit's world
+  // frame has no north (the master pan zero is its gauge, 14 mrad in this scenario), so TRACK
+  // directions miss the scorer's 10 mrad truth gate, and on a loaded 2-core machine the truth
+  // calibration's own figures vary run to run (docs/calibration.md, "Daemon on a fitted
+  // calibration").
+  EXPECT_EQ(on_fit.summary.value("setpoints_outside_limits", -1), 0);
+  EXPECT_EQ(on_fit.summary.value("faults", std::string("?")), "");
+  EXPECT_GT(on_fit.summary.value("slave_frames", 0), 0);
+  if (!::testing::Test::HasFailure()) fs::remove_all(dir);
+}
+
+}  // namespace
+
+#endif  // PTZ_CALIB_HAVE_HARDWARE
