@@ -580,8 +580,9 @@ int PairMeasurer::link_nodes(const std::vector<NodeImage>& images, std::vector<P
   std::map<int, const NodeImage*> by_node;
   for (const auto& im : images) by_node[im.node] = &im;
   for (size_t k = 0; k < primary; ++k) {
-    PairRecord& p = (*pairs)[k];
-    p.c.point_id = static_cast<int>(k);
+    (*pairs)[k].c.point_id = static_cast<int>(k);
+    // A copy: the push_back below may reallocate the vector (a reference would dangle).
+    const PairRecord p = (*pairs)[k];
     const NodeImage* src = by_node.at(p.node);
     const auto u = m.master_model->unproject(p.c.master_pixel);
     if (!u.ok()) continue;
