@@ -21,7 +21,7 @@ constexpr const char* kRelease = "0.1.0";
 
 void usage(std::ostream& out) {
   out << "usage: ptztrackd --config FILE [--duration S] [--track-log FILE] [--record DIR]\n"
-         "                 [--record-root DIR] [--rt-priority N]\n"
+         "                 [--record-root DIR] [--rt-priority N] [--vision-rt-priority N]\n"
          "                 run the rig (until SIGTERM, or for S seconds, then print a summary)\n"
          "       ptztrackd --check-config FILE   validate FILE and exit (0 if valid)\n"
          "       ptztrackd --simulate SCENARIO [--duration S]\n"
@@ -159,7 +159,14 @@ int main(int argc, char** argv) {
         return 2;
       }
       rt.realtime_priority = static_cast<int>(p);
-      rt.vision_realtime_priority = static_cast<int>(p / 2);
+    } else if (arg == "--vision-rt-priority" && i + 1 < argc) {
+      char* end = nullptr;
+      const long p = std::strtol(argv[++i], &end, 10);
+      if (*end != '\0' || p < 0 || p > 99) {
+        std::cerr << "ptztrackd: --vision-rt-priority needs 0..99\n";
+        return 2;
+      }
+      rt.vision_realtime_priority = static_cast<int>(p);
     } else if (arg == "--version") {
       std::cout << "ptztrackd " << kRelease << "\n";
       return 0;

@@ -237,7 +237,7 @@ struct RealtimeDaemon::Impl {
   }
 
   void master_vision_loop(int slot) {
-    if (options.realtime_priority > 0) try_realtime(options.vision_realtime_priority);
+    if (options.vision_realtime_priority > 0) try_realtime(options.vision_realtime_priority);
     drivers::Frame frame;
     while (!stopping.load()) {
       monitor.check_in(slot, now_ns());
@@ -287,7 +287,7 @@ struct RealtimeDaemon::Impl {
   }
 
   void slave_vision_loop(int slot) {
-    if (options.realtime_priority > 0) try_realtime(options.vision_realtime_priority);
+    if (options.vision_realtime_priority > 0) try_realtime(options.vision_realtime_priority);
     drivers::Frame frame;
     while (!stopping.load()) {
       monitor.check_in(slot, now_ns());

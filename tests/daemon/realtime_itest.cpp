@@ -5,6 +5,9 @@
 // The daemon's TRACK output is scored against the simulator's truth file (daemon/truth_compare).
 #include <gtest/gtest.h>
 
+#include <cmath>
+#include <fstream>
+
 #include "daemon/truth_compare.hpp"
 #include "tests/daemon/e2e_support.hpp"
 
@@ -79,6 +82,72 @@ TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
   // above and in docs/daemon.md.
   EXPECT_LE(score.time_to_acquire_s(), 4.0);
   EXPECT_GE(score.range_fraction(), 0.6);
+}
+
+// Device faults through the real protocols: the default scenario with the faults of
+// sim/scenarios/distractors.toml added (that scenario's scene renders too slowly here for real
+// time): the slave camera stops for 3 s at 20 s, the master loses 2 % of its packets from 30 s to
+// 35 s, the master tilt drive faults at 40 s. The daemon must name each, hold the slave while its camera is gone and
+// track again after, quick-stop the rig on the drive fault, never command outside the limits,
+// and end on time with exit status 0.
+TEST(RealtimeRig, NamesCameraLossAndADriveFaultAndKeepsRunning) {
+  PTZ_RUN_IN_NETNS("RealtimeRig.NamesCameraLossAndADriveFaultAndKeepsRunning");
+  Rig rig;
+  rig.write_config();
+  const fs::path scenario = rig.dir / "faults.toml";
+  std::ofstream(scenario) << read_file(fs::path(kSource) / "sim" / "scenarios" / "default.toml")
+                          << "\n[[faults]]\nat_s = 20.0\nkind = \"camera_lost\"\ndevice = \"slave\"\n"
+                             "duration_s = 3.0\n\n[[faults]]\nat_s = 30.0\nkind = \"packet_drop\"\n"
+                             "device = \"master\"\nduration_s = 5.0\nprobability = 0.02\n\n"
+                             "[[faults]]\nat_s = 40.0\nkind = \"drive_fault\"\ndevice = \"master_tilt\"\n"
+                             "code = 0x7500\n";
+  Child sim({kBin + "ptztrack-sim", "--scenario", scenario.string(), "--duration", "70", "--truth",
+             rig.truth.string()},
+            rig.dir, "sim");
+  ASSERT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
+  const fs::path tracks = rig.dir / "tracks.jsonl";
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "44",
+                "--track-log", tracks.string()},
+               rig.dir, "daemon");
+  ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
+  const json summary = json::parse(read_file(daemon.out));
+  std::printf("daemon summary: %s\n", summary.dump().c_str());
+  const std::string faults = summary["faults"].get<std::string>();
+  EXPECT_NE(faults.find("camera slave: no frames"), std::string::npos) << faults;
+  EXPECT_NE(faults.find("drive master.tilt: fault"), std::string::npos) << faults;
+  EXPECT_EQ(summary["setpoints_outside_limits"].get<int>(), 0);
+
+  // Scenario time of each TRACK line (the faults' clock): a truth frame gives both its exposure
+  // in CLOCK_MONOTONIC and its scenario time.
+  std::int64_t zero_ns = -1;
+  {
+    std::ifstream in(rig.truth);
+    std::string line;
+    while (zero_ns < 0 && std::getline(in, line)) {
+      const json j = json::parse(line, nullptr, false);
+      if (j.is_object() && j.value("type", "") == "frame") {
+        zero_ns = j["exposure_mid_ns"].get<std::int64_t>() -
+                  static_cast<std::int64_t>(std::llround(j["t_s"].get<double>() * 1e9));
+      }
+    }
+  }
+  ASSERT_GE(zero_ns, 0) << "no frame in the truth file";
+  int before_loss = 0, during_loss = 0, after_loss = 0, after_drive_fault = 0;
+  for (const json& t : read_tracks(tracks)) {
+    const double at_s = 1e-9 * static_cast<double>(t["mono_ns"].get<std::int64_t>() - zero_ns);
+    if (at_s < 20.0) ++before_loss;
+    else if (at_s > 20.6 && at_s < 22.9) ++during_loss;  // the slave camera's frames stopped
+    else if (at_s > 25.0 && at_s < 40.0) ++after_loss;
+    else if (at_s > 41.0) ++after_drive_fault;
+  }
+  std::printf("TRACK lines: %d before the camera loss, %d during, %d after, %d after the drive "
+              "fault\n", before_loss, during_loss, after_loss, after_drive_fault);
+  EXPECT_GT(before_loss, 50);
+  EXPECT_EQ(during_loss, 0) << "no slave frames, no TRACK";
+  EXPECT_GT(after_loss, 100) << "tracking resumes once the slave camera is back";
+  // The slave still streams after the drive fault, but the rig is stopped: the daemon keeps
+  // reporting what it sees; what matters is that it did not crash or hang (exit 0 above).
+  EXPECT_NE(read_file(daemon.err).find("fault: drive master.tilt"), std::string::npos);
 }
 
 // RECORD through the client protocol (ptztrack-ctl): a named recording starts and stops while the
