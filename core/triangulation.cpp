@@ -534,23 +534,25 @@ namespace {
 typedef double V4 __attribute__((vector_size(32)));
 typedef long long M4 __attribute__((vector_size(32)));
 
-// Lane-wise square root: one vsqrtpd in the caller's vector width (inline asm, so the template
-// needs no target attribute of its own; only instantiated inside AVX2 / AVX-512 functions).
+// Lane-wise square root: one vsqrtpd. These block helpers carry the AVX2 target themselves (clang
+// checks intrinsics against the function's own target) and are only inlined into the AVX2 batch
+// function.
 template <typename V>
-__attribute__((always_inline)) inline void sqrtv(const V& x, V* out) {
-  asm("vsqrtpd %1, %0" : "=v"(*out) : "v"(x));
+__attribute__((always_inline, target("avx2,fma"))) inline void sqrtv(const V& x, V* out) {
+  static_assert(sizeof(V) == sizeof(__m256d), "four lanes of double");
+  *out = reinterpret_cast<V>(_mm256_sqrt_pd(reinterpret_cast<__m256d>(x)));
 }
 
 // One field of kN consecutive rays as a vector, built as one expression (element stores into
 // vectors in memory would stall on store forwarding).
 template <typename V, size_t... kI>
-__attribute__((always_inline)) inline void gather(const Ray* r, size_t offset,
+__attribute__((always_inline, target("avx2,fma"))) inline void gather(const Ray* r, size_t offset,
                                                   std::index_sequence<kI...>, V* out) {
   *out = V{reinterpret_cast<const double*>(r + kI)[offset]...};
 }
 
 template <typename V, typename M>
-__attribute__((always_inline)) inline void mid2_block(const Ray* ra, const Ray* rb,
+__attribute__((always_inline, target("avx2,fma"))) inline void mid2_block(const Ray* ra, const Ray* rb,
                                                       Triangulation* out,
                                                       const TriangulationOptions& options) {
   constexpr int kN = static_cast<int>(sizeof(V) / sizeof(double));
