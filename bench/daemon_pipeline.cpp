@@ -17,6 +17,7 @@
 #include <string>
 
 #include "bench/bench.hpp"
+#include "bench/daemon_rig.hpp"
 #include "daemon/truth_compare.hpp"
 #include "daemon/virtual_run.hpp"
 
@@ -25,36 +26,14 @@ namespace {
 namespace fs = std::filesystem;
 using json = nlohmann::json;
 
-std::string bin_dir() {
-  char buf[4096] = {};
-  const ssize_t n = readlink("/proc/self/exe", buf, sizeof buf - 1);
-  return n > 0 ? fs::path(std::string(buf, static_cast<size_t>(n))).parent_path().string() : ".";
-}
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
+using ptz::bench::bin_dir;
+using ptz::bench::slurp;
 
 json realtime_run(double seconds, const fs::path& dir) {
   const std::string src = PTZ_SOURCE_DIR, bin = bin_dir();
-  fs::create_directories(dir / "cal");
-  if (std::system((bin + "/ptztrack-sim-calibration --scenario " + src +
-                   "/sim/scenarios/default.toml --out " + (dir / "cal").string() + " >/dev/null")
-                      .c_str()) != 0) {
-    return {{"mode", "realtime"}, {"error", "ptztrack-sim-calibration failed"}};
+  if (const std::string e = ptz::bench::write_sim_rig_config(dir); !e.empty()) {
+    return {{"mode", "realtime"}, {"error", e}};
   }
-  std::string config = slurp(fs::path(src) / "config" / "sim.toml");
-  auto replace = [&](const std::string& from, const std::string& to) {
-    const size_t at = config.find(from);
-    if (at != std::string::npos) config.replace(at, from.size(), to);
-  };
-  replace("\"../build/sim/calibration.json\"", "\"" + (dir / "cal" / "calibration.json").string() + "\"");
-  replace("\"../build/sim/slave_intrinsics.yaml\"",
-          "\"" + (dir / "cal" / "slave_intrinsics.yaml").string() + "\"");
-  std::ofstream(dir / "ptztrackd.toml") << config;
   const std::string d = dir.string();
   const std::string script =
       "set -e; '" + bin + "/ptztrack-sim' --scenario '" + src + "/sim/scenarios/default.toml' --duration " +
