@@ -151,22 +151,15 @@ int main(int argc, char** argv) {
       rt.record_dir = argv[++i];
     } else if (arg == "--record-root" && i + 1 < argc) {
       rt.record_root = argv[++i];
-    } else if (arg == "--rt-priority" && i + 1 < argc) {
+    } else if ((arg == "--rt-priority" || arg == "--vision-rt-priority") && i + 1 < argc) {
       char* end = nullptr;
       const long p = std::strtol(argv[++i], &end, 10);
       if (*end != '\0' || p < 0 || p > 99) {
-        std::cerr << "ptztrackd: --rt-priority needs 0..99\n";
+        std::cerr << "ptztrackd: " << arg << " needs 0..99\n";
         return 2;
       }
-      rt.realtime_priority = static_cast<int>(p);
-    } else if (arg == "--vision-rt-priority" && i + 1 < argc) {
-      char* end = nullptr;
-      const long p = std::strtol(argv[++i], &end, 10);
-      if (*end != '\0' || p < 0 || p > 99) {
-        std::cerr << "ptztrackd: --vision-rt-priority needs 0..99\n";
-        return 2;
-      }
-      rt.vision_realtime_priority = static_cast<int>(p);
+      (arg == "--rt-priority" ? rt.realtime_priority : rt.vision_realtime_priority) =
+          static_cast<int>(p);
     } else if (arg == "--version") {
       std::cout << "ptztrackd " << kRelease << "\n";
       return 0;

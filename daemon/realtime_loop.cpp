@@ -351,13 +351,34 @@ struct RealtimeDaemon::Impl {
     // A master frame just processed gets its slave set-point at once instead of at the next
     // cycle (half a period less latency on average): the same control step, with the time since
     // the last one as dt, between the fixed-rate cycles that read the drives.
+    const bool debug_control = std::getenv("PTZ_DEBUG_CONTROL") != nullptr;  // read once, not per cycle
+    const auto lost_after = static_cast<std::int64_t>(options.camera_lost_after_s * 1e9);
+    auto cameras_ok_at = [&](std::int64_t t) {
+      return t - last_master_frame_ns.load() < lost_after && t - last_slave_frame_ns.load() < lost_after;
+    };
+    // The slave set-point, never outside the soft limits; a tracking one from a master frame not
+    // seen before gives a latency sample.
+    auto send_slave = [&](double pan, double tilt, bool tracking, std::uint64_t master_seen,
+                          std::int64_t master_received) {
+      if (pan < sp.limits().min_rad || pan > sp.limits().max_rad || tilt < st.limits().min_rad ||
+          tilt > st.limits().max_rad) {
+        m_limit_refusals->add();  // never sent: the drives would refuse it anyway
+        return;
+      }
+      sp.write_position(pan);
+      st.write_position(tilt);
+      slave_setpoint_pan.store(pan);
+      slave_setpoint_tilt.store(tilt);
+      if (tracking && master_seen != last_master_seen && master_received > 0) {
+        const double latency_s = static_cast<double>(now_ns() - master_received) * 1e-9;
+        m_latency->observe(latency_s);
+        latencies.add(latency_s * 1e3);
+        last_master_seen = master_seen;
+      }
+    };
     auto frame_step = [&](std::int64_t t) {
-      const bool cameras_ok = t - last_master_frame_ns.load() <
-                                  static_cast<std::int64_t>(options.camera_lost_after_s * 1e9) &&
-                              t - last_slave_frame_ns.load() <
-                                  static_cast<std::int64_t>(options.camera_lost_after_s * 1e9);
       if (static_cast<Mode>(mode.load()) != Mode::kTracking || last_mode != Mode::kTracking ||
-          drive_fault_latched.load() || !cameras_ok) {
+          drive_fault_latched.load() || !cameras_ok_at(t)) {
         return;
       }
       control::PointingCommand cmd;
@@ -371,22 +392,7 @@ struct RealtimeDaemon::Impl {
       }
       last_step_ns = t;
       m_frame_steps->add();
-      const double pan = cmd.setpoint.pan_rad, tilt = cmd.setpoint.tilt_rad;
-      if (pan < sp.limits().min_rad || pan > sp.limits().max_rad || tilt < st.limits().min_rad ||
-          tilt > st.limits().max_rad) {
-        m_limit_refusals->add();
-        return;
-      }
-      sp.write_position(pan);
-      st.write_position(tilt);
-      slave_setpoint_pan.store(pan);
-      slave_setpoint_tilt.store(tilt);
-      if (master_seen != last_master_seen && master_received > 0) {
-        const double latency_s = static_cast<double>(now_ns() - master_received) * 1e-9;
-        m_latency->observe(latency_s);
-        latencies.add(latency_s * 1e3);
-        last_master_seen = master_seen;
-      }
+      send_slave(cmd.setpoint.pan_rad, cmd.setpoint.tilt_rad, true, master_seen, master_received);
     };
     std::int64_t deadline = now_ns();
     while (!stopping.load()) {
@@ -439,10 +445,7 @@ struct RealtimeDaemon::Impl {
         for (drivers::Axis* a : axes) a->quick_stop();
         fault_from_control.store(true, std::memory_order_release);
       }
-      const bool cameras_ok = now_ns() - last_master_frame_ns.load() <
-                                  static_cast<std::int64_t>(options.camera_lost_after_s * 1e9) &&
-                              now_ns() - last_slave_frame_ns.load() <
-                                  static_cast<std::int64_t>(options.camera_lost_after_s * 1e9);
+      const bool cameras_ok = cameras_ok_at(now_ns());
 
       Mode m = static_cast<Mode>(mode.load());
       if (m == Mode::kTracking && restart_pipeline.exchange(false)) {
@@ -500,25 +503,8 @@ struct RealtimeDaemon::Impl {
         tilt = manual_tilt.step(goal_tilt, 0.0, dt);
         command_slave = true;
       }
-      if (command_slave) {
-        const bool inside = pan >= sp.limits().min_rad && pan <= sp.limits().max_rad &&
-                            tilt >= st.limits().min_rad && tilt <= st.limits().max_rad;
-        if (!inside) {
-          m_limit_refusals->add();  // never sent: the drives would refuse it anyway
-        } else {
-          sp.write_position(pan);
-          st.write_position(tilt);
-          slave_setpoint_pan.store(pan);
-          slave_setpoint_tilt.store(tilt);
-          if (m == Mode::kTracking && master_seen != last_master_seen && master_received > 0) {
-            const double latency_s = static_cast<double>(now_ns() - master_received) * 1e-9;
-            m_latency->observe(latency_s);
-            latencies.add(latency_s * 1e3);
-            last_master_seen = master_seen;
-          }
-        }
-      }
-      if (std::getenv("PTZ_DEBUG_CONTROL") && m_cycles->value() % 100 == 0) {
+      if (command_slave) send_slave(pan, tilt, m == Mode::kTracking, master_seen, master_received);
+      if (debug_control && m_cycles->value() % 100 == 0) {
         std::fprintf(stderr, "ctl mode=%d cam=%d fault=%d status=%d sp=(%.4f %.4f) enc=(%.4f %.4f | %.4f %.4f) drv=(%d %d %d %d) goal=%d\n",
                      static_cast<int>(m), cameras_ok, drive_fault_latched.load(), static_cast<int>(cmd.status),
                      pan, tilt, states[0].position_rad, states[1].position_rad, states[2].position_rad,
