@@ -29,6 +29,7 @@
 #include "sim/inprocess.hpp"
 #include "sim/modbus/modbus_rig.hpp"
 #include "sim/recording/recorder.hpp"
+#include "sim/recording/daemon_replay.hpp"
 #include "sim/recording/replay.hpp"
 #include "sim/rig_sim.hpp"
 #include "sim/scenario.hpp"
@@ -58,6 +59,7 @@ struct Args {
   double pull_seconds = 3.0;
   int packet_size = 8000;
   canopen::CanopenRigOptions can_hub;  // --can-hub HOST:PORT
+  bool can_hub_given = false;
   std::string record;  // --record DIR
   std::string replay;  // --replay DIR
 };
@@ -83,7 +85,9 @@ void usage(std::FILE* to) {
                "                   docs/recording.md); real time only\n"
                "       ptztrack-sim --replay DIR [--duration S] [--can-hub H:P]\n"
                "  serve a recording: its frames on the fake cameras, its encoder samples on the\n"
-               "  CANopen and Modbus drives, at recorded timing; commands are logged, not obeyed\n"
+               "  CANopen and Modbus drives, at recorded timing; commands are logged, not obeyed.\n"
+               "  A ptztrackd recording is served on the devices of its recorded configuration\n"
+               "  (the CAN hub from its udp: interface unless --can-hub is given)\n"
                "       ptztrack-sim --pull ID[,ID...] [--seconds S] [--packet-size BYTES]\n"
                "  client mode: stream from GigE Vision devices, print frame counts as JSON\n"
                "Real-time mode serves each camera on its own loopback address: run it under\n"
@@ -139,6 +143,7 @@ std::optional<Args> parse_args(int argc, char** argv) {
       if (!v) return std::nullopt;
       try {
         a.can_hub = canopen::parse_hub_address(*v);
+        a.can_hub_given = true;
       } catch (const std::invalid_argument& e) {
         std::fprintf(stderr, "ptztrack-sim: --can-hub: %s\n", e.what());
         return std::nullopt;
@@ -443,12 +448,27 @@ int run_replay(const Args& args) {
     return kExitNoInput;
   }
   std::optional<Scenario> sc;
-  try {
-    sc = parse_scenario(src->scenario_toml(), src->scenario_source());
-  } catch (const ScenarioError& e) {
-    std::fprintf(stderr, "ptztrack-sim: --replay %s: recorded scenario: %s\n", args.replay.c_str(),
-                 e.what());
-    return kExitScenario;
+  canopen::CanopenRigOptions can_hub = args.can_hub;
+  if (src->source() == "ptztrackd") {
+    // A rig recording: its devices come from the daemon's configuration in the manifest.
+    try {
+      recording::DaemonReplayRig r =
+          recording::daemon_replay_rig(src->manifest(), args.replay + "/manifest.json");
+      sc = std::move(r.scenario);
+      if (r.can_hub && !args.can_hub_given) can_hub = *r.can_hub;
+      for (const auto& n : r.notes) std::fprintf(stderr, "ptztrack-sim: replay: %s\n", n.c_str());
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "ptztrack-sim: --replay %s\n", e.what());
+      return kExitScenario;
+    }
+  } else {
+    try {
+      sc = parse_scenario(src->scenario_toml(), src->scenario_source());
+    } catch (const ScenarioError& e) {
+      std::fprintf(stderr, "ptztrack-sim: --replay %s: recorded scenario: %s\n",
+                   args.replay.c_str(), e.what());
+      return kExitScenario;
+    }
   }
   const auto& m = src->manifest();
   if (m.value("cameras", nlohmann::json::array()).size() != sc->cameras.size() ||
@@ -471,7 +491,7 @@ int run_replay(const Args& args) {
                  c.name.c_str(), c.serial.c_str(), c.width, c.height,
                  ptz::drivers::to_string(c.pixel_format), c.frame_rate_hz, c.address.c_str());
   }
-  canopen::CanopenRig can(rig, args.can_hub);
+  canopen::CanopenRig can(rig, can_hub);
   can.start();
   modbus::ModbusRig mb(rig);
   mb.start();

@@ -56,15 +56,25 @@ nlohmann::json sim_manifest(const Scenario& s, const std::string& scenario_toml,
 
 ReplaySource::ReplaySource(const std::string& dir) : reader_(dir) {
   const auto& m = reader_.manifest();
-  const auto toml = m.find("scenario_toml");
   const auto start = m.find("start_ns");
-  if (m.value("source", "") != "ptztrack-sim" || toml == m.end() || !toml->is_string() ||
-      start == m.end() || !start->is_number_integer()) {
-    throw std::runtime_error(dir + "/manifest.json: not a ptztrack-sim recording (needs "
-                             "\"source\": \"ptztrack-sim\", \"scenario_toml\" and \"start_ns\")");
+  source_ = m.value("source", "");
+  if (start == m.end() || !start->is_number_integer()) {
+    throw std::runtime_error(dir + "/manifest.json: no \"start_ns\" (not a recording)");
   }
-  scenario_toml_ = toml->get<std::string>();
-  scenario_source_ = m.value("scenario_file", dir + "/manifest.json");
+  if (source_ == "ptztrack-sim") {
+    const auto toml = m.find("scenario_toml");
+    if (toml == m.end() || !toml->is_string()) {
+      throw std::runtime_error(dir + "/manifest.json: a ptztrack-sim recording without its "
+                               "\"scenario_toml\"");
+    }
+    scenario_toml_ = toml->get<std::string>();
+    scenario_source_ = m.value("scenario_file", dir + "/manifest.json");
+  } else if (source_ == "ptztrackd") {
+    scenario_source_ = m.value("config_file", dir + "/manifest.json");
+  } else {
+    throw std::runtime_error(dir + "/manifest.json: \"source\" is \"" + source_ +
+                             "\", expected \"ptztrack-sim\" or \"ptztrackd\"");
+  }
   rec_start_ns_ = start->get<TimeNs>();
   for (const auto& c : m.value("cameras", nlohmann::json::array())) {
     camera_names_.push_back(c.value("name", "camera"));

@@ -35,13 +35,15 @@ nlohmann::json sim_manifest(const Scenario& scenario, const std::string& scenari
 
 class ReplaySource {
  public:
-  // Opens the recording. Throws std::runtime_error naming the path when it is not a recording or
-  // was not written by ptztrack-sim --record (no scenario in its manifest).
+  // Opens the recording (written by ptztrack-sim --record or ptztrackd --record). Throws
+  // std::runtime_error naming the path when it is not one.
   explicit ReplaySource(const std::string& dir);
   ~ReplaySource();
   ReplaySource(const ReplaySource&) = delete;
   ReplaySource& operator=(const ReplaySource&) = delete;
 
+  // "ptztrack-sim" (scenario_toml() is its scenario) or "ptztrackd" (daemon_replay.hpp).
+  const std::string& source() const { return source_; }
   const std::string& scenario_toml() const { return scenario_toml_; }
   const std::string& scenario_source() const { return scenario_source_; }
   const nlohmann::json& manifest() const { return reader_.manifest(); }
@@ -82,7 +84,7 @@ class ReplaySource {
   }
 
   RecordingReader reader_;
-  std::string scenario_toml_, scenario_source_;
+  std::string source_, scenario_toml_, scenario_source_;
   std::vector<std::string> camera_names_;
   TimeNs rec_start_ns_ = 0;
   // Set by start() while the fake cameras may already call fill_frame() (they start first; nothing

@@ -1,0 +1,175 @@
+#include "sim/recording/daemon_replay.hpp"
+
+#include <arpa/inet.h>
+
+#include <cmath>
+#include <sstream>
+#include <stdexcept>
+#include <toml++/toml.h>
+
+namespace ptz::sim::recording {
+
+namespace {
+
+constexpr double kRadPerDeg = M_PI / 180.0;
+
+[[noreturn]] void fail(const std::string& where, const std::string& key, const std::string& why) {
+  throw std::runtime_error(where + ": " + key + ": " + why);
+}
+
+bool is_ipv4(const std::string& s) {
+  in_addr a{};
+  return inet_pton(AF_INET, s.c_str(), &a) == 1;
+}
+
+// One [master|slave].[pan|tilt] section of the daemon's configuration as a simulated drive.
+DriveSpec drive_from_config(const toml::table& config, GimbalRole role, Joint joint,
+                            const std::string& where, DaemonReplayRig* out) {
+  const std::string gimbal = role == GimbalRole::kMaster ? "master" : "slave";
+  const std::string section = gimbal + "." + to_string(joint);
+  const std::string key = "config_toml: [" + section + "]";
+  const toml::table* t = config.at_path(section).as_table();
+  if (t == nullptr) fail(where, key, "missing (replay needs every pan and tilt axis)");
+  DriveSpec d;
+  d.name = gimbal + "_" + to_string(joint);
+  d.gimbal = role;
+  d.joint = joint;
+  const std::string protocol = (*t)["protocol"].value_or(std::string());
+  if (protocol == "canopen") {
+    d.protocol = DriveProtocol::kCanopen;
+    d.node_id = (*t)["node_id"].value_or(0);
+    if (d.node_id < 1 || d.node_id > 127) fail(where, key + ".node_id", "not in 1..127");
+    const std::string iface = (*t)["interface"].value_or(std::string());
+    if (iface.rfind("udp:", 0) == 0) {
+      if (!out->can_hub) {
+        try {
+          out->can_hub = canopen::parse_hub_address(iface.substr(4));
+        } catch (const std::exception& e) {
+          fail(where, key + ".interface", e.what());
+        }
+      }
+    } else if (!out->can_hub) {
+      out->notes.push_back(section + ": recorded on CAN interface '" + iface +
+                           "'; the replay's CAN frames go through the UDP hub: configure the "
+                           "daemon's CANopen axes with interface = \"udp:HOST:PORT\"");
+    }
+  } else if (protocol == "modbus") {
+    d.protocol = DriveProtocol::kModbus;
+    d.unit_id = (*t)["unit_id"].value_or(1);
+    if (d.unit_id < 1 || d.unit_id > 247) fail(where, key + ".unit_id", "not in 1..247");
+    d.modbus_profile = (*t)["profile"].value_or(std::string());
+    const std::string address = (*t)["address"].value_or(std::string());
+    if (address.rfind("tcp:", 0) == 0) {
+      d.modbus_transport = "tcp";
+      const size_t colon = address.rfind(':');
+      char* end = nullptr;
+      const long port = std::strtol(address.c_str() + colon + 1, &end, 10);
+      if (colon < 4 || *end != '\0' || port < 1 || port > 65535) {
+        fail(where, key + ".address", "expected tcp:HOST:PORT, got \"" + address + "\"");
+      }
+      d.modbus_port = static_cast<int>(port);
+    } else if (address.rfind("rtu:", 0) == 0) {
+      d.modbus_transport = "rtu";
+      out->notes.push_back(section + ": recorded on serial line '" + address.substr(4) +
+                           "'; the replay serves it on a pseudo-terminal (its path is printed)");
+    } else {
+      fail(where, key + ".address", "expected tcp:HOST:PORT or rtu:DEVICE:BAUD, got \"" +
+                                        address + "\"");
+    }
+  } else {
+    fail(where, key + ".protocol", "expected \"canopen\" or \"modbus\", got \"" + protocol + "\"");
+  }
+  d.encoder_bits = (*t)["encoder_bits"].value_or(d.encoder_bits);
+  if (d.encoder_bits < 8 || d.encoder_bits > 31) fail(where, key + ".encoder_bits", "not in 8..31");
+  if (auto v = (*t)["min_deg"].value<double>()) d.min_rad = *v * kRadPerDeg;
+  if (auto v = (*t)["max_deg"].value<double>()) d.max_rad = *v * kRadPerDeg;
+  if (auto v = (*t)["max_velocity_deg_s"].value<double>()) d.max_velocity_rad_s = *v * kRadPerDeg;
+  if (auto v = (*t)["max_acceleration_deg_s2"].value<double>()) {
+    d.max_acceleration_rad_s2 = *v * kRadPerDeg;
+  }
+  // Replayed drives report what was recorded; their following error is never judged.
+  d.following_error_window_rad = 2.0 * M_PI;
+  return d;
+}
+
+}  // namespace
+
+DaemonReplayRig daemon_replay_rig(const nlohmann::json& m, const std::string& where) {
+  DaemonReplayRig out;
+  const auto text = m.find("config_toml");
+  if (text == m.end() || !text->is_string()) fail(where, "config_toml", "missing");
+  toml::table config;
+  try {
+    config = toml::parse(text->get<std::string>(), m.value("config_file", "config_toml"));
+  } catch (const toml::parse_error& e) {
+    std::ostringstream why;
+    why << e.description() << " at line " << e.source().begin.line;
+    fail(where, "config_toml", why.str());
+  }
+  Scenario& s = out.scenario;
+  s.source = where;
+  s.master.role = GimbalRole::kMaster;
+  s.slave.role = GimbalRole::kSlave;
+  s.site.latitude_deg = config["site"]["latitude_deg"].value_or(0.0);
+  s.site.longitude_deg = config["site"]["longitude_deg"].value_or(0.0);
+  s.site.height_m = config["site"]["height_m"].value_or(0.0);
+
+  const auto cameras = m.find("cameras");
+  if (cameras == m.end() || !cameras->is_array() || cameras->size() != 2) {
+    fail(where, "cameras", "expected the master and the slave camera");
+  }
+  for (size_t i = 0; i < 2; ++i) {
+    const nlohmann::json& c = (*cameras)[i];
+    const std::string key = "cameras[" + std::to_string(i) + "]";
+    if (!c.is_object()) fail(where, key, "not an object");
+    CameraSpec cam;
+    cam.name = i == 0 ? "master" : "slave";
+    if (c.value("name", "") != cam.name) fail(where, key + ".name", "expected \"" + cam.name + "\"");
+    cam.gimbal = i == 0 ? GimbalRole::kMaster : GimbalRole::kSlave;
+    cam.width = c.value("width", 0);
+    cam.height = c.value("height", 0);
+    if (cam.width <= 0 || cam.height <= 0) fail(where, key, "width and height must be positive");
+    const std::string format = c.value("pixel_format", "");
+    if (format == "Mono8") {
+      cam.pixel_format = drivers::PixelFormat::kMono8;
+    } else if (format == "BayerRG8") {
+      cam.pixel_format = drivers::PixelFormat::kBayerRG8;
+    } else {
+      fail(where, key + ".pixel_format", "expected Mono8 or BayerRG8, got \"" + format + "\"");
+    }
+    cam.frame_rate_hz = c.value("fps", 0.0);
+    if (!(cam.frame_rate_hz > 0)) fail(where, key + ".fps", "must be positive");
+    cam.exposure_s = c.value("exposure_s", cam.exposure_s);
+    const std::string device = c.value("device", "");
+    if (is_ipv4(device)) {
+      cam.address = device;
+      cam.serial = i == 0 ? "PTZREPLAY-M" : "PTZREPLAY-S";
+    } else {
+      cam.address = i == 0 ? kReplayMasterAddress : kReplaySlaveAddress;
+      cam.serial = device.empty() ? (i == 0 ? "PTZREPLAY-M" : "PTZREPLAY-S") : device;
+      out.notes.push_back(cam.name + " camera: recorded from device '" + device + "', served at " +
+                          cam.address + " (serial " + cam.serial + ")");
+    }
+    s.cameras.push_back(cam);
+  }
+
+  // The recording's axis streams, in the daemon's order.
+  const auto axes = m.find("axes");
+  const std::vector<std::string> expected = {"master_pan", "master_tilt", "slave_pan", "slave_tilt"};
+  if (axes == m.end() || !axes->is_array() || axes->size() != expected.size()) {
+    fail(where, "axes", "expected the four axes master_pan, master_tilt, slave_pan, slave_tilt");
+  }
+  for (size_t i = 0; i < expected.size(); ++i) {
+    if (!(*axes)[i].is_string() || (*axes)[i].get<std::string>() != expected[i]) {
+      fail(where, "axes[" + std::to_string(i) + "]", "expected \"" + expected[i] + "\"");
+    }
+  }
+  for (GimbalRole role : {GimbalRole::kMaster, GimbalRole::kSlave}) {
+    for (Joint joint : {Joint::kPan, Joint::kTilt}) {
+      s.drives.push_back(drive_from_config(config, role, joint, where, &out));
+    }
+  }
+  return out;
+}
+
+}  // namespace ptz::sim::recording
