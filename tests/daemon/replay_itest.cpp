@@ -6,7 +6,10 @@
 //      cameras and drives to a second, fresh ptztrackd;
 //   3. the two TRACK outputs agree: aligned in time by the target's azimuth, for the samples ranged
 //      in both runs the directions agree within 2 mrad and the ranges within their combined
-//      2 sigma, in >= 90 % of them (and >= half of the first run's ranged samples ranged again).
+//      2 sigma, in >= 90 % of them (and >= half of the first run's ranged samples ranged again);
+//   4. the daemon's own recording D (a rig recording: no scenario, the devices come from the
+//      configuration in its manifest) replayed into a third ptztrackd reproduces the TRACK output
+//      recorded in D, by the same measure.
 // Also: the daemon's recorder lost no frame (the throughput figure of docs/recording.md).
 #include <gtest/gtest.h>
 
@@ -58,6 +61,55 @@ const Sample* nearest(const std::vector<Sample>& b, double t, double within_s) {
   return best;
 }
 
+// Asserts that `replayed` reproduces `first`: aligned in time by the target's azimuth (the car's
+// azimuth grows monotonically), the ranged samples agree in direction and range (see the top).
+void compare_tracks(const char* what, const std::vector<json>& first,
+                    const std::vector<json>& replayed) {
+  SCOPED_TRACE(what);
+  const auto a = samples(first);
+  const auto b = samples(replayed);
+  ASSERT_GT(a.size(), 200u);
+  ASSERT_GT(b.size(), 200u);
+  // Time offset between the runs: where the replay's target reaches the first run's azimuths (the
+  // car's azimuth grows monotonically), median over the first run's samples.
+  std::vector<double> offsets;
+  for (const auto& s : a) {
+    for (size_t i = 1; i < b.size(); ++i) {
+      if ((b[i - 1].az_rad - s.az_rad) * (b[i].az_rad - s.az_rad) <= 0 &&
+          std::abs(b[i].t_s - b[i - 1].t_s) < 0.1 && std::abs(b[i].az_rad - b[i - 1].az_rad) > 1e-6) {
+        const double f = (s.az_rad - b[i - 1].az_rad) / (b[i].az_rad - b[i - 1].az_rad);
+        offsets.push_back(b[i - 1].t_s + f * (b[i].t_s - b[i - 1].t_s) - s.t_s);
+        break;
+      }
+    }
+  }
+  ASSERT_GT(offsets.size(), 100u);
+  std::nth_element(offsets.begin(), offsets.begin() + offsets.size() / 2, offsets.end());
+  const double offset = offsets[offsets.size() / 2];
+
+  // Compared: the ranged TRACK samples (the daemon's output of record). Unranged samples carry the
+  // track's prediction, and which tentative track is selected may differ between runs.
+  int compared = 0, ranged_first = 0, direction_ok = 0, range_ok = 0;
+  for (const auto& s : a) {
+    if (!s.ranged) continue;
+    ++ranged_first;
+    const Sample* r = nearest(b, s.t_s + offset, 0.017);  // the same frame, half a period
+    if (r == nullptr || !r->ranged) continue;
+    ++compared;
+    const double d = std::hypot((r->az_rad - s.az_rad) * std::cos(s.el_rad), r->el_rad - s.el_rad);
+    direction_ok += d <= 2e-3;
+    range_ok += std::abs(r->range_m - s.range_m) <= 2.0 * std::hypot(r->sigma_m, s.sigma_m);
+  }
+  std::printf("replay compare (%s): offset %.3f s, %d of %d ranged samples ranged on replay too, "
+              "direction within 2 mrad %.1f %%, range within combined 2 sigma %.1f %%\n",
+              what, offset, compared, ranged_first, 100.0 * direction_ok / std::max(1, compared),
+              100.0 * range_ok / std::max(1, compared));
+  ASSERT_GT(compared, 100);
+  EXPECT_GE(double(compared) / ranged_first, 0.5);
+  EXPECT_GE(double(direction_ok) / compared, 0.9);
+  EXPECT_GE(double(range_ok) / compared, 0.9);
+}
+
 TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
   PTZ_RUN_IN_NETNS("RecordReplay.ReplayingARecordingReproducesTheDaemonsTrackOutput");
   Rig rig;
@@ -99,7 +151,6 @@ TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
     EXPECT_EQ(reader.manifest().value("source", ""), "ptztrackd");
     EXPECT_NE(reader.manifest().value("config_toml", "").find("[master.camera]"), std::string::npos);
   }
-  fs::remove_all(daemon_rec);  // ~2 GB
 
   {
     Child replay({kBin + "ptztrack-sim", "--replay", sim_rec.string()}, rig.dir, "replay");
@@ -115,48 +166,38 @@ TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
   }
   fs::remove_all(sim_rec);
 
-  const auto a = samples(read_tracks(rig.dir / "tracks1.jsonl"));
-  const auto b = samples(read_tracks(rig.dir / "tracks2.jsonl"));
-  ASSERT_GT(a.size(), 200u);
-  ASSERT_GT(b.size(), 200u);
-  // Time offset between the runs: where the replay's target reaches the first run's azimuths (the
-  // car's azimuth grows monotonically), median over the first run's samples.
-  std::vector<double> offsets;
-  for (const auto& s : a) {
-    for (size_t i = 1; i < b.size(); ++i) {
-      if ((b[i - 1].az_rad - s.az_rad) * (b[i].az_rad - s.az_rad) <= 0 &&
-          std::abs(b[i].t_s - b[i - 1].t_s) < 0.1 && std::abs(b[i].az_rad - b[i - 1].az_rad) > 1e-6) {
-        const double f = (s.az_rad - b[i - 1].az_rad) / (b[i].az_rad - b[i - 1].az_rad);
-        offsets.push_back(b[i - 1].t_s + f * (b[i].t_s - b[i - 1].t_s) - s.t_s);
-        break;
+  compare_tracks("simulator recording", read_tracks(rig.dir / "tracks1.jsonl"),
+                 read_tracks(rig.dir / "tracks2.jsonl"));
+
+  // 4. The daemon's own recording, replayed into a third daemon: the rig's regression use (no
+  // scenario: the devices come from the configuration in its manifest). The reference is the
+  // TRACK output recorded in it.
+  std::vector<json> recorded_tracks;
+  {
+    ptz::sim::recording::RecordingReader reader(daemon_rec.string());
+    ptz::sim::recording::Record r;
+    while (reader.next(&r)) {
+      if (r.type() == ptz::sim::recording::RecordType::kText &&
+          r.header.stream ==
+              static_cast<std::uint16_t>(ptz::sim::recording::TextStream::kDaemonOutput)) {
+        recorded_tracks.push_back(json::parse(r.text()));
       }
     }
+    EXPECT_EQ(reader.stop_reason(), "");
   }
-  ASSERT_GT(offsets.size(), 100u);
-  std::nth_element(offsets.begin(), offsets.begin() + offsets.size() / 2, offsets.end());
-  const double offset = offsets[offsets.size() / 2];
-
-  // Compared: the ranged TRACK samples (the daemon's output of record). Unranged samples carry the
-  // track's prediction, and which tentative track is selected may differ between runs.
-  int compared = 0, ranged_first = 0, direction_ok = 0, range_ok = 0;
-  for (const auto& s : a) {
-    if (!s.ranged) continue;
-    ++ranged_first;
-    const Sample* r = nearest(b, s.t_s + offset, 0.017);  // the same frame, half a period
-    if (r == nullptr || !r->ranged) continue;
-    ++compared;
-    const double d = std::hypot((r->az_rad - s.az_rad) * std::cos(s.el_rad), r->el_rad - s.el_rad);
-    direction_ok += d <= 2e-3;
-    range_ok += std::abs(r->range_m - s.range_m) <= 2.0 * std::hypot(r->sigma_m, s.sigma_m);
+  {
+    Child replay({kBin + "ptztrack-sim", "--replay", daemon_rec.string()}, rig.dir, "replay3");
+    ASSERT_TRUE(replay.wait_stderr("drive slave_tilt:", 90.0)) << read_file(replay.err);
+    Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "30",
+                  "--track-log", (rig.dir / "tracks3.jsonl").string()},
+                 rig.dir, "daemon3");
+    ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
+    kill(replay.pid, SIGINT);
+    replay.wait_exit(30.0);
+    EXPECT_NE(read_file(replay.err).find("not obeyed"), std::string::npos) << read_file(replay.err);
   }
-  std::printf("replay compare: offset %.3f s, %d of %d ranged samples ranged on replay too, "
-              "direction within 2 mrad %.1f %%, range within combined 2 sigma %.1f %%\n",
-              offset, compared, ranged_first, 100.0 * direction_ok / std::max(1, compared),
-              100.0 * range_ok / std::max(1, compared));
-  ASSERT_GT(compared, 100);
-  EXPECT_GE(double(compared) / ranged_first, 0.5);
-  EXPECT_GE(double(direction_ok) / compared, 0.9);
-  EXPECT_GE(double(range_ok) / compared, 0.9);
+  fs::remove_all(daemon_rec);
+  compare_tracks("daemon recording", recorded_tracks, read_tracks(rig.dir / "tracks3.jsonl"));
 }
 
 }  // namespace
