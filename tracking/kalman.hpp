@@ -34,9 +34,10 @@ class AngularKalman {
   core::AzEl position_at(double dt_s) const;
   // Largest 1-sigma position uncertainty (rad).
   double position_sigma_rad() const;
+  // z minus the predicted position, azimuth wrapped to (-pi, pi].
+  Eigen::Vector2d innovation(const core::AzEl& z) const;
 
  private:
-  Eigen::Vector2d innovation(const core::AzEl& z) const;
   State x_ = State::Zero();
   Cov p_ = Cov::Identity();
 };

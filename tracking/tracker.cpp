@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <cmath>
 #include <stdexcept>
 
 #include "tracking/hungarian.hpp"
@@ -11,6 +12,7 @@ namespace ptz::tracking {
 namespace {
 constexpr double kNsPerS = 1e9;
 constexpr int kMaxConfirmWindow = 32;
+constexpr double kMinCosElevation = 0.05;  // azimuth spread near the zenith, bounded
 void require(bool ok, const char* what) {
   if (!ok) throw std::invalid_argument(what);
 }
@@ -29,6 +31,7 @@ void TrackerOptions::check() const {
   require(keep_alive_in_view_s >= 0.0, "tracker.keep_alive_in_view_s must be >= 0");
   require(keep_alive_out_of_view_s >= 0.0, "tracker.keep_alive_out_of_view_s must be >= 0");
   require(max_position_sigma_rad > 0.0, "tracker.max_position_sigma_rad must be > 0");
+  require(stitch_velocity_sigma_rad_s >= 0.0, "tracker.stitch_velocity_sigma_rad_s must be >= 0");
 }
 
 bool MasterView::contains(const Eigen::Vector3d& dir_in_world) const {
@@ -107,10 +110,52 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     }
   }
 
+  // Stitching (see tracker.hpp): tracks confirmed this frame continue coasting confirmed ones.
+  std::vector<char> absorbed(tracks_.size(), 0);
+  if (options_.stitch_velocity_sigma_rad_s > 0.0) {
+    for (int i = 0; i < nt; ++i) {
+      Track& fresh = tracks_[i];
+      if (!fresh.confirmed() || fresh.confirmed_at_ns != time_ns || fresh.stitches > 0) continue;
+      int best = -1;
+      double best_m2 = options_.gate_chi2;
+      for (int k = 0; k < nt; ++k) {
+        const Track& old = tracks_[k];
+        if (k == i || absorbed[k] || !old.confirmed() || old.confirmed_at_ns == time_ns ||
+            old.last_seen_ns >= fresh.first_seen_ns) {
+          continue;
+        }
+        const double gap_s = static_cast<double>(time_ns - old.last_seen_ns) / kNsPerS;
+        const double spread = options_.stitch_velocity_sigma_rad_s * gap_s;
+        const double cos_el =
+            std::max(std::cos(old.filter.position().elevation_rad), kMinCosElevation);
+        Eigen::Matrix2d s = old.filter.covariance().topLeftCorner<2, 2>() +
+                            fresh.filter.covariance().topLeftCorner<2, 2>();
+        s(0, 0) += spread * spread / (cos_el * cos_el);
+        s(1, 1) += spread * spread;
+        const Eigen::Vector2d y = old.filter.innovation(fresh.filter.position());
+        const double m2 = y.dot(s.ldlt().solve(y));
+        if (m2 < best_m2) {
+          best_m2 = m2;
+          best = k;
+        }
+      }
+      if (best < 0) continue;
+      const Track& old = tracks_[best];
+      fresh.id = old.id;
+      fresh.first_seen_ns = old.first_seen_ns;
+      fresh.confirmed_at_ns = old.confirmed_at_ns;
+      fresh.hits += old.hits;
+      fresh.stitches = old.stitches + 1;
+      absorbed[best] = 1;
+    }
+  }
+
   // Deletion.
   std::vector<Track> kept;
   kept.reserve(tracks_.size() + dets.size());
-  for (Track& t : tracks_) {
+  for (size_t index = 0; index < tracks_.size(); ++index) {
+    Track& t = tracks_[index];
+    if (absorbed[index]) continue;  // lives on under its id in the track that continued it
     bool remove = false;
     if (t.status == TrackStatus::kTentative) {
       remove = t.consecutive_misses > options_.tentative_max_misses;

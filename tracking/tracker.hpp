@@ -10,6 +10,14 @@
 // tracks when unseen for longer than the keep-alive time (one value while the prediction lies
 // inside the master image, a longer one while it is out of view), or when their position
 // uncertainty exceeds max_position_sigma_rad.
+//
+// Stitching: a target that passes behind an occluder (a tree, a building corner) shrinks, vanishes
+// and re-emerges further on, often outside its coasting track's gate, and a new track starts. When
+// that new track is confirmed, it takes the id of the confirmed track that has coasted since before
+// the new one was born and whose prediction it matches best (Mahalanobis distance within
+// gate_chi2, the prediction's uncertainty widened by stitch_velocity_sigma_rad_s times the gap, for
+// the velocity error a shrinking blob leaves). The older track then ends without being reported
+// deleted: the target keeps one id through the occlusion.
 #pragma once
 
 #include <Eigen/Core>
@@ -34,6 +42,9 @@ struct TrackerOptions {
   double keep_alive_in_view_s = 1.0;
   double keep_alive_out_of_view_s = 3.0;
   double max_position_sigma_rad = 0.05;
+  // Velocity uncertainty added to a coasting track's prediction when matching a new track to it
+  // (see stitching above); 0 disables stitching. 0.05 rad/s: half a car's rate at 150 m.
+  double stitch_velocity_sigma_rad_s = 0.05;
   void check() const;  // throws std::invalid_argument naming the field
 };
 
@@ -52,6 +63,7 @@ struct Track {
   bool in_view = true;           // predicted inside the master image at the last frame
   int detection_index = -1;      // index into this frame's detections, -1 when missed
   double angular_area_sr = 0.0;  // last detection's angular width * height
+  int stitches = 0;              // occlusions this id was carried through (see stitching above)
   bool confirmed() const { return status == TrackStatus::kConfirmed; }
 };
 

@@ -146,7 +146,93 @@ TEST(Tracker, CrossingTargetsKeepTheirIds) {
   EXPECT_GT(one->filter.velocity_rad_s()(0), 0.0);
 }
 
+// A target passing behind an occluder: its blob shrinks (the centroid lags, so the track's rate
+// drops), vanishes for `gap_frames` and re-emerges further on, outside the coasting track's gate.
+// Returns the ids of the confirmed tracks at the end and counts reported deletions.
+struct OcclusionRun {
+  std::vector<uint64_t> confirmed_ids;
+  int deletions = 0;
+  int stitches = 0;
+};
+OcclusionRun run_occlusion(const TrackerOptions& o, double reappear_el_offset_rad) {
+  Tracker tracker(o);
+  constexpr double kRate = 0.085;  // rad/s, a car at 150 m
+  constexpr int kGapFrames = 15;   // 0.6 s behind the tree
+  OcclusionRun run;
+  double az = 0.0;
+  for (int k = 0; k < 70; ++k) {
+    const int64_t t = k * kFrameNs;
+    std::vector<Detection> dets;
+    if (k < 20) {
+      az = kRate * t * 1e-9;
+    } else if (k < 28) {
+      az += (1.0 - 0.1 * (k - 19)) * kRate * kFrameNs * 1e-9;  // shrinking: the centroid slows
+    }
+    if (k < 28) dets.push_back(detection_at(az, 0.0, t));
+    if (k >= 28 + kGapFrames) {
+      dets.push_back(detection_at(kRate * t * 1e-9, reappear_el_offset_rad, t));
+    }
+    tracker.update(t, dets, nullptr);
+    run.deletions += static_cast<int>(tracker.deleted_last_update().size());
+  }
+  for (const Track& tr : tracker.tracks()) {
+    if (tr.confirmed()) {
+      run.confirmed_ids.push_back(tr.id);
+      run.stitches += tr.stitches;
+    }
+  }
+  return run;
+}
+
+TEST(Tracker, TargetReemergingFromAnOcclusionKeepsItsId) {
+  const OcclusionRun run = run_occlusion(TrackerOptions{}, 0.0);
+  ASSERT_EQ(run.confirmed_ids.size(), 1u);
+  EXPECT_EQ(run.confirmed_ids[0], 1u);
+  EXPECT_EQ(run.stitches, 1);
+  EXPECT_EQ(run.deletions, 0);  // the coasting track ended in its continuation, not deleted
+
+  // Without stitching the same run gives the re-emerged target a new id (the case stitching
+  // exists for: it re-emerges outside the coasting track's gate).
+  TrackerOptions off;
+  off.stitch_velocity_sigma_rad_s = 0.0;
+  const OcclusionRun plain = run_occlusion(off, 0.0);
+  ASSERT_EQ(plain.confirmed_ids.size(), 1u);
+  EXPECT_NE(plain.confirmed_ids[0], 1u);
+  EXPECT_EQ(plain.deletions, 1);
+}
+
+TEST(Tracker, ANewTargetFarFromTheCoastingPredictionIsNotStitched) {
+  // The "re-emerging" target 0.2 rad above: another target, not the occluded one.
+  const OcclusionRun run = run_occlusion(TrackerOptions{}, 0.2);
+  ASSERT_EQ(run.confirmed_ids.size(), 1u);
+  EXPECT_NE(run.confirmed_ids[0], 1u);
+  EXPECT_EQ(run.stitches, 0);
+  EXPECT_EQ(run.deletions, 1);
+}
+
+TEST(Tracker, TwoVisibleTargetsAreNeverStitched) {
+  // A second target appearing near a track that is still seen keeps its own id.
+  Tracker tracker(TrackerOptions{});
+  for (int k = 0; k < 30; ++k) {
+    const int64_t t = k * kFrameNs;
+    std::vector<Detection> dets = {detection_at(0.085 * t * 1e-9, 0.0, t)};
+    if (k >= 10) dets.push_back(detection_at(0.085 * t * 1e-9 + 0.03, 0.0, t));
+    tracker.update(t, dets, nullptr);
+  }
+  std::vector<uint64_t> ids;
+  for (const Track& tr : tracker.tracks()) {
+    EXPECT_EQ(tr.stitches, 0);
+    if (tr.confirmed()) ids.push_back(tr.id);
+  }
+  EXPECT_EQ(ids.size(), 2u);
+}
+
 TEST(TrackerOptions, RejectsBadValues) {
+  {
+    TrackerOptions bad;
+    bad.stitch_velocity_sigma_rad_s = -0.1;
+    EXPECT_THROW(bad.check(), std::invalid_argument);
+  }
   TrackerOptions o;
   o.confirm_hits = 9;
   o.confirm_window = 4;
