@@ -1,6 +1,7 @@
 #include "sim/render.hpp"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <opencv2/imgproc.hpp>
@@ -8,11 +9,20 @@
 #if defined(__SSE2__)
 #include <emmintrin.h>
 #endif
+// AVX2 paths (function-level target attributes, chosen at run time): x86-64 with GCC or clang.
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#define PTZ_SIM_X86_SIMD 1
+#include <immintrin.h>
+#else
+#define PTZ_SIM_X86_SIMD 0
+#endif
 
 #include "core/angles.hpp"
 
 namespace ptz::sim {
 namespace {
+
+std::atomic<bool> g_simd_enabled{true};
 
 using core::kPi;
 constexpr int kTabBits = 5;  // cv::INTER_BITS: remap fixed-point fraction bits
@@ -22,6 +32,7 @@ constexpr int kNoiseLevels = 256;          // normals quantised to this many lev
 constexpr double kNoiseStepSigma = 1.0 / 32.0;  // ... of this width: +-4 sigma
 constexpr int kMaxPanoramaCols = 32000;    // remap maps are int16
 constexpr double kMinDepthM = 0.05;        // ray hits nearer than this are ignored
+constexpr int kLutReadPad = 3;             // a 32-bit gather at the table's last byte
 
 // Nearest integer (ties to even, the default rounding mode) without a libm call.
 inline std::int32_t round_to_int(float x) {
@@ -114,6 +125,9 @@ struct PixelOps<cv::Vec3b> {
 
 }  // namespace
 
+void set_render_simd(bool enabled) { g_simd_enabled.store(enabled); }
+bool render_simd() { return g_simd_enabled.load(); }
+
 std::unique_ptr<core::CameraModel> CameraRenderer::make_model(const CameraSpec& spec, double zoom) {
   const ZoomRow row = spec.lens.at(zoom);
   core::Pinhole k;
@@ -191,7 +205,7 @@ CameraRenderer::CameraRenderer(const CameraSpec& spec, const World& world,
   map_frac_.create(h, w, CV_16UC1);
   Rng rng(hash64(seed_, 0x4E));
   normals_.resize(static_cast<size_t>(kNoiseTableSize + w));
-  noise_lut_.resize(static_cast<size_t>(256 * kNoiseLevels));
+  noise_lut_.resize(static_cast<size_t>(256 * kNoiseLevels + kLutReadPad));
   for (auto& n : normals_) {
     // Index of the normal quantised to kNoiseLevels levels of kNoiseStepSigma.
     const double z = rng.normal() / kNoiseStepSigma + 0.5 * kNoiseLevels;
@@ -253,69 +267,169 @@ inline void coord_at(const std::int32_t* su, const std::int32_t* sv, int x, std:
 // (the remap's cv::INTER_LINEAR fixed point), border replicated: the same image cv::remap makes
 // from the tables build_maps() writes, up to the rounding of the weights, without writing and
 // reading the tables.
+//
+// One 16-pixel segment of a row (pixels x0 .. x0 + n - 1 between grid nodes i and i + 1); `ua`,
+// `va` are 16 * (node + 1/2), `du`, `dv` the node differences (fixed point of row_nodes()).
+// The scalar reference: the AVX2 path below computes the same integers.
+struct Segment {
+  std::int32_t ua, du, va, dv;
+  int n;
+  bool inside;    // every sample and its +1 neighbours lie inside the panorama: no clamping
+  bool same_row;  // ... and every sample reads the same two panorama rows
+};
+constexpr int kCoordShift = kSubBits + 4;
+constexpr int kWeightRound = 1 << (2 * kTabBits - 1);
+
+inline Segment make_segment(const std::int32_t* su, const std::int32_t* sv, int i, int w,
+                            int max_c, int max_r) {
+  constexpr std::int32_t kHalf = 1 << (kSubBits - 1);
+  Segment s;
+  s.n = std::min(16, w - i * 16);
+  s.ua = 16 * (su[i] + kHalf);
+  s.du = su[i + 1] - su[i];
+  s.va = 16 * (sv[i] + kHalf);
+  s.dv = sv[i + 1] - sv[i];
+  const std::int32_t u_lo = std::min(s.ua, s.ua + 15 * s.du) >> kCoordShift;
+  const std::int32_t u_hi = std::max(s.ua, s.ua + 15 * s.du) >> kCoordShift;
+  const std::int32_t v_lo = std::min(s.va, s.va + 15 * s.dv) >> kCoordShift;
+  const std::int32_t v_hi = std::max(s.va, s.va + 15 * s.dv) >> kCoordShift;
+  s.inside = u_lo >= 0 && (u_hi >> kTabBits) + 1 <= max_c && v_lo >= 0 &&
+             (v_hi >> kTabBits) + 1 <= max_r;
+  s.same_row = (v_lo >> kTabBits) == (v_hi >> kTabBits);
+  return s;
+}
+
+inline void warp_segment_scalar(const cv::Mat& src, const Segment& s, std::uint8_t* o) {
+  const int max_c = src.cols - 1, max_r = src.rows - 1;
+  const std::int32_t ua = s.ua, du = s.du, va = s.va, dv = s.dv;
+  const int n = s.n;
+  if (s.inside && s.same_row) {
+    // The whole segment samples between the same two panorama rows (the usual case for a
+    // camera near level): row pointers once per segment.
+    const std::uint8_t* p_row = src.ptr<std::uint8_t>((va >> kCoordShift) >> kTabBits);
+    const std::uint8_t* q_row = p_row + src.step[0];
+    for (int k = 0; k < n; ++k) {
+      const std::int32_t iu = (ua + k * du) >> kCoordShift, iv = (va + k * dv) >> kCoordShift;
+      const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
+      const int c = iu >> kTabBits;
+      const int top = p_row[c] * (kTabSize - fx) + p_row[c + 1] * fx;
+      const int bottom = q_row[c] * (kTabSize - fx) + q_row[c + 1] * fx;
+      o[k] = static_cast<std::uint8_t>((top * (kTabSize - fy) + bottom * fy + kWeightRound) >>
+                                       (2 * kTabBits));
+    }
+  } else if (s.inside) {
+    for (int k = 0; k < n; ++k) {
+      const std::int32_t iu = (ua + k * du) >> kCoordShift, iv = (va + k * dv) >> kCoordShift;
+      const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
+      const std::uint8_t* p = src.ptr<std::uint8_t>(iv >> kTabBits) + (iu >> kTabBits);
+      const std::uint8_t* q = p + src.step[0];
+      const int top = p[0] * (kTabSize - fx) + p[1] * fx;
+      const int bottom = q[0] * (kTabSize - fx) + q[1] * fx;
+      o[k] = static_cast<std::uint8_t>((top * (kTabSize - fy) + bottom * fy + kWeightRound) >>
+                                       (2 * kTabBits));
+    }
+  } else {
+    for (int k = 0; k < n; ++k) {
+      const std::int32_t iu = (ua + k * du) >> kCoordShift, iv = (va + k * dv) >> kCoordShift;
+      const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
+      const int c0 = std::clamp(iu >> kTabBits, 0, max_c);
+      const int c1 = std::clamp((iu >> kTabBits) + 1, 0, max_c);
+      const std::uint8_t* p = src.ptr<std::uint8_t>(std::clamp(iv >> kTabBits, 0, max_r));
+      const std::uint8_t* q = src.ptr<std::uint8_t>(std::clamp((iv >> kTabBits) + 1, 0, max_r));
+      const int top = p[c0] * (kTabSize - fx) + p[c1] * fx;
+      const int bottom = q[c0] * (kTabSize - fx) + q[c1] * fx;
+      o[k] = static_cast<std::uint8_t>((top * (kTabSize - fy) + bottom * fy + kWeightRound) >>
+                                       (2 * kTabBits));
+    }
+  }
+}
+
+void warp_row_scalar(const cv::Mat& src, const std::int32_t* su, const std::int32_t* sv,
+                     int grid_w, int w, std::uint8_t* out) {
+  for (int i = 0; i + 1 < grid_w && i * 16 < w; ++i) {
+    warp_segment_scalar(src, make_segment(su, sv, i, w, src.cols - 1, src.rows - 1), out + i * 16);
+  }
+}
+
+#if PTZ_SIM_X86_SIMD
+// Eight pixels k = k0 + lanes of a segment, exactly as warp_segment_scalar(): 32-bit gathers of
+// the two neighbouring panorama bytes in each of the two rows, the weights applied as 16-bit
+// pairs with vpmaddwd (top = p0 (32 - fx) + p1 fx <= 8160, then top (32 - fy) + bottom fy).
+__attribute__((target("avx2"), always_inline)) inline __m256i bilinear8_avx2(
+    const std::uint8_t* p_base, std::int32_t step, const Segment& s, __m256i k) {
+  const __m256i frac_mask = _mm256_set1_epi32(kTabSize - 1);
+  const __m256i one_minus = _mm256_set1_epi32(kTabSize);
+  // Bytes 0 and 1 of each dword to the low bytes of its two 16-bit halves.
+  const __m256i pair = _mm256_setr_epi8(0, -1, 1, -1, 4, -1, 5, -1, 8, -1, 9, -1, 12, -1, 13, -1,
+                                        0, -1, 1, -1, 4, -1, 5, -1, 8, -1, 9, -1, 12, -1, 13, -1);
+  const __m256i iu = _mm256_srai_epi32(
+      _mm256_add_epi32(_mm256_set1_epi32(s.ua), _mm256_mullo_epi32(k, _mm256_set1_epi32(s.du))),
+      kCoordShift);
+  const __m256i iv = _mm256_srai_epi32(
+      _mm256_add_epi32(_mm256_set1_epi32(s.va), _mm256_mullo_epi32(k, _mm256_set1_epi32(s.dv))),
+      kCoordShift);
+  const __m256i fx = _mm256_and_si256(iu, frac_mask), fy = _mm256_and_si256(iv, frac_mask);
+  const __m256i offset =
+      _mm256_add_epi32(_mm256_mullo_epi32(_mm256_srai_epi32(iv, kTabBits), _mm256_set1_epi32(step)),
+                       _mm256_srai_epi32(iu, kTabBits));
+  const int* p = reinterpret_cast<const int*>(p_base);
+  const int* q = reinterpret_cast<const int*>(p_base + step);
+  const __m256i gp = _mm256_shuffle_epi8(_mm256_i32gather_epi32(p, offset, 1), pair);
+  const __m256i gq = _mm256_shuffle_epi8(_mm256_i32gather_epi32(q, offset, 1), pair);
+  const __m256i wx = _mm256_or_si256(_mm256_sub_epi32(one_minus, fx), _mm256_slli_epi32(fx, 16));
+  const __m256i wy = _mm256_or_si256(_mm256_sub_epi32(one_minus, fy), _mm256_slli_epi32(fy, 16));
+  const __m256i top = _mm256_madd_epi16(gp, wx), bottom = _mm256_madd_epi16(gq, wx);
+  const __m256i tb = _mm256_or_si256(top, _mm256_slli_epi32(bottom, 16));
+  return _mm256_srai_epi32(
+      _mm256_add_epi32(_mm256_madd_epi16(tb, wy), _mm256_set1_epi32(kWeightRound)), 2 * kTabBits);
+}
+
+__attribute__((target("avx2"))) void warp_row_avx2(const cv::Mat& src, const std::int32_t* su,
+                                                   const std::int32_t* sv, int grid_w, int w,
+                                                   std::uint8_t* out) {
+  const int max_c = src.cols - 1, max_r = src.rows - 1;
+  const auto step = static_cast<std::int32_t>(src.step[0]);
+  // Lanes ordered so that the two packs below leave pixels 0..15 in order.
+  const __m256i k_a = _mm256_setr_epi32(0, 1, 2, 3, 8, 9, 10, 11);
+  const __m256i k_b = _mm256_setr_epi32(4, 5, 6, 7, 12, 13, 14, 15);
+  for (int i = 0; i + 1 < grid_w && i * 16 < w; ++i) {
+    const Segment s = make_segment(su, sv, i, w, max_c, max_r);
+    std::uint8_t* o = out + i * 16;
+    // A gather reads 4 bytes from each sample's column: stay inside the buffer on its last row.
+    const std::int32_t u_hi = std::max(s.ua, s.ua + 15 * s.du) >> kCoordShift;
+    const std::int32_t v_hi = std::max(s.va, s.va + 15 * s.dv) >> kCoordShift;
+    const bool readable = (v_hi >> kTabBits) + 1 < max_r || (u_hi >> kTabBits) + 3 <= max_c;
+    if (s.n != 16 || !s.inside || !readable) {
+      warp_segment_scalar(src, s, o);
+      continue;
+    }
+    const __m256i a = bilinear8_avx2(src.data, step, s, k_a);
+    const __m256i b = bilinear8_avx2(src.data, step, s, k_b);
+    const __m256i words = _mm256_packus_epi32(a, b);         // lane 0: 0..7, lane 1: 8..15
+    const __m256i bytes = _mm256_packus_epi16(words, words);  // low qword of each lane
+    const __m256i both = _mm256_permute4x64_epi64(bytes, 0x08);  // qwords 0 and 2
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(o), _mm256_castsi256_si128(both));
+  }
+}
+#endif
+
 void warp_gray(const cv::Mat& src, const std::vector<float>& grid_u,
                const std::vector<float>& grid_v, int grid_w, cv::Mat* dst) {
   const int w = dst->cols, h = dst->rows;
-  const int max_c = src.cols - 1, max_r = src.rows - 1;
   std::vector<std::int32_t> su(static_cast<size_t>(grid_w)), sv(static_cast<size_t>(grid_w));
-  constexpr std::int32_t kHalf = 1 << (kSubBits - 1);
-  constexpr int kShift = kSubBits + 4;
+#if PTZ_SIM_X86_SIMD
+  const bool avx2 = render_simd() && __builtin_cpu_supports("avx2");
+#endif
   for (int y = 0; y < h; ++y) {
     row_nodes(grid_u, grid_v, grid_w, y, su.data(), sv.data());
     std::uint8_t* out = dst->ptr<std::uint8_t>(y);
-    for (int i = 0; i + 1 < grid_w; ++i) {
-      const int x0 = i * 16, n = std::min(16, w - x0);
-      if (n <= 0) break;
-      const std::int32_t ua = 16 * (su[i] + kHalf), du = su[i + 1] - su[i];
-      const std::int32_t va = 16 * (sv[i] + kHalf), dv = sv[i + 1] - sv[i];
-      // Segments well inside the panorama need no clamping (the usual case).
-      const std::int32_t u_lo = std::min(ua, ua + 15 * du) >> kShift;
-      const std::int32_t u_hi = std::max(ua, ua + 15 * du) >> kShift;
-      const std::int32_t v_lo = std::min(va, va + 15 * dv) >> kShift;
-      const std::int32_t v_hi = std::max(va, va + 15 * dv) >> kShift;
-      const bool inside = u_lo >= 0 && (u_hi >> kTabBits) + 1 <= max_c && v_lo >= 0 &&
-                          (v_hi >> kTabBits) + 1 <= max_r;
-      std::uint8_t* o = out + x0;
-      if (inside && (v_lo >> kTabBits) == (v_hi >> kTabBits)) {
-        // The whole segment samples between the same two panorama rows (the usual case for a
-        // camera near level): row pointers once per segment.
-        const std::uint8_t* p_row = src.ptr<std::uint8_t>(v_lo >> kTabBits);
-        const std::uint8_t* q_row = p_row + src.step[0];
-        for (int k = 0; k < n; ++k) {
-          const std::int32_t iu = (ua + k * du) >> kShift, iv = (va + k * dv) >> kShift;
-          const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
-          const int c = iu >> kTabBits;
-          const int top = p_row[c] * (kTabSize - fx) + p_row[c + 1] * fx;
-          const int bottom = q_row[c] * (kTabSize - fx) + q_row[c + 1] * fx;
-          o[k] = static_cast<std::uint8_t>(
-              (top * (kTabSize - fy) + bottom * fy + (1 << (2 * kTabBits - 1))) >> (2 * kTabBits));
-        }
-      } else if (inside) {
-        for (int k = 0; k < n; ++k) {
-          const std::int32_t iu = (ua + k * du) >> kShift, iv = (va + k * dv) >> kShift;
-          const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
-          const std::uint8_t* p = src.ptr<std::uint8_t>(iv >> kTabBits) + (iu >> kTabBits);
-          const std::uint8_t* q = p + src.step[0];
-          const int top = p[0] * (kTabSize - fx) + p[1] * fx;
-          const int bottom = q[0] * (kTabSize - fx) + q[1] * fx;
-          o[k] = static_cast<std::uint8_t>(
-              (top * (kTabSize - fy) + bottom * fy + (1 << (2 * kTabBits - 1))) >> (2 * kTabBits));
-        }
-      } else {
-        for (int k = 0; k < n; ++k) {
-          const std::int32_t iu = (ua + k * du) >> kShift, iv = (va + k * dv) >> kShift;
-          const int fx = iu & (kTabSize - 1), fy = iv & (kTabSize - 1);
-          const int c0 = std::clamp(iu >> kTabBits, 0, max_c);
-          const int c1 = std::clamp((iu >> kTabBits) + 1, 0, max_c);
-          const std::uint8_t* p = src.ptr<std::uint8_t>(std::clamp(iv >> kTabBits, 0, max_r));
-          const std::uint8_t* q = src.ptr<std::uint8_t>(std::clamp((iv >> kTabBits) + 1, 0, max_r));
-          const int top = p[c0] * (kTabSize - fx) + p[c1] * fx;
-          const int bottom = q[c0] * (kTabSize - fx) + q[c1] * fx;
-          o[k] = static_cast<std::uint8_t>(
-              (top * (kTabSize - fy) + bottom * fy + (1 << (2 * kTabBits - 1))) >> (2 * kTabBits));
-        }
-      }
+#if PTZ_SIM_X86_SIMD
+    if (avx2) {
+      warp_row_avx2(src, su.data(), sv.data(), grid_w, w, out);
+      continue;
     }
+#endif
+    warp_row_scalar(src, su.data(), sv.data(), grid_w, w, out);
   }
 }
 
@@ -502,16 +616,61 @@ void CameraRenderer::rebuild_noise_lut(double gain, int quant_step) {
   }
 }
 
+namespace {
+
+// o[x] = lut[in[x] * 256 + n[x]]: the scalar reference.
+void noise_row_scalar(const std::uint8_t* in, const std::uint8_t* n, const std::uint8_t* lut, int w,
+                      std::uint8_t* o) {
+  for (int x = 0; x < w; ++x) o[x] = lut[(static_cast<unsigned>(in[x]) << 8) | n[x]];
+}
+
+#if PTZ_SIM_X86_SIMD
+// The same, 16 pixels per step with 32-bit gathers (the table has kLutReadPad spare bytes).
+__attribute__((target("avx2"))) void noise_row_avx2(const std::uint8_t* in, const std::uint8_t* n,
+                                                    const std::uint8_t* lut, int w,
+                                                    std::uint8_t* o) {
+  const int* table = reinterpret_cast<const int*>(lut);
+  const __m256i low_byte = _mm256_set1_epi32(0xFF);
+  int x = 0;
+  for (; x + 16 <= w; x += 16) {
+    const __m128i v = _mm_loadu_si128(reinterpret_cast<const __m128i*>(in + x));
+    const __m128i z = _mm_loadu_si128(reinterpret_cast<const __m128i*>(n + x));
+    // 16-bit indices v * 256 + z, widened to 32 bits.
+    const __m256i i0 = _mm256_cvtepu16_epi32(_mm_unpacklo_epi8(z, v));
+    const __m256i i1 = _mm256_cvtepu16_epi32(_mm_unpackhi_epi8(z, v));
+    const __m256i g0 = _mm256_and_si256(_mm256_i32gather_epi32(table, i0, 1), low_byte);
+    const __m256i g1 = _mm256_and_si256(_mm256_i32gather_epi32(table, i1, 1), low_byte);
+    // packus interleaves the 128-bit lanes: reorder the qwords to pixels 0..7 | 8..15.
+    const __m256i words = _mm256_permute4x64_epi64(_mm256_packus_epi32(g0, g1), 0xD8);
+    const __m128i bytes =
+        _mm_packus_epi16(_mm256_castsi256_si128(words), _mm256_extracti128_si256(words, 1));
+    _mm_storeu_si128(reinterpret_cast<__m128i*>(o + x), bytes);
+  }
+  noise_row_scalar(in + x, n + x, lut, w - x, o + x);
+}
+#endif
+
+}  // namespace
+
 void CameraRenderer::apply_noise_lut(const cv::Mat& radiance, std::uint64_t frame_index,
                                      std::uint8_t* out) {
   Rng rng(hash64(seed_, frame_index, 0xF7));
   const int w = spec_.width, h = spec_.height;
   const std::uint8_t* lut = noise_lut_.data();
+#if PTZ_SIM_X86_SIMD
+  const bool avx2 = render_simd() && __builtin_cpu_supports("avx2");
+#endif
   for (int y = 0; y < h; ++y) {
     const std::uint8_t* in = radiance.ptr<std::uint8_t>(y);
     std::uint8_t* o = out + static_cast<size_t>(y) * static_cast<size_t>(w);
     const std::uint8_t* n = &normals_[rng.next() % kNoiseTableSize];
-    for (int x = 0; x < w; ++x) o[x] = lut[(static_cast<unsigned>(in[x]) << 8) | n[x]];
+#if PTZ_SIM_X86_SIMD
+    if (avx2) {
+      noise_row_avx2(in, n, lut, w, o);
+      continue;
+    }
+#endif
+    noise_row_scalar(in, n, lut, w, o);
   }
 }
 

@@ -22,6 +22,11 @@
 
 namespace ptz::sim {
 
+// The renderer's SIMD paths (AVX2, chosen at run time when the CPU has it) give the same bytes as
+// its scalar reference paths. Tests switch them off to compare; default on. Process-wide.
+void set_render_simd(bool enabled);
+bool render_simd();
+
 // The true pose of a camera at a time (seconds since scenario start).
 using PoseAt = std::function<Eigen::Isometry3d(double t_s)>;
 
