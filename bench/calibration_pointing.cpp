@@ -13,6 +13,8 @@
 #include "calibration/pointing_file.hpp"
 #include "calibration/pointing_fit.hpp"
 #include "calibration/synthetic_rig.hpp"
+#include "core/angles.hpp"
+#include "core/gimbal_impl.hpp"
 #include "core/pointing_map.hpp"
 
 namespace {
@@ -112,6 +114,50 @@ json model_entry(const char* name, const char* recorded, bool noise, std::option
   }
   m["errors"] = errors;
   return m;
+}
+
+// The frame the fit's gauge calls "world" for a gimbal: its base rotated by the pan-axis tilt and
+// the pan zero (rig_fit.cpp fixes those at 0 and lets the base rotation absorb them).
+Eigen::Matrix3d world_from_gauge(const core::GimbalKinematics& g) {
+  const auto o = core::GimbalOffsetsT<double>::from(g.offsets());
+  return g.world_from_base().linear() * core::base_from_pan_axis(o) *
+         Eigen::AngleAxisd(g.offsets().pan_zero_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
+
+// Fitted minus true parameters, both expressed in the fit's gauge (the master's pan-axis frame at
+// pan zero): where the fit's error sits. Rotations as rotation vectors (fitted * true^-1) in mrad
+// about the gauge's x (east), y (north, the line of sight) and z (up).
+json fit_vs_truth(const core::RigModel& fitted, const core::Rig& truth, const core::Plane& plane) {
+  const Eigen::Matrix3d gauge_from_world = world_from_gauge(truth.master).transpose();
+  const Eigen::Matrix3d true_slave = gauge_from_world * world_from_gauge(truth.slave);
+  const Eigen::Matrix3d fit_slave = world_from_gauge(fitted.rig().slave);
+  const Eigen::AngleAxisd d(fit_slave * true_slave.transpose());
+  const Eigen::Vector3d rot_mrad = d.angle() * d.axis() * 1e3;
+  const Eigen::Vector3d t_err =
+      fitted.rig().slave.world_from_base().translation() -
+      gauge_from_world * truth.slave.world_from_base().translation();
+  const Eigen::Vector3d true_normal = gauge_from_world * plane.normal;
+  const Eigen::Vector3d n = fitted.plane().normal;
+  auto offsets = [](const core::GimbalOffsets& f, const core::GimbalOffsets& t) {
+    // Camera pitch and tilt zero act about the same axis: compared as their difference.
+    return json{{"tilt_zero_minus_pitch_mrad",
+                 ((f.tilt_zero_rad - f.camera_pitch_rad) - (t.tilt_zero_rad - t.camera_pitch_rad)) *
+                     1e3},
+                {"tilt_axis_skew_mrad", (f.tilt_axis_skew_rad - t.tilt_axis_skew_rad) * 1e3},
+                {"camera_yaw_mrad", (f.camera_yaw_rad - t.camera_yaw_rad) * 1e3},
+                {"camera_roll_mrad", (f.camera_roll_rad - t.camera_roll_rad) * 1e3},
+                {"camera_offset_mm",
+                 {(f.camera_offset_m - t.camera_offset_m).x() * 1e3,
+                  (f.camera_offset_m - t.camera_offset_m).y() * 1e3,
+                  (f.camera_offset_m - t.camera_offset_m).z() * 1e3}}};
+  };
+  return {{"slave_base_rotation_mrad", {rot_mrad.x(), rot_mrad.y(), rot_mrad.z()}},
+          {"slave_base_translation_mm", {t_err.x() * 1e3, t_err.y() * 1e3, t_err.z() * 1e3}},
+          {"plane_tilt_mrad",
+           std::atan2(n.cross(true_normal).norm(), n.dot(true_normal)) * 1e3},
+          {"plane_offset_m", fitted.plane().offset_m - plane.offset_m},
+          {"master", offsets(fitted.rig().master.offsets(), truth.master.offsets())},
+          {"slave", offsets(fitted.rig().slave.offsets(), truth.slave.offsets())}};
 }
 
 double rms_at(const std::vector<ErrorRow>& rows, double factor, bool with_range) {
@@ -218,6 +264,9 @@ bench::SuiteResult run(const bench::SuiteArgs& args) {
         for (size_t fi = 0; fi < std::size(kRangeFactors); ++fi) {
           double sum_sq = 0;
           int n = 0;
+          // The error split into the slave's horizontal (pan) and vertical (tilt) directions:
+          // a mean is a bias the fit's priors left (e.g. a translation across the line of sight).
+          Eigen::Vector2d mean = Eigen::Vector2d::Zero(), sq = Eigen::Vector2d::Zero();
           for (auto s : sets.sets[1][fi]) {
             s.query.range = core::RangeEstimate{s.true_range_m, 0.0};
             const core::PointingResult r = fit.map->query(s.query);
@@ -225,9 +274,22 @@ bench::SuiteResult run(const bench::SuiteArgs& args) {
             const double e = rig.pointing_error_rad(r.slave, s.target_in_world);
             sum_sq += e * e;
             ++n;
+            const core::InverseResult want = rig.truth().slave.point_at(s.target_in_world, r.slave);
+            if (!want.ok()) continue;
+            const Eigen::Vector2d d(
+                core::angle_diff(r.slave.pan_rad, want.joints.pan_rad) * std::cos(want.joints.tilt_rad),
+                r.slave.tilt_rad - want.joints.tilt_rad);
+            mean += d;
+            sq += d.cwiseProduct(d);
+          }
+          if (n) {
+            mean /= n;
+            sq /= n;
           }
           exact.push_back({{"range_factor", kRangeFactors[fi]},
-                           {"rms_mrad", n ? std::sqrt(sum_sq / n) * 1e3 : 0.0}});
+                           {"rms_mrad", n ? std::sqrt(sum_sq / n) * 1e3 : 0.0},
+                           {"mean_pan_tilt_mrad", {mean.x() * 1e3, mean.y() * 1e3}},
+                           {"rms_pan_tilt_mrad", {std::sqrt(sq.x()) * 1e3, std::sqrt(sq.y()) * 1e3}}});
         }
         m["errors_exact_range"] = exact;
         // The range-noise floor: the *true* rig (truth kinematics and lens) queried with the same
@@ -246,6 +308,10 @@ bench::SuiteResult run(const bench::SuiteArgs& args) {
         const Eigen::Vector3d n = fit.map->plane().normal;
         m["fitted_plane_normal"] = {n.x(), n.y(), n.z()};
         m["fitted_plane_offset_m"] = fit.map->plane().offset_m;
+        core::Plane wall;  // the synthetic calibration plane, y = plane distance
+        wall.normal = Eigen::Vector3d::UnitY();
+        wall.offset_m = ro.plane_distance_m;
+        m["fitted_minus_true"] = fit_vs_truth(*fit.map, rig.truth(), wall);
         m["fit_iterations"] = fit.iterations;
         m["fit_rms_master_px"] = fit.rms_master_px;
         m["fit_rms_slave_mrad"] = fit.rms_slave_rad * 1e3;

@@ -79,6 +79,20 @@ struct IntrinsicsPrior {
   double distortion_sigma = 1e-3;  // k1, k2, p1, p2 (dimensionless)
 };
 
+// The calibration plane's orientation relative to an axis of the fit's world frame (the master
+// gimbal's base: +z along the master's pan axis, so "up" assumes a levelled master base).
+struct PlaneOrientationPrior {
+  enum class Relation {
+    kPerpendicular,  // normal perpendicular to `axis`: a vertical wall (axis = up)
+    kParallel,       // normal parallel to `axis`: level ground (axis = up)
+  };
+  Relation relation = Relation::kPerpendicular;
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
+  // 1-sigma of the angle between the plane and that orientation: the wall's plumb (or the
+  // ground's slope) plus the master base's levelling error. Default: 1 deg.
+  double sigma_rad = 0.0175;
+};
+
 struct RigFitOptions {
   // Nominal master camera (datasheet focal length, centred principal point, zero distortion):
   // the starting point, and the image size.
@@ -122,6 +136,12 @@ struct RigFitOptions {
   // without this or far correspondences the model is exact on the plane but not off it.
   std::optional<double> plane_distance_prior_m;
   double plane_distance_sigma_m = 0.5;
+  // Known orientation of the calibration plane. Points at one depth leave the plane's tilt about
+  // the baseline free: it trades against the slave's tilt-axis skew (and base roll), which is
+  // exact on the plane and wrong off it (docs/pointing-map.md, "plane-tilt degeneracy"). A rig
+  // owner knows what the plane is: a building wall is vertical (plumb to a few mrad), flat ground
+  // is level. Off (nullopt) by default: the fit then leaves the orientation to the data.
+  std::optional<PlaneOrientationPrior> plane_orientation_prior;
   // Plane used by the model when no range is given; default: the fitted calibration plane.
   std::optional<core::Plane> ground_plane;
   void check() const;

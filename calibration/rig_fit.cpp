@@ -110,6 +110,27 @@ struct PlaneDistancePrior {
   }
 };
 
+// Known orientation of the plane w . x = 1 (PlaneOrientationPrior), in radians / sigma:
+// perpendicular: the normal's component along `axis` (sine of the plane's angle to the axis);
+// parallel: the normal's components across `axis` (rank 2: the third is ~0 near the solution).
+struct PlaneOrientationCost {
+  Eigen::Vector3d axis;  // unit
+  bool perpendicular;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* w, T* res) const {
+    const Vector3T<T> n = Vector3T<T>(w[0], w[1], w[2]).normalized();
+    if (perpendicular) {
+      res[0] = n.dot(axis.cast<T>()) * T(inv_sigma);
+      res[1] = res[2] = T(0.0);
+    } else {
+      Vector3T<T> c = n.cross(axis.cast<T>());
+      for (int i = 0; i < 3; ++i) res[i] = c[i] * T(inv_sigma);
+    }
+    return true;
+  }
+};
+
 // Prior on the free gimbal offsets.
 struct OffsetPrior {
   double mean[kOffsets];
@@ -227,6 +248,12 @@ void RigFitOptions::check() const {
   require(max_iterations > 0, "max_iterations must be > 0");
   require(!plane_distance_prior_m || (*plane_distance_prior_m > 0 && plane_distance_sigma_m > 0),
           "plane_distance_prior_m and plane_distance_sigma_m must be > 0");
+  if (plane_orientation_prior) {
+    require(plane_orientation_prior->sigma_rad > 0 && plane_orientation_prior->axis.allFinite() &&
+                plane_orientation_prior->axis.norm() > 0,
+            "plane_orientation_prior needs sigma_rad > 0 and a finite non-zero axis");
+    require(plane_residuals, "plane_orientation_prior needs plane_residuals (a calibration plane)");
+  }
   if (intrinsics_prior) {
     require(intrinsics_prior->focal_sigma_px > 0 && intrinsics_prior->principal_point_sigma_px > 0 &&
                 intrinsics_prior->distortion_sigma > 0,
@@ -389,6 +416,15 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
                                  new PlaneDistancePrior{*o.plane_distance_prior_m,
                                                         1.0 / o.plane_distance_sigma_m}),
                              nullptr, plane_w);
+  }
+
+  if (o.plane_orientation_prior && o.plane_residuals) {
+    const PlaneOrientationPrior& p = *o.plane_orientation_prior;
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<PlaneOrientationCost, 3, 3>(new PlaneOrientationCost{
+            p.axis.normalized(), p.relation == PlaneOrientationPrior::Relation::kPerpendicular,
+            1.0 / p.sigma_rad}),
+        nullptr, plane_w);
   }
 
   // Offsets: which are free (see the gauge note at the top), with zero-mean priors.

@@ -256,6 +256,10 @@ RigFitOptions SyntheticRig::rig_fit_options(OffsetUse use, bool chessboard_prior
   o.offset_position_sigma_m = kSurveySigmaM;
   o.plane_distance_prior_m = options_.plane_distance_m + kPlaneRangefinderErrorM;
   o.plane_distance_sigma_m = kPlaneRangefinderSigmaM;
+  // The calibration plane is a building wall: vertical, which its owner knows without a survey.
+  // The default 1 deg covers a wall's plumb and the master base's levelling error (the fit's
+  // "up" is the master's pan axis: 1.2 mrad off here).
+  o.plane_orientation_prior = PlaneOrientationPrior{};
   o.master_pixel_sigma_px = std::max(0.1, options_.noise ? options_.centroid_sigma_px : 0.1);
   o.slave_angle_sigma_rad = use == OffsetUse::kFold ? 5e-5 : 3e-4;
   o.offset_use = use;
