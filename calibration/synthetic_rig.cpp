@@ -201,9 +201,12 @@ std::vector<EvalSample> SyntheticRig::eval_set(int count, double range_factor,
     s.true_range_m = range_factor * t;
     s.target_in_world = origin + range_factor * (x - origin);
     if (range_sigma_fraction > 0.0) {
-      const double sigma = range_sigma_fraction * s.true_range_m;
-      s.query.range = core::RangeEstimate{s.true_range_m + sigma * gauss(rng), sigma};
-      if (!(s.query.range->range_m > 0.0)) continue;
+      // A rangefinder's "+-5 %": Gaussian in range, and the sigma it reports is 5 % of what it
+      // measured (5 % of the true range would hand the query the truth).
+      const double measured = s.true_range_m * (1.0 + range_sigma_fraction * gauss(rng));
+      if (!(measured > 0.0)) continue;
+      s.query.range = core::RangeEstimate{measured, range_sigma_fraction * measured,
+                                          core::RangeNoise::kRange};
     }
     s.query.slave_current = {0.0, 0.0};
     out.push_back(s);

@@ -86,7 +86,8 @@ class SyntheticRig {
 
   // Evaluation targets: master joints uniform in the grid range, pixel uniform over the image,
   // target on the plane along that ray times range_factor. With range_sigma_fraction > 0 the
-  // query carries a range estimate with that relative 1-sigma (sampled error).
+  // query carries a range estimate with that relative 1-sigma (sampled error, Gaussian in range:
+  // RangeNoise::kRange; the reported sigma is that fraction of the measured range).
   std::vector<EvalSample> eval_set(int count, double range_factor, double range_sigma_fraction,
                                    std::mt19937_64& rng) const;
 

@@ -17,6 +17,8 @@ constexpr double kCloseTolRad = 1e-9;
 constexpr double kMinHomogeneousScale = 1e-12;
 // Rays meeting the fallback plane at less than this elevation angle (sine) are rejected.
 constexpr double kMinGrazingSine = 1e-3;
+// Relative range sigma above which the inverse-range correction's series is not trusted (capped).
+constexpr double kMaxSeriesRelativeSigma = 0.2;
 
 // Fast slave inverse (point the boresight through a point): Gauss-Newton on the encoder angles
 // with the target's normalised image coordinates as the residual, from the offset-corrected
@@ -353,6 +355,19 @@ bool RigModel::master_ray(const JointAngles& master, const Eigen::Vector2d& pixe
   return true;
 }
 
+namespace {
+// The range to point at. The slave's error is linear in the inverse range, so the target is put at
+// the minimum-mean-square 1/r among c / range_m. Gaussian in range with relative sigma s:
+// c = E[r/r^] / E[(r/r^)^2] = (1 + s^2 + 3 s^4) / (1 + 3 s^2 + 15 s^4) (asymptotic series), i.e.
+// about 2 s^2 farther than range_m. Gaussian in inverse range: 1/range_m is already unbiased.
+double pointing_range(const RangeEstimate& r) {
+  if (r.noise != RangeNoise::kRange || !(r.sigma_m > 0.0)) return r.range_m;
+  const double s = std::min(r.sigma_m / r.range_m, kMaxSeriesRelativeSigma);
+  const double s2 = s * s;
+  return r.range_m * (1.0 + 3.0 * s2 + 15.0 * s2 * s2) / (1.0 + s2 + 3.0 * s2 * s2);
+}
+}  // namespace
+
 PointingResult RigModel::query(const PointingQuery& q) const noexcept {
   if (!finite_query(q)) return invalid(PointingStatus::kInvalidInput);
   Eigen::Vector3d origin, dir;
@@ -363,7 +378,7 @@ PointingResult RigModel::query(const PointingQuery& q) const noexcept {
   PointingResult r;
   double e2 = error_.on_plane_rms_rad * error_.on_plane_rms_rad;
   if (q.range) {
-    target = origin + q.range->range_m * dir;
+    target = origin + pointing_range(*q.range) * dir;
     const Eigen::Vector3d to_slave = rig_.slave.world_from_base().translation() - origin;
     const double baseline_perp = (to_slave - to_slave.dot(dir) * dir).norm();
     const double parallax_sigma =

@@ -33,9 +33,17 @@
 
 namespace ptz::core {
 
+// How a range estimate's error is distributed; the RigModel points at the minimum-mean-square
+// inverse range (the slave's parallax is linear in 1/range), which depends on it.
+enum class RangeNoise {
+  kInverseRange,  // Gaussian in 1/range (triangulation: angle noise): 1/range_m used as is
+  kRange,         // Gaussian in range (a rangefinder's "+-5 %"): 1/range_m is biased by ~(sigma/r)^2
+};
+
 struct RangeEstimate {
   double range_m = 0.0;  // from the master camera centre along the pixel's ray
   double sigma_m = 0.0;  // 1-sigma of range_m
+  RangeNoise noise = RangeNoise::kInverseRange;
 };
 
 struct PointingQuery {

@@ -127,3 +127,42 @@ TEST_F(RigFitPriorTest, BadPriorOptionsAreRejected) {
 
 }  // namespace
 }  // namespace ptz::calibration
+
+namespace ptz::calibration {
+namespace {
+
+// Range estimates that are Gaussian in range (a rangefinder's "+-5 %", as the synthetic rig's
+// eval set draws them): the RigModel points at the minimum-mean-square inverse range, which beats
+// pointing at the measured range (1/range_m is biased by ~(sigma/r)^2) on the same queries.
+TEST(RigModelRangeNoise, GaussianInRangePointsAtTheBestInverseRange) {
+  const SyntheticRig rig;
+  const core::Plane wall{Eigen::Vector3d::UnitY(), rig.options().plane_distance_m, 0.0};
+  const core::RigModel truth(rig.truth(), rig.master_camera_ptr(), wall);
+  std::mt19937_64 rng(31);
+  const auto set = rig.eval_set(20000, 0.5, 0.05, rng);
+  double sum_range = 0, sum_inverse = 0, sum_exact = 0;
+  for (const auto& s : set) {
+    ASSERT_TRUE(s.query.range.has_value());
+    ASSERT_EQ(s.query.range->noise, core::RangeNoise::kRange);
+    core::PointingQuery q = s.query;
+    const double e_range = rig.pointing_error_rad(truth.query(q).slave, s.target_in_world);
+    q.range->noise = core::RangeNoise::kInverseRange;
+    const double e_inverse = rig.pointing_error_rad(truth.query(q).slave, s.target_in_world);
+    sum_range += e_range * e_range;
+    sum_inverse += e_inverse * e_inverse;
+    // A perfect range (sigma 0) is pointed at as given, whatever the noise kind.
+    q.range = core::RangeEstimate{s.true_range_m, 0.0, core::RangeNoise::kRange};
+    const double e_exact = rig.pointing_error_rad(truth.query(q).slave, s.target_in_world);
+    sum_exact += e_exact * e_exact;
+  }
+  const double rms_range = std::sqrt(sum_range / set.size());
+  const double rms_inverse = std::sqrt(sum_inverse / set.size());
+  // B * 0.05 / 75 m ~ 1 mrad; the correction is worth ~0.5 % of it.
+  EXPECT_GT(rms_inverse, 0.8e-3);
+  EXPECT_LT(rms_range, rms_inverse * 0.998);
+  EXPECT_GT(rms_range, rms_inverse * 0.97);
+  EXPECT_LT(std::sqrt(sum_exact / set.size()), 1e-6);
+}
+
+}  // namespace
+}  // namespace ptz::calibration
