@@ -388,97 +388,142 @@ inline void recip2(double a, double b, double* ra, double* rb) {
 
 // Writes the result into *r, which holds a default-constructed TriangulationT (NaN point, zero
 // covariance) on entry. Statuses are decided by the same tests, in the same order, as in
-// triangulate_impl().
+// triangulate_impl(). Plain scalars, arranged for a short dependency chain (docs/geometry.md,
+// "Fast path"): Eigen's small temporaries spilled through the stack here.
 __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray& ray_b,
                                                      const TriangulationOptions& options,
                                                      Triangulation* r) {
-  using V = Eigen::Vector3d;
-  if (!ray_ok(ray_a) || !ray_ok(ray_b)) return;  // kInvalidInput
-  const V t = ray_b.origin - ray_a.origin;
-  const double t2 = t.squaredNorm();
-  if (!(t2 > 0.0) || !std::isfinite(t2)) return;  // coincident origins (or overflow)
-  const V v0 = unit(ray_a.direction);
-  const V v1 = unit(ray_b.direction);
-  const V c = v0.cross(v1);
-  const double c2 = c.squaredNorm();
-  const double d = v0.dot(v1);
-  const double eps = std::numeric_limits<double>::epsilon();
-  const double cn = sqrt_nonneg(c2);
+  constexpr double kEps = std::numeric_limits<double>::epsilon();
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  const double oax = ray_a.origin.x(), oay = ray_a.origin.y(), oaz = ray_a.origin.z();
+  const double obx = ray_b.origin.x(), oby = ray_b.origin.y(), obz = ray_b.origin.z();
+  double ax = ray_a.direction.x(), ay = ray_a.direction.y(), az = ray_a.direction.z();
+  double bx = ray_b.direction.x(), by = ray_b.direction.y(), bz = ray_b.direction.z();
+  const double sa = ray_a.sigma_rad, sb = ray_b.sigma_rad;
+  // ray_ok() of both rays and finite, non-coincident origins as one test: |t|^2 is finite
+  // exactly when both origins are (Inf - Inf is NaN), |a|^2 when a is; NaN fails every compare.
+  const double na2 = ax * ax + ay * ay + az * az, nb2 = bx * bx + by * by + bz * bz;
+  const double tx = obx - oax, ty = oby - oay, tz = obz - oaz;
+  const double tt = tx * tx + ty * ty + tz * tz;
+  if (!((tt > 0.0) & (tt < kInf) & (na2 > 0.0) & (na2 < kInf) & (nb2 > 0.0) & (nb2 < kInf) &
+        (sa >= 0.0) & (sa < kInf) & (sb >= 0.0) & (sb < kInf))) {
+    return;  // kInvalidInput
+  }
+  // unit(): directions within 4 eps of unit length are used as they are.
+  const bool a_unit = std::abs(na2 - 1.0) <= 4.0 * kEps, b_unit = std::abs(nb2 - 1.0) <= 4.0 * kEps;
+  if (!(a_unit & b_unit)) {
+    if (!a_unit) {
+      const double n = sqrt_nonneg(na2);
+      ax /= n, ay /= n, az /= n;
+    }
+    if (!b_unit) {
+      const double n = sqrt_nonneg(nb2);
+      bx /= n, by /= n, bz /= n;
+    }
+  }
+  // c = a x b: |c| = sin(parallax), k = cos(parallax).
+  const double cx = ay * bz - az * by, cy = az * bx - ax * bz, cz = ax * by - ay * bx;
+  const double cc = cx * cx + cy * cy + cz * cz;
+  const double k = ax * bx + ay * by + az * bz;
+  const double cn = sqrt_nonneg(cc);
   r->sin_parallax = cn;
-  r->cos_parallax = d;
-  if (!(c2 > kParallelEps * kParallelEps * eps * eps)) {
+  r->cos_parallax = k;
+  if (!(cc > kParallelEps * kParallelEps * kEps * kEps)) {
     r->status = TriangulationStatus::kParallel;
     return;
   }
-  // Latency: 1/|c|^2 and the square roots of |t x v1|^2, |t x v0|^2 start together.
-  const double inv_c2 = 1.0 / c2;
-  const double inv_cn = cn * inv_c2;
-  const V t_x_v1 = t.cross(v1), t_x_v0 = t.cross(v0);
-  const double s_num = t_x_v1.dot(c), u_num = t_x_v0.dot(c);
-  double n_v1, n_v0;  // |t x v1|, |t x v0|
-  const double n2_v1 = t_x_v1.squaredNorm(), n2_v0 = t_x_v0.squaredNorm();
-  sqrt2(n2_v1, n2_v0, &n_v1, &n_v0);
-  const double l0 = n_v1 * inv_cn, l1 = n_v0 * inv_cn;  // Mid2 depths by the law of sines
-  const V x = 0.5 * (l0 * v0 + t + l1 * v1);
-  r->point = ray_a.origin + x;
-  const double xv0 = x.dot(v0), xv1 = x.dot(v1), tv1 = t.dot(v1);
-  if (!(s_num > 0.0) || !(u_num > 0.0) || !(xv0 > 0.0) || !(xv1 - tv1 > 0.0)) {
+  // t x b and t x a: |t x b| / |c|, |t x a| / |c| are the Mid2 depths (law of sines); their dot
+  // products with c are the signed closest-point numerators (cheirality).
+  const double pbx = ty * bz - tz * by, pby = tz * bx - tx * bz, pbz = tx * by - ty * bx;
+  const double pax = ty * az - tz * ay, pay = tz * ax - tx * az, paz = tx * ay - ty * ax;
+  const double s_num = pbx * cx + pby * cy + pbz * cz, u_num = pax * cx + pay * cy + paz * cz;
+  const double m1 = pbx * pbx + pby * pby + pbz * pbz, m0 = pax * pax + pay * pay + paz * paz;
+  const double tv0 = tx * ax + ty * ay + tz * az, tv1 = tx * bx + ty * by + tz * bz;
+  const double tc = tx * cx + ty * cy + tz * cz;
+  // One divide for 1/|c|^2 and one packed square root and one packed divide for |t x b|,
+  // |t x a| and their reciprocal squares start together; everything below that waits for them
+  // is written as (terms known before) + (terms known before) * (the new value).
+  const double q = 1.0 / cc;
+  double n1, n0, i1, i0;  // |t x b|, |t x a|, 1/|t x b|^2, 1/|t x a|^2
+  sqrt2(m1, m0, &n1, &n0);
+  recip2(m1, m0, &i1, &i0);
+  const double hq = 0.5 * q;
+  const double zh = cn * hq;  // 1 / (2 |c|)
+  // x = (l0 a + t + l1 b) / 2 = (n1 a + n0 b) zh + t / 2 (frame centred at ray a), and its dot
+  // products with a and b from the depths (no wait for x itself).
+  const double k0 = n1 + n0 * k, k1 = n1 * k + n0;
+  const double xv0 = zh * k0 + 0.5 * tv0, xv1 = zh * k1 + 0.5 * tv1;
+  const double zn1 = zh * n1, zn0 = zh * n0;
+  double* point = r->point.data();
+  point[0] = ((oax + 0.5 * tx) + zn1 * ax) + zn0 * bx;
+  point[1] = ((oay + 0.5 * ty) + zn1 * ay) + zn0 * by;
+  point[2] = ((oaz + 0.5 * tz) + zn1 * az) + zn0 * bz;
+  if (!((s_num > 0.0) & (u_num > 0.0) & (xv0 > 0.0) & (zh * k1 - 0.5 * tv1 > 0.0))) {
     r->status = TriangulationStatus::kBehindCamera;
     return;
   }
-  const double sa = ray_a.sigma_rad, sb = ray_b.sigma_rad;
   const double tan_min2 =
       std::max(options.min_parallax_rad * options.min_parallax_rad,
                options.min_parallax_sigmas * options.min_parallax_sigmas * (sa * sa + sb * sb));
-  if (!(c2 >= kPrecisionParallaxEps * kPrecisionParallaxEps * eps * eps) ||
-      (d > 0.0 && c2 < d * d * tan_min2)) {
+  if (!(cc >= kPrecisionParallaxEps * kPrecisionParallaxEps * kEps * kEps) ||
+      ((k > 0.0) & (cc < k * k * tan_min2))) {
     r->status = TriangulationStatus::kLowParallax;
     return;
   }
   r->status = TriangulationStatus::kValid;
-  const double r2 = x.squaredNorm();
+  // |x|^2 expanded in the depths (zh^2 = q / 4, |n1 a + n0 b|^2 = m1 + m0 + 2 n0 n1 k):
+  // (q (m1 + m0) + |t|^2) / 4 + (q k / 2) n0 n1 + zh (n1 t.a + n0 t.b).
+  const double r2 = (0.25 * (q * (m1 + m0) + tt) + (hq * k * n0) * n1) +
+                    ((zh * tv0) * n1 + (zh * tv1) * n0);
   if (!options.compute_covariance) {
     r->range_m = sqrt_nonneg(r2);
     return;
   }
-  // Off the critical path: 1/|t x v|^2 runs beside the square roots (1/|t x v| = |t x v| /
-  // |t x v|^2), and the dot products of x with v0, v1, c and |x|^2 for the sigma are expanded in
-  // the depths (x = (l0 v0 + t + l1 v1) / 2, c perpendicular to v0 and v1) instead of waiting
-  // for x. The statuses above use x itself.
-  double inv_n2_v1, inv_n2_v0;
-  recip2(n2_v1, n2_v0, &inv_n2_v1, &inv_n2_v0);
-  const double inv_l0 = cn * n_v1 * inv_n2_v1, inv_l1 = cn * n_v0 * inv_n2_v0;
-  const double tv0 = t.dot(v0), tc_raw = t.dot(c), tc = tc_raw * inv_cn;
-  const double xv0s = 0.5 * (l0 + tv0 + l1 * d), xv1s = 0.5 * (l0 * d + tv1 + l1);
-  const double xc = 0.5 * tc_raw;
-  const double r2s =
-      0.25 * (l0 * l0 + l1 * l1 + t2 + 2.0 * (l0 * tv0 + l1 * tv1 + l0 * l1 * d));
-  const double inv_r2 = 1.0 / r2s;
-  const double te0 = u_num * inv_cn, te1 = s_num * inv_cn;
-  const double h0c = -tc * tv0 * inv_l1 * inv_c2;
-  const double h0e = -(te0 * tv0 * inv_l1 * inv_cn + l1 * d) * inv_cn;
-  const double g1c = -tc * tv1 * inv_l0 * inv_c2;
-  const double g1e = (l0 * d - te1 * tv1 * inv_l0 * inv_cn) * inv_cn;
-  const double ha = 0.5 * sa, hb = 0.5 * sb;
-  const double k00c = ha * l0 * inv_cn, k00v = ha * h0c, k10c = hb * l1 * inv_cn, k10v = hb * g1c;
-  const V w00 = k00c * c + k00v * v1;
-  const V w10 = k10c * c + k10v * v0;
-  const double alpha = ha * (h0e - l0 * inv_cn), beta = hb * (l1 * inv_cn + g1e);
-  const V a2v1 = (alpha * alpha) * v1, b2v0 = (beta * beta) * v0;
-  Mat3<double>& cv = r->covariance;
-  for (int i = 0; i < 3; ++i) {
-    for (int j = i; j < 3; ++j) {
-      const double e = w00[i] * w00[j] + w10[i] * w10[j] + a2v1[i] * v1[j] + b2v0[i] * v0[j];
-      cv(i, j) = e;
-      cv(j, i) = e;
-    }
-  }
-  const double p0 = k00c * xc + k00v * xv1s, p1 = alpha * xv1s;  // x.w00, x.w01
-  const double p2 = k10c * xc + k10v * xv0s, p3 = beta * xv0s;   // x.w10, x.w11
-  sqrt2(r2, (p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3) * inv_r2, &r->range_m, &r->range_sigma_m);
+  // Covariance: C = w00 w00^T + w10 w10^T + alpha^2 b b^T + beta^2 a a^T, every coefficient
+  // carrying q = 1/|c|^2 and the depths' reciprocals as 1/|t x a| = |t x a| / |t x a|^2; no
+  // 1/|c| appears.
+  //   k00c = (sa/2) q n1,  k00v = -(sa/2) q (t.c)(t.a) / n0,  w00 = k00c c + k00v b
+  //   k10c = (sb/2) q n0,  k10v = -(sb/2) q (t.c)(t.b) / n1,  w10 = k10c c + k10v a
+  //   alpha = -(sa/2) q (u_num (t.a) / n0 + n1 + n0 k),  beta = (sb/2) q (n0 + n1 k - s_num (t.b) / n1)
+  // each as (known) * n + (known) * n' (1/n = n / n^2 with 1/n^2 known before n).
+  const double haq = 0.5 * sa * q, hbq = 0.5 * sb * q;
+  const double k00c = haq * n1, k10c = hbq * n0;
+  const double k00v = (-haq * tc * tv0 * i0) * n0, k10v = (-hbq * tc * tv1 * i1) * n1;
+  const double alpha = (-haq * (u_num * tv0 * i0 + k)) * n0 - haq * n1;
+  const double beta = (hbq * (k - s_num * tv1 * i1)) * n1 + hbq * n0;
+  const double w0x = k00c * cx + k00v * bx, w0y = k00c * cy + k00v * by, w0z = k00c * cz + k00v * bz;
+  const double w1x = k10c * cx + k10v * ax, w1y = k10c * cy + k10v * ay, w1z = k10c * cz + k10v * az;
+  const double a2 = alpha * alpha, b2 = beta * beta;
+  const double a2x = a2 * bx, a2y = a2 * by, a2z = a2 * bz;
+  const double b2x = b2 * ax, b2y = b2 * ay, b2z = b2 * az;
+  const double cxx = (w0x * w0x + w1x * w1x) + (a2x * bx + b2x * ax);
+  const double cxy = (w0x * w0y + w1x * w1y) + (a2x * by + b2x * ay);
+  const double cxz = (w0x * w0z + w1x * w1z) + (a2x * bz + b2x * az);
+  const double cyy = (w0y * w0y + w1y * w1y) + (a2y * by + b2y * ay);
+  const double cyz = (w0y * w0z + w1y * w1z) + (a2y * bz + b2y * az);
+  const double czz = (w0z * w0z + w1z * w1z) + (a2z * bz + b2z * az);
+  double* cov = r->covariance.data();
+  cov[0] = cxx, cov[1] = cxy, cov[2] = cxz;
+  cov[3] = cxy, cov[4] = cyy, cov[5] = cyz;
+  cov[6] = cxz, cov[7] = cyz, cov[8] = czz;
+  // Range sigma^2 = sum_k (x.w_k)^2 / |x|^2 (u = x / |x| never formed); x.c = t.c / 2,
+  // x.w01 = alpha x.b, x.w11 = beta x.a.
+  const double xc = 0.5 * tc;
+  const double p0 = k00c * xc + k00v * xv1, p1 = alpha * xv1;
+  const double p2 = k10c * xc + k10v * xv0, p3 = beta * xv0;
+  const double inv_r2 = 1.0 / r2;
+  sqrt2(r2, ((p0 * p0 + p1 * p1) + (p2 * p2 + p3 * p3)) * inv_r2, &r->range_m, &r->range_sigma_m);
 }
 
 #if defined(__GNUC__) && defined(__x86_64__)
+// AVX-512VL adds no vector width here, only 32 registers: the scalar formulas above stay in
+// registers (with 16 they spill).
+__attribute__((target("avx2,fma,avx512f,avx512vl"), flatten)) Triangulation mid2_single_avx512(
+    const Ray& a, const Ray& b, const TriangulationOptions& options) {
+  Triangulation r;
+  mid2_fast(a, b, options, &r);
+  return r;
+}
 __attribute__((target("avx2,fma"), flatten)) Triangulation mid2_single_avx2(
     const Ray& a, const Ray& b, const TriangulationOptions& options) {
   Triangulation r;
@@ -495,7 +540,12 @@ PTZ_FLATTEN Triangulation mid2_single_generic(const Ray& a, const Ray& b,
 using Mid2SingleFn = Triangulation (*)(const Ray&, const Ray&, const TriangulationOptions&);
 Mid2SingleFn pick_mid2_single() {
 #if defined(__GNUC__) && defined(__x86_64__)
-  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) return mid2_single_avx2;
+  if (__builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma")) {
+    if (__builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl")) {
+      return mid2_single_avx512;
+    }
+    return mid2_single_avx2;
+  }
 #endif
   return mid2_single_generic;
 }
