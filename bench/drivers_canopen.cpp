@@ -109,7 +109,7 @@ ptz::bench::SuiteResult run_canopen(const ptz::bench::SuiteArgs& args) {
   }
 
   // CSP tracking. The set-point loop plays the daemon's control thread: real-time too, below the bus.
-  (void)dc::set_realtime_priority(kRealtimePriority - 1);
+  (void)ptz::drivers::set_realtime_priority(kRealtimePriority - 1);
   axis.set_mode(AxisMode::kCyclicSynchronousPosition);
   std::this_thread::sleep_for(std::chrono::milliseconds(50));
   const double seconds = args.quick ? kSecondsQuick : kSecondsFull;

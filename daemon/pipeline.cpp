@@ -474,6 +474,11 @@ TargetReport TrackingPipeline::report_snapshot() const {
   return report_;
 }
 
+std::uint64_t TrackingPipeline::range_serial() const {
+  std::lock_guard lock(state_mutex_);
+  return report_.range_serial;
+}
+
 std::optional<tracking::Track> TrackingPipeline::selected_track_snapshot() const {
   std::lock_guard lock(state_mutex_);
   const tracking::Track* track = selected_track();

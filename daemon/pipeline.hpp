@@ -136,6 +136,8 @@ class TrackingPipeline {
 
   // Copies, safe while the vision threads run.
   TargetReport report_snapshot() const;
+  // The report's range_serial alone: callers copy the report only when it changed.
+  std::uint64_t range_serial() const;
   std::optional<tracking::Track> selected_track_snapshot() const;
 
   // References into the state: single-threaded callers only (virtual clock, tests).

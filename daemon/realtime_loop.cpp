@@ -1,7 +1,5 @@
 #include "daemon/realtime_loop.hpp"
 
-#include <pthread.h>
-#include <sched.h>
 #include <sys/resource.h>
 #include <time.h>
 
@@ -33,6 +31,7 @@
 #include "daemon/sd_notify.hpp"
 #include "daemon/tcp_server.hpp"
 #include "daemon/watchdog.hpp"
+#include "drivers/realtime.hpp"
 #include "sim/recording/recorder.hpp"
 
 namespace ptz::daemon {
@@ -126,12 +125,8 @@ const char* drive_word(drivers::DriveState s) {
   return "unknown";
 }
 
-bool try_realtime(int priority) {
-  if (priority <= 0) return false;
-  sched_param p{};
-  p.sched_priority = priority;
-  return pthread_setschedparam(pthread_self(), SCHED_FIFO, &p) == 0;
-}
+// True when the thread now runs at SCHED_FIFO `priority` (false for 0: none asked).
+bool try_realtime(int priority) { return priority > 0 && drivers::set_realtime_priority(priority); }
 
 // Operator modes (requests from clients and SIGTERM).
 enum class Mode : int { kTracking, kManual, kPark, kIdle };
@@ -263,9 +258,8 @@ struct RealtimeDaemon::Impl {
   // nearest it, which may be processed after the slave frame (a provisional range until then).
   // Open-sample lock held (then the pipeline's state lock: always in this order).
   void take_range() {
-    if (!open.active) return;
+    if (!open.active || pipeline->range_serial() == open_serial) return;
     const TargetReport report = pipeline->report_snapshot();
-    if (report.range_serial == open_serial) return;
     open_serial = report.range_serial;
     if (report.range_time_ns != open.exposure_ns || report.track_id != open.track_id) return;
     open.report = report;

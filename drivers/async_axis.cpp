@@ -1,11 +1,10 @@
 #include "drivers/async_axis.hpp"
 
-#include <pthread.h>
-#include <sched.h>
-
 #include <chrono>
 #include <cmath>
 #include <stdexcept>
+
+#include "drivers/realtime.hpp"
 
 namespace ptz::drivers {
 
@@ -141,9 +140,7 @@ CycleResult AsyncAxis::execute(Command command) {
 
 void AsyncAxis::run() {
   if (options_.realtime_priority > 0) {
-    sched_param p{};
-    p.sched_priority = options_.realtime_priority;
-    realtime_granted_ = pthread_setschedparam(pthread_self(), SCHED_FIFO, &p) == 0;
+    realtime_granted_ = set_realtime_priority(options_.realtime_priority);
   }
   const auto period = std::chrono::nanoseconds(static_cast<std::int64_t>(1e9 / options_.rate_hz));
   std::array<Command, kMaxQueued> commands{};

@@ -13,6 +13,7 @@
 
 #include "drivers/canopen/can_frame.hpp"
 #include "drivers/lifecycle.hpp"
+#include "drivers/realtime.hpp"
 
 namespace ptz::drivers::canopen {
 
@@ -37,9 +38,6 @@ struct TransportCounters {
   std::atomic<std::uint64_t> bus_off{0};
   std::atomic<int> last_errno{0};
 };
-
-// Gives the calling thread SCHED_FIFO `priority` (1..99; 0: no change). False when refused.
-bool set_realtime_priority(int priority);
 
 class CanTransport {
  public:

@@ -37,13 +37,6 @@ sockaddr_in make_address(const std::string& address, std::uint16_t port, const c
 
 }  // namespace
 
-bool set_realtime_priority(int priority) {
-  if (priority <= 0) return true;
-  sched_param p{};
-  p.sched_priority = priority;
-  return pthread_setschedparam(pthread_self(), SCHED_FIFO, &p) == 0;
-}
-
 TimeNs steady_now_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(
              std::chrono::steady_clock::now().time_since_epoch())

@@ -12,6 +12,7 @@
 
 #include "drivers/canopen/udp_transport.hpp"
 #include "sim/canopen/cia402_slave.hpp"
+#include "sim/device_priority.hpp"
 #include "sim/rig_sim.hpp"
 
 namespace ptz::sim::canopen {
@@ -19,10 +20,8 @@ namespace ptz::sim::canopen {
 struct CanopenRigOptions {
   std::string hub_address = drivers::canopen::kDefaultUdpHubAddress;  // 127.0.0.1
   std::uint16_t hub_port = drivers::canopen::kDefaultUdpHubPort;      // 11898; 0: ephemeral
-  // SCHED_FIFO priority of the hub and the drives' thread where permitted (0: none). Above the
-  // daemon's (20): real drives have CPUs of their own, so a busy host must not make the
-  // simulated ones miss heartbeats the daemon sent in time.
-  int device_priority = 30;
+  // SCHED_FIFO priority of the hub and the drives' thread where permitted (0: none).
+  int device_priority = kDevicePriority;
 };
 
 // "HOST:PORT" -> options; throws std::invalid_argument saying what is wrong.

@@ -653,7 +653,7 @@ void SlaveHost::inject_fault(std::size_t i, std::uint16_t emcy_code) {
 }
 
 void SlaveHost::run() {
-  (void)dc::set_realtime_priority(realtime_priority_);
+  (void)ptz::drivers::set_realtime_priority(realtime_priority_);
   std::vector<CanFrame> out;
   out.reserve(64);
   while (!stop_.load()) {

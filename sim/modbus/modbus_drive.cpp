@@ -532,7 +532,7 @@ ServerCounters ModbusServer::counters() const {
 }
 
 void ModbusServer::run() {
-  (void)drivers::canopen::set_realtime_priority(options_.realtime_priority);
+  (void)drivers::set_realtime_priority(options_.realtime_priority);
   const bool tcp = options_.transport == dm::Transport::kTcp;
   const auto step_us = static_cast<long>(options_.step_s * 1e6);
   TimeNs last_ns = now_ns();

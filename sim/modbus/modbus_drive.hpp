@@ -126,8 +126,8 @@ struct ModbusServerOptions {
   int port = 0;            // TCP; 0 picks a free port (see port())
   double step_s = 0.001;   // model step / select period
   std::uint64_t seed = 1;  // noise bytes
-  // SCHED_FIFO priority of the server thread where permitted (0: none); see
-  // sim::canopen::CanopenRigOptions::device_priority.
+  // SCHED_FIFO priority of the server thread where permitted (0: none); ModbusRig gives it
+  // sim::kDevicePriority.
   int realtime_priority = 0;
   void check() const;
 };

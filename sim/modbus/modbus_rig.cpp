@@ -1,6 +1,6 @@
 #include "sim/modbus/modbus_rig.hpp"
 
-#include "sim/canopen/canopen_rig.hpp"
+#include "sim/device_priority.hpp"
 
 #include <stdexcept>
 
@@ -39,7 +39,7 @@ ModbusRig::ModbusRig(RigSim& rig) : rig_(rig) {
       ModbusServerOptions so;
       so.transport = tcp ? dm::Transport::kTcp : dm::Transport::kRtu;
       so.port = tcp ? d.modbus_port : 0;
-      so.realtime_priority = canopen::CanopenRigOptions{}.device_priority;  // same for every drive
+      so.realtime_priority = kDevicePriority;
       servers_.push_back(std::make_unique<ModbusServer>(so));
     }
     ModbusDriveOptions o;
