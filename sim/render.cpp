@@ -352,63 +352,102 @@ void warp_row_scalar(const cv::Mat& src, const std::int32_t* su, const std::int3
 }
 
 #if PTZ_SIM_X86_SIMD
-// Eight pixels k = k0 + lanes of a segment, exactly as warp_segment_scalar(): 32-bit gathers of
-// the two neighbouring panorama bytes in each of the two rows, the weights applied as 16-bit
-// pairs with vpmaddwd (top = p0 (32 - fx) + p1 fx <= 8160, then top (32 - fy) + bottom fy).
-__attribute__((target("avx2"), always_inline)) inline __m256i bilinear8_avx2(
-    const std::uint8_t* p_base, std::int32_t step, const Segment& s, __m256i k) {
-  const __m256i frac_mask = _mm256_set1_epi32(kTabSize - 1);
-  const __m256i one_minus = _mm256_set1_epi32(kTabSize);
-  // Bytes 0 and 1 of each dword to the low bytes of its two 16-bit halves.
-  const __m256i pair = _mm256_setr_epi8(0, -1, 1, -1, 4, -1, 5, -1, 8, -1, 9, -1, 12, -1, 13, -1,
-                                        0, -1, 1, -1, 4, -1, 5, -1, 8, -1, 9, -1, 12, -1, 13, -1);
-  const __m256i iu = _mm256_srai_epi32(
-      _mm256_add_epi32(_mm256_set1_epi32(s.ua), _mm256_mullo_epi32(k, _mm256_set1_epi32(s.du))),
-      kCoordShift);
-  const __m256i iv = _mm256_srai_epi32(
-      _mm256_add_epi32(_mm256_set1_epi32(s.va), _mm256_mullo_epi32(k, _mm256_set1_epi32(s.dv))),
-      kCoordShift);
-  const __m256i fx = _mm256_and_si256(iu, frac_mask), fy = _mm256_and_si256(iv, frac_mask);
-  const __m256i offset =
-      _mm256_add_epi32(_mm256_mullo_epi32(_mm256_srai_epi32(iv, kTabBits), _mm256_set1_epi32(step)),
-                       _mm256_srai_epi32(iu, kTabBits));
-  const int* p = reinterpret_cast<const int*>(p_base);
-  const int* q = reinterpret_cast<const int*>(p_base + step);
-  const __m256i gp = _mm256_shuffle_epi8(_mm256_i32gather_epi32(p, offset, 1), pair);
-  const __m256i gq = _mm256_shuffle_epi8(_mm256_i32gather_epi32(q, offset, 1), pair);
-  const __m256i wx = _mm256_or_si256(_mm256_sub_epi32(one_minus, fx), _mm256_slli_epi32(fx, 16));
-  const __m256i wy = _mm256_or_si256(_mm256_sub_epi32(one_minus, fy), _mm256_slli_epi32(fy, 16));
-  const __m256i top = _mm256_madd_epi16(gp, wx), bottom = _mm256_madd_epi16(gq, wx);
-  const __m256i tb = _mm256_or_si256(top, _mm256_slli_epi32(bottom, 16));
-  return _mm256_srai_epi32(
-      _mm256_add_epi32(_mm256_madd_epi16(tb, wy), _mm256_set1_epi32(kWeightRound)), 2 * kTabBits);
+// A 16-pixel segment as two 8-pixel groups (pixels 0..7 in the low 128-bit lane, 8..15 in the
+// high one), each reading 16-byte windows of the three panorama rows from its top row on (a group
+// may cross one row): vpshufb picks every pixel's two neighbouring bytes out of its rows' windows,
+// vpmaddubsw applies the horizontal weights (p0 (32 - fx) + p1 fx <= 8160, exact in 16 bits) and
+// vpmaddwd the vertical ones: the integers of warp_segment_scalar(). False (nothing written) when
+// a group spans more than its window or more than two rows: the caller falls back to the scalar
+// segment. The caller checks that every window lies inside the panorama.
+__attribute__((target("avx2"))) inline __m256i load_two(const std::uint8_t* lo,
+                                                        const std::uint8_t* hi) {
+  return _mm256_inserti128_si256(
+      _mm256_castsi128_si256(_mm_loadu_si128(reinterpret_cast<const __m128i*>(lo))),
+      _mm_loadu_si128(reinterpret_cast<const __m128i*>(hi)), 1);
+}
+
+constexpr int kWindow = 16;  // bytes of a panorama row one 8-pixel group reads
+
+__attribute__((target("avx2"))) inline bool warp_segment_avx2(const std::uint8_t* data, size_t step,
+                                                             const Segment& s, std::uint8_t* o) {
+  constexpr int kPixelShift = kCoordShift + kTabBits;  // fixed point -> whole panorama pixels
+  // Top-left window of each group: its first pixel's (or, moving backwards, its last pixel's).
+  const std::int32_t u_a = s.ua + (s.du < 0 ? 7 * s.du : 0), u_b = u_a + 8 * s.du;
+  const std::int32_t v_a = s.va + (s.dv < 0 ? 7 * s.dv : 0), v_b = v_a + 8 * s.dv;
+  const std::uint8_t* wa = data + static_cast<size_t>(v_a >> kPixelShift) * step + (u_a >> kPixelShift);
+  const std::uint8_t* wb = data + static_cast<size_t>(v_b >> kPixelShift) * step + (u_b >> kPixelShift);
+  // Lanes ordered so that packus_epi32(x_a, x_b) gives pixels 0..7 | 8..15.
+  const __m256i k_a = _mm256_setr_epi32(0, 1, 2, 3, 8, 9, 10, 11);
+  const __m256i du = _mm256_set1_epi32(s.du), dv = _mm256_set1_epi32(s.dv);
+  const __m256i xu_a = _mm256_add_epi32(_mm256_set1_epi32(s.ua), _mm256_mullo_epi32(k_a, du));
+  const __m256i xv_a = _mm256_add_epi32(_mm256_set1_epi32(s.va), _mm256_mullo_epi32(k_a, dv));
+  const __m256i xu_b = _mm256_add_epi32(xu_a, _mm256_slli_epi32(du, 2));  // pixels + 4
+  const __m256i xv_b = _mm256_add_epi32(xv_a, _mm256_slli_epi32(dv, 2));
+  // Fractions (5 bits) and whole columns / rows (< kMaxPanoramaCols) fit 16-bit lanes.
+  const __m256i frac32 = _mm256_set1_epi32(kTabSize - 1);
+  const __m256i fx = _mm256_packus_epi32(_mm256_and_si256(_mm256_srai_epi32(xu_a, kCoordShift), frac32),
+                                         _mm256_and_si256(_mm256_srai_epi32(xu_b, kCoordShift), frac32));
+  const __m256i fy = _mm256_packus_epi32(_mm256_and_si256(_mm256_srai_epi32(xv_a, kCoordShift), frac32),
+                                         _mm256_and_si256(_mm256_srai_epi32(xv_b, kCoordShift), frac32));
+  const __m256i col16 = _mm256_packus_epi32(_mm256_srai_epi32(xu_a, kPixelShift),
+                                            _mm256_srai_epi32(xu_b, kPixelShift));
+  const __m256i row16 = _mm256_packus_epi32(_mm256_srai_epi32(xv_a, kPixelShift),
+                                            _mm256_srai_epi32(xv_b, kPixelShift));
+  const __m256i base_c = _mm256_inserti128_si256(
+      _mm256_castsi128_si256(_mm_set1_epi16(static_cast<std::int16_t>(u_a >> kPixelShift))),
+      _mm_set1_epi16(static_cast<std::int16_t>(u_b >> kPixelShift)), 1);
+  const __m256i base_r = _mm256_inserti128_si256(
+      _mm256_castsi128_si256(_mm_set1_epi16(static_cast<std::int16_t>(v_a >> kPixelShift))),
+      _mm_set1_epi16(static_cast<std::int16_t>(v_b >> kPixelShift)), 1);
+  const __m256i rel = _mm256_sub_epi16(col16, base_c);  // 0 .. kWindow - 2
+  const __m256i dr = _mm256_sub_epi16(row16, base_r);   // 0 or 1
+  const __m256i bad = _mm256_or_si256(_mm256_cmpgt_epi16(rel, _mm256_set1_epi16(kWindow - 2)),
+                                      _mm256_cmpgt_epi16(dr, _mm256_set1_epi16(1)));
+  if (!_mm256_testz_si256(bad, bad)) return false;
+  const __m256i full = _mm256_set1_epi16(kTabSize);
+  // Per 16-bit pixel: shuffle control bytes (rel, rel + 1), weight bytes (32 - fx, fx).
+  const __m256i ctrl = _mm256_or_si256(rel, _mm256_slli_epi16(_mm256_add_epi16(rel, _mm256_set1_epi16(1)), 8));
+  const __m256i wx = _mm256_or_si256(_mm256_sub_epi16(full, fx), _mm256_slli_epi16(fx, 8));
+  const __m256i next_row = _mm256_sub_epi16(_mm256_setzero_si256(), dr);  // 0xFFFF: row below
+  const __m256i s0 = _mm256_shuffle_epi8(load_two(wa, wb), ctrl);
+  const __m256i s1 = _mm256_shuffle_epi8(load_two(wa + step, wb + step), ctrl);
+  const __m256i s2 = _mm256_shuffle_epi8(load_two(wa + 2 * step, wb + 2 * step), ctrl);
+  const __m256i top = _mm256_maddubs_epi16(_mm256_blendv_epi8(s0, s1, next_row), wx);
+  const __m256i bottom = _mm256_maddubs_epi16(_mm256_blendv_epi8(s1, s2, next_row), wx);
+  const __m256i wy = _mm256_sub_epi16(full, fy);
+  const __m256i round = _mm256_set1_epi32(kWeightRound);
+  const __m256i lo = _mm256_srai_epi32(
+      _mm256_add_epi32(_mm256_madd_epi16(_mm256_unpacklo_epi16(top, bottom),
+                                         _mm256_unpacklo_epi16(wy, fy)),
+                       round),
+      2 * kTabBits);
+  const __m256i hi = _mm256_srai_epi32(
+      _mm256_add_epi32(_mm256_madd_epi16(_mm256_unpackhi_epi16(top, bottom),
+                                         _mm256_unpackhi_epi16(wy, fy)),
+                       round),
+      2 * kTabBits);
+  const __m256i words = _mm256_packus_epi32(lo, hi);        // pixels 0..7 | 8..15
+  const __m256i bytes = _mm256_packus_epi16(words, words);  // low qword of each lane
+  const __m256i both = _mm256_permute4x64_epi64(bytes, 0x08);
+  _mm_storeu_si128(reinterpret_cast<__m128i*>(o), _mm256_castsi256_si128(both));
+  return true;
 }
 
 __attribute__((target("avx2"))) void warp_row_avx2(const cv::Mat& src, const std::int32_t* su,
                                                    const std::int32_t* sv, int grid_w, int w,
                                                    std::uint8_t* out) {
   const int max_c = src.cols - 1, max_r = src.rows - 1;
-  const auto step = static_cast<std::int32_t>(src.step[0]);
-  // Lanes ordered so that the two packs below leave pixels 0..15 in order.
-  const __m256i k_a = _mm256_setr_epi32(0, 1, 2, 3, 8, 9, 10, 11);
-  const __m256i k_b = _mm256_setr_epi32(4, 5, 6, 7, 12, 13, 14, 15);
   for (int i = 0; i + 1 < grid_w && i * 16 < w; ++i) {
     const Segment s = make_segment(su, sv, i, w, max_c, max_r);
     std::uint8_t* o = out + i * 16;
-    // A gather reads 4 bytes from each sample's column: stay inside the buffer on its last row.
+    // Every window (kWindow columns from any sample's column, three rows from any sample's row)
+    // inside the panorama: else the scalar segment.
     const std::int32_t u_hi = std::max(s.ua, s.ua + 15 * s.du) >> kCoordShift;
     const std::int32_t v_hi = std::max(s.va, s.va + 15 * s.dv) >> kCoordShift;
-    const bool readable = (v_hi >> kTabBits) + 1 < max_r || (u_hi >> kTabBits) + 3 <= max_c;
-    if (s.n != 16 || !s.inside || !readable) {
-      warp_segment_scalar(src, s, o);
-      continue;
-    }
-    const __m256i a = bilinear8_avx2(src.data, step, s, k_a);
-    const __m256i b = bilinear8_avx2(src.data, step, s, k_b);
-    const __m256i words = _mm256_packus_epi32(a, b);         // lane 0: 0..7, lane 1: 8..15
-    const __m256i bytes = _mm256_packus_epi16(words, words);  // low qword of each lane
-    const __m256i both = _mm256_permute4x64_epi64(bytes, 0x08);  // qwords 0 and 2
-    _mm_storeu_si128(reinterpret_cast<__m128i*>(o), _mm256_castsi256_si128(both));
+    const bool fast = s.n == 16 && s.inside && (u_hi >> kTabBits) + kWindow - 1 <= max_c &&
+                      (v_hi >> kTabBits) + 2 <= max_r;
+    if (fast && warp_segment_avx2(src.data, src.step[0], s, o)) continue;
+    warp_segment_scalar(src, s, o);
   }
 }
 #endif
