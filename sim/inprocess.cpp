@@ -1,7 +1,11 @@
 #include "sim/inprocess.hpp"
 
+#include <atomic>
 #include <cmath>
+#include <condition_variable>
+#include <deque>
 #include <stdexcept>
+#include <thread>
 
 namespace ptz::sim {
 namespace {
@@ -13,6 +17,84 @@ drivers::DriveState drive_state(const DriveDynamics& d) {
   if (d.quick_stopping()) return drivers::DriveState::kQuickStop;
   return d.enabled() ? drivers::DriveState::kEnabled : drivers::DriveState::kDisabled;
 }
+
+// A frame of one camera rendered from a copy of its gimbal's joint history over the exposure (the
+// poses RigSim::render would read from the live history at that point), hashed.
+std::uint64_t render_from_history(RigSim& rig, size_t camera, std::uint64_t k, double t_mid,
+                                  const std::vector<JointSample>& hist, std::vector<std::uint8_t>* buf,
+                                  std::vector<TargetTruth>* truth) {
+  const CameraSpec& spec = rig.scenario().cameras[camera];
+  const core::GimbalKinematics& kin = rig.kinematics(spec.gimbal);
+  buf->resize(static_cast<size_t>(spec.width) * static_cast<size_t>(spec.height));
+  rig.renderer(camera).render(
+      [&](double t) { return kin.world_from_camera(RigSim::interpolate(hist, t)); }, t_mid, k,
+      buf->data(), truth);
+  return frame_hash(buf->data(), buf->size());
+}
+
+// One camera's renderer on its own thread: one frame in flight at a time.
+class FrameWorker {
+ public:
+  FrameWorker(RigSim& rig, size_t camera) : rig_(&rig), camera_(camera), thread_([this] { loop(); }) {}
+  ~FrameWorker() {
+    {
+      std::lock_guard lock(mutex_);
+      stop_ = true;
+    }
+    wake_.notify_all();
+    thread_.join();
+  }
+  void submit(std::uint64_t k, double t_mid, std::vector<JointSample> hist) {
+    {
+      std::lock_guard lock(mutex_);
+      k_ = k;
+      t_mid_ = t_mid;
+      hist_ = std::move(hist);
+      busy_ = true;
+      done_.store(false);
+    }
+    wake_.notify_all();
+  }
+  bool done() const { return done_.load(std::memory_order_acquire); }
+  // Blocks until the submitted frame is rendered; its hash.
+  std::uint64_t wait() {
+    std::unique_lock lock(mutex_);
+    finished_.wait(lock, [this] { return !busy_; });
+    return hash_;
+  }
+
+ private:
+  void loop() {
+    std::unique_lock lock(mutex_);
+    while (true) {
+      wake_.wait(lock, [this] { return stop_ || (busy_ && !rendering_); });
+      if (stop_) return;
+      rendering_ = true;
+      const std::uint64_t k = k_;
+      const double t_mid = t_mid_;
+      lock.unlock();
+      const std::uint64_t h = render_from_history(*rig_, camera_, k, t_mid, hist_, &buf_, &truth_);
+      lock.lock();
+      hash_ = h;
+      rendering_ = false;
+      busy_ = false;
+      done_.store(true, std::memory_order_release);
+      finished_.notify_all();
+    }
+  }
+  RigSim* rig_;
+  size_t camera_;
+  std::mutex mutex_;
+  std::condition_variable wake_, finished_;
+  bool stop_ = false, busy_ = false, rendering_ = false;
+  std::atomic<bool> done_{true};
+  std::uint64_t k_ = 0, hash_ = 0;
+  double t_mid_ = 0.0;
+  std::vector<JointSample> hist_;
+  std::vector<std::uint8_t> buf_;
+  std::vector<TargetTruth> truth_;
+  std::thread thread_;  // last: starts after the members above exist
+};
 
 }  // namespace
 
@@ -148,7 +230,120 @@ CycleResult InProcessAxis::fault_reset() {
   return CycleResult::ok();
 }
 
+namespace {
+
+// Slews each gimbal to the first target (run_virtual's autopilot step at time t).
+void autopilot_step(RigSim& rig, double t, std::vector<ObjectState>* objects) {
+  rig.advance_to(t);
+  rig.world().objects_at(t, objects);
+  if (objects->empty()) return;
+  const Eigen::Vector3d aim = objects->front().centre_m;
+  for (GimbalRole g : {GimbalRole::kMaster, GimbalRole::kSlave}) {
+    DriveDynamics* pan = rig.drive(g, Joint::kPan);
+    DriveDynamics* tilt = rig.drive(g, Joint::kTilt);
+    const core::JointAngles now = rig.joints_at(g, t);
+    const core::InverseResult r = rig.kinematics(g).point_at(aim, now);
+    if (!r.ok()) continue;
+    if (pan) pan->move_to(r.joints.pan_rad, 0.0, 0.0);
+    if (tilt) tilt->move_to(r.joints.tilt_rad, 0.0, 0.0);
+  }
+}
+
+void add_hash(VirtualRunResult* result, std::uint64_t* combined, std::uint64_t h) {
+  result->frame_hashes.push_back(h);
+  for (int b = 0; b < 8; ++b) {
+    *combined ^= (h >> (8 * b)) & 0xFF;
+    *combined *= 0x100000001B3ull;
+  }
+  ++result->frames;
+}
+
+constexpr std::uint64_t kFnvOffset = 0xCBF29CE484222325ull;
+
+// run_virtual() with the cameras on their own threads (no truth): the same schedule, drive steps
+// and autopilot calls as the serial loop, on this thread; frames hashed into the result in
+// schedule order.
+VirtualRunResult run_virtual_parallel(RigSim& rig, const VirtualRunOptions& options) {
+  VirtualRunResult result;
+  const Scenario& s = rig.scenario();
+  const size_t n = s.cameras.size();
+  if (options.autopilot) {
+    for (const auto& d : s.drives) rig.drive(d.name)->set_enabled(true);
+  }
+  struct Pending {
+    size_t camera;
+    bool ready;
+    std::uint64_t hash;
+  };
+  std::deque<Pending> pending;  // schedule order
+  std::vector<std::unique_ptr<FrameWorker>> workers(n);  // destroyed (joined) first
+  for (size_t i = 1; i < n; ++i) workers[i] = std::make_unique<FrameWorker>(rig, i);
+  std::vector<std::uint64_t> next_frame(n, 0);
+  std::uint64_t combined = kFnvOffset;
+  // Hashes the frames at the front that are rendered (all of them, waiting, with `block`).
+  auto flush = [&](bool block) {
+    while (!pending.empty()) {
+      Pending& p = pending.front();
+      if (!p.ready) {
+        if (!block && !workers[p.camera]->done()) return;
+        p.hash = workers[p.camera]->wait();
+      }
+      add_hash(&result, &combined, p.hash);
+      pending.pop_front();
+    }
+  };
+  std::vector<std::uint8_t> buf;
+  std::vector<TargetTruth> truth;
+  std::vector<ObjectState> objects;
+  double next_autopilot = 0.0;
+  while (true) {
+    size_t best = 0;
+    for (size_t i = 1; i < n; ++i) {
+      if (frame_mid_time(s.cameras[i], next_frame[i]) < frame_mid_time(s.cameras[best], next_frame[best])) {
+        best = i;
+      }
+    }
+    const CameraSpec& spec = s.cameras[best];
+    const double t = frame_mid_time(spec, next_frame[best]);
+    if (t > options.duration_s) break;
+    while (options.autopilot && next_autopilot <= t) {
+      autopilot_step(rig, next_autopilot, &objects);
+      next_autopilot += kAutopilotPeriodS;
+    }
+    // As InProcessCamera::take_latest: the clock to the end of the exposure, then the frame.
+    rig.advance_to(t + 0.5 * spec.exposure_s);
+    std::vector<JointSample> hist =
+        rig.history(spec.gimbal, t - 0.5 * spec.exposure_s, t + 0.5 * spec.exposure_s);
+    const std::uint64_t k = next_frame[best]++;
+    if (best == 0) {
+      const std::uint64_t h = render_from_history(rig, 0, k, t, hist, &buf, &truth);
+      pending.push_back({0, true, h});
+    } else {
+      // An unready entry is always its worker's current frame: resolve this camera's previous
+      // one before the worker takes the next.
+      for (Pending& p : pending) {
+        if (p.camera == best && !p.ready) {
+          p.hash = workers[best]->wait();
+          p.ready = true;
+        }
+      }
+      pending.push_back({best, false, 0});
+      workers[best]->submit(k, t, std::move(hist));
+    }
+    flush(false);
+  }
+  flush(true);
+  result.combined_hash = combined;
+  result.sim_time_s = rig.time();
+  return result;
+}
+
+}  // namespace
+
 VirtualRunResult run_virtual(RigSim& rig, const VirtualRunOptions& options) {
+  if (options.parallel_cameras && !options.truth && rig.camera_count() > 1) {
+    return run_virtual_parallel(rig, options);
+  }
   VirtualRunResult result;
   const Scenario& s = rig.scenario();
   std::vector<std::unique_ptr<InProcessCamera>> cams;
@@ -163,7 +358,7 @@ VirtualRunResult run_virtual(RigSim& rig, const VirtualRunOptions& options) {
   drivers::Frame frame;
   double next_autopilot = 0.0, next_drive_sample = 0.0;
   std::vector<ObjectState> objects;
-  std::uint64_t combined = 0xCBF29CE484222325ull;
+  std::uint64_t combined = kFnvOffset;
   while (true) {
     size_t best = 0;
     for (size_t i = 1; i < cams.size(); ++i) {
@@ -172,20 +367,7 @@ VirtualRunResult run_virtual(RigSim& rig, const VirtualRunOptions& options) {
     const double t = cams[best]->next_frame_time();
     if (t > options.duration_s) break;
     while (options.autopilot && next_autopilot <= t) {
-      rig.advance_to(next_autopilot);
-      rig.world().objects_at(next_autopilot, &objects);
-      if (!objects.empty()) {
-        const Eigen::Vector3d aim = objects.front().centre_m;
-        for (GimbalRole g : {GimbalRole::kMaster, GimbalRole::kSlave}) {
-          DriveDynamics* pan = rig.drive(g, Joint::kPan);
-          DriveDynamics* tilt = rig.drive(g, Joint::kTilt);
-          const core::JointAngles now = rig.joints_at(g, next_autopilot);
-          const core::InverseResult r = rig.kinematics(g).point_at(aim, now);
-          if (!r.ok()) continue;
-          if (pan) pan->move_to(r.joints.pan_rad, 0.0, 0.0);
-          if (tilt) tilt->move_to(r.joints.tilt_rad, 0.0, 0.0);
-        }
-      }
+      autopilot_step(rig, next_autopilot, &objects);
       next_autopilot += kAutopilotPeriodS;
     }
     while (options.truth && next_drive_sample <= t) {
@@ -198,13 +380,7 @@ VirtualRunResult run_virtual(RigSim& rig, const VirtualRunOptions& options) {
       next_drive_sample += options.drive_sample_period_s;
     }
     cams[best]->take_latest(&frame, 0);
-    const std::uint64_t h = frame_hash(frame.data.data(), frame.data.size());
-    result.frame_hashes.push_back(h);
-    for (int b = 0; b < 8; ++b) {
-      combined ^= (h >> (8 * b)) & 0xFF;
-      combined *= 0x100000001B3ull;
-    }
-    ++result.frames;
+    add_hash(&result, &combined, frame_hash(frame.data.data(), frame.data.size()));
   }
   result.combined_hash = combined;
   result.sim_time_s = rig.time();

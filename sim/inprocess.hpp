@@ -80,11 +80,17 @@ class InProcessAxis final : public drivers::Axis {
 // every frame of every camera in time order up to `duration_s`. With `autopilot`, each gimbal's
 // drives are enabled and slewed every kAutopilotPeriodS to the first target in view of the master
 // (so frames contain slews and motion blur).
+//
+// With `parallel_cameras` and no truth writer, camera 0 renders on the calling thread and every
+// other camera on a thread of its own, overlapping with the next frames' drive stepping: each
+// frame is still rendered from the joint history at its exposure (a copy taken in schedule order)
+// and each camera's frames in order, so the frames and hashes are those of the serial run.
 struct VirtualRunOptions {
   double duration_s = 0.0;
   bool autopilot = true;
   TruthWriter* truth = nullptr;
   double drive_sample_period_s = 0.01;  // drive truth samples
+  bool parallel_cameras = true;  // ignored (serial) when truth is set
 };
 struct VirtualRunResult {
   std::uint64_t frames = 0;

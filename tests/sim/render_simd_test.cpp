@@ -1,6 +1,8 @@
-// The renderer's SIMD paths (AVX2 warp and noise) against its scalar reference paths: the same
-// scenario rendered both ways gives the same bytes, frame for frame (Mono8 and BayerRG8, a width
-// that is not a multiple of the 16-pixel segments, a slewing gimbal so that every frame warps).
+// The fast paths against their references: the renderer's SIMD paths (AVX2 warp and noise) against
+// its scalar paths -- the same scenario rendered both ways gives the same bytes, frame for frame
+// (Mono8 and BayerRG8, a width that is not a multiple of the 16-pixel segments, a slewing gimbal
+// so that every frame warps) -- and the virtual run with the cameras on their own threads against
+// the serial run (the same frame hashes in the same order).
 #include <gtest/gtest.h>
 
 #include <string>
@@ -127,6 +129,32 @@ TEST(RenderSimd, SlewingFramesDiffer) {
   const Frames f = render_all(s, true, 3);
   EXPECT_NE(f.bytes[0], f.bytes[2]);
   EXPECT_NE(f.bytes[1], f.bytes[3]);
+}
+
+VirtualRunResult virtual_run(const Scenario& s, bool parallel, bool simd) {
+  set_render_simd(simd);
+  RigSim rig(s);
+  VirtualRunOptions o;
+  o.duration_s = 0.4;
+  o.parallel_cameras = parallel;
+  const VirtualRunResult r = run_virtual(rig, o);
+  set_render_simd(true);
+  return r;
+}
+
+TEST(VirtualRun, ParallelCamerasGiveTheSerialFrames) {
+  const Scenario s = parse_scenario(scenario_text(256, 160, "Mono8"), "parallel");
+  const VirtualRunResult serial = virtual_run(s, false, true);
+  const VirtualRunResult parallel = virtual_run(s, true, true);
+  ASSERT_EQ(serial.frames, 2u * 12u);  // frames 0..11 of each camera have their mid-point <= 0.4 s
+  ASSERT_EQ(parallel.frame_hashes.size(), serial.frame_hashes.size());
+  for (size_t i = 0; i < serial.frame_hashes.size(); ++i) {
+    EXPECT_EQ(parallel.frame_hashes[i], serial.frame_hashes[i]) << "frame " << i;
+  }
+  EXPECT_EQ(parallel.combined_hash, serial.combined_hash);
+  EXPECT_DOUBLE_EQ(parallel.sim_time_s, serial.sim_time_s);
+  // And the scalar serial run: the same frames again.
+  EXPECT_EQ(virtual_run(s, false, false).combined_hash, serial.combined_hash);
 }
 
 }  // namespace
