@@ -9,11 +9,19 @@
 #include <immintrin.h>
 #endif
 #include <cmath>
+#include <cstring>
 #include <stdexcept>
 #include <string>
 #include <type_traits>
 #include <utility>
 
+#if defined(__GNUC__) && !defined(__clang__)
+// GCC's -O2 vectoriser pairs the fast path's scalars into vectors and moves the lanes back out
+// through the stack (store-to-load forwarding on the dependency chain): off for those functions.
+#define PTZ_NO_SLP __attribute__((optimize("no-tree-vectorize")))
+#else
+#define PTZ_NO_SLP
+#endif
 #if defined(__GNUC__)
 #define PTZ_FLATTEN __attribute__((flatten))
 #define PTZ_NOINLINE __attribute__((noinline))
@@ -373,6 +381,10 @@ namespace {
 #if defined(__SSE2__)
 #define PTZ_TRIANGULATION_FAST_MID2 1
 
+// Four doubles (GCC/clang vector extension: lowered to two SSE2 halves without AVX). Passed by
+// reference only (by value it would change the ABI between AVX and non-AVX code).
+typedef double V4d __attribute__((vector_size(32)));
+
 // (sqrt(a), sqrt(b)) with one packed instruction (a, b >= 0).
 inline void sqrt2(double a, double b, double* ra, double* rb) {
   const __m128d v = _mm_sqrt_pd(_mm_set_pd(b, a));
@@ -491,21 +503,19 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
   const double k00v = (-haq * tc * tv0 * i0) * n0, k10v = (-hbq * tc * tv1 * i1) * n1;
   const double alpha = (-haq * (u_num * tv0 * i0 + k)) * n0 - haq * n1;
   const double beta = (hbq * (k - s_num * tv1 * i1)) * n1 + hbq * n0;
-  const double w0x = k00c * cx + k00v * bx, w0y = k00c * cy + k00v * by, w0z = k00c * cz + k00v * bz;
-  const double w1x = k10c * cx + k10v * ax, w1y = k10c * cy + k10v * ay, w1z = k10c * cz + k10v * az;
-  const double a2 = alpha * alpha, b2 = beta * beta;
-  const double a2x = a2 * bx, a2y = a2 * by, a2z = a2 * bz;
-  const double b2x = b2 * ax, b2y = b2 * ay, b2z = b2 * az;
-  const double cxx = (w0x * w0x + w1x * w1x) + (a2x * bx + b2x * ax);
-  const double cxy = (w0x * w0y + w1x * w1y) + (a2x * by + b2x * ay);
-  const double cxz = (w0x * w0z + w1x * w1z) + (a2x * bz + b2x * az);
-  const double cyy = (w0y * w0y + w1y * w1y) + (a2y * by + b2y * ay);
-  const double cyz = (w0y * w0z + w1y * w1z) + (a2y * bz + b2y * az);
-  const double czz = (w0z * w0z + w1z * w1z) + (a2z * bz + b2z * az);
+  // Columns of C = sum_k w_k w_k^T as four-lane vectors (x, y, z, 0): 18 multiply-adds instead
+  // of 42 scalar ones (the FMA pipes are this function's throughput limit); lane 3 stays 0.
+  const V4d va = {ax, ay, az, 0.0}, vb = {bx, by, bz, 0.0}, vc = {cx, cy, cz, 0.0};
+  const V4d w00 = k00c * vc + k00v * vb, w10 = k10c * vc + k10v * va;
+  const V4d w01 = alpha * vb, w11 = beta * va;
+  const V4d col_x = w00 * w00[0] + w10 * w10[0] + w01 * w01[0] + w11 * w11[0];
+  const V4d col_y = w00 * w00[1] + w10 * w10[1] + w01 * w01[1] + w11 * w11[1];
+  const V4d col_z = w00 * w00[2] + w10 * w10[2] + w01 * w01[2] + w11 * w11[2];
+  // Column-major 3x3: each four-lane store's zero lane is overwritten by the next column.
   double* cov = r->covariance.data();
-  cov[0] = cxx, cov[1] = cxy, cov[2] = cxz;
-  cov[3] = cxy, cov[4] = cyy, cov[5] = cyz;
-  cov[6] = cxz, cov[7] = cyz, cov[8] = czz;
+  std::memcpy(cov, &col_x, sizeof(col_x));
+  std::memcpy(cov + 3, &col_y, sizeof(col_y));
+  cov[6] = col_z[0], cov[7] = col_z[1], cov[8] = col_z[2];
   // Range sigma^2 = sum_k (x.w_k)^2 / |x|^2 (u = x / |x| never formed); x.c = t.c / 2,
   // x.w01 = alpha x.b, x.w11 = beta x.a.
   const double xc = 0.5 * tc;
@@ -518,20 +528,21 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
 #if defined(__GNUC__) && defined(__x86_64__)
 // AVX-512VL adds no vector width here, only 32 registers: the scalar formulas above stay in
 // registers (with 16 they spill).
-__attribute__((target("avx2,fma,avx512f,avx512vl"), flatten)) Triangulation mid2_single_avx512(
+PTZ_NO_SLP __attribute__((target("avx2,fma,avx512f,avx512vl"), flatten)) Triangulation
+mid2_single_avx512(
     const Ray& a, const Ray& b, const TriangulationOptions& options) {
   Triangulation r;
   mid2_fast(a, b, options, &r);
   return r;
 }
-__attribute__((target("avx2,fma"), flatten)) Triangulation mid2_single_avx2(
+PTZ_NO_SLP __attribute__((target("avx2,fma"), flatten)) Triangulation mid2_single_avx2(
     const Ray& a, const Ray& b, const TriangulationOptions& options) {
   Triangulation r;
   mid2_fast(a, b, options, &r);
   return r;
 }
 #endif
-PTZ_FLATTEN Triangulation mid2_single_generic(const Ray& a, const Ray& b,
+PTZ_NO_SLP PTZ_FLATTEN Triangulation mid2_single_generic(const Ray& a, const Ray& b,
                                               const TriangulationOptions& options) {
   Triangulation r;
   mid2_fast(a, b, options, &r);
@@ -555,11 +566,20 @@ const Mid2SingleFn kMid2Single = pick_mid2_single();
 
 }  // namespace
 
-// Hot path: `flatten` inlines the Eigen expression templates that -O2 would otherwise leave as
-// calls; the DLT's SVD and the non-default covariances stay out of line (noinline).
+namespace {
+// The general path: `flatten` inlines the Eigen expression templates that -O2 would otherwise
+// leave as calls; the DLT's SVD and the non-default covariances stay out of line (noinline).
 template <typename T>
-PTZ_FLATTEN TriangulationT<T> triangulate(const RayT<T>& a, const RayT<T>& b,
-                                          const TriangulationOptions& options) {
+PTZ_NOINLINE PTZ_FLATTEN TriangulationT<T> triangulate_general(const RayT<T>& a, const RayT<T>& b,
+                                                               const TriangulationOptions& options) {
+  return triangulate_impl(a, b, options);
+}
+}  // namespace
+
+// Dispatch only (a tail call: no stack frame of the general path on the default path).
+template <typename T>
+TriangulationT<T> triangulate(const RayT<T>& a, const RayT<T>& b,
+                              const TriangulationOptions& options) {
 #if defined(PTZ_TRIANGULATION_FAST_MID2)
   if constexpr (std::is_same_v<T, double>) {
     if (options.method == TriangulationMethod::kMid2) {
@@ -568,7 +588,7 @@ PTZ_FLATTEN TriangulationT<T> triangulate(const RayT<T>& a, const RayT<T>& b,
     }
   }
 #endif
-  return triangulate_impl(a, b, options);
+  return triangulate_general(a, b, options);
 }
 
 #if defined(__GNUC__) && defined(__x86_64__) && defined(PTZ_TRIANGULATION_FAST_MID2)
