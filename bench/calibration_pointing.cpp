@@ -133,28 +133,26 @@ json fit_vs_truth(const core::RigModel& fitted, const core::Rig& truth, const co
   const Eigen::Matrix3d fit_slave = world_from_gauge(fitted.rig().slave);
   const Eigen::AngleAxisd d(fit_slave * true_slave.transpose());
   const Eigen::Vector3d rot_mrad = d.angle() * d.axis() * 1e3;
-  const Eigen::Vector3d t_err =
-      fitted.rig().slave.world_from_base().translation() -
-      gauge_from_world * truth.slave.world_from_base().translation();
+  const Eigen::Vector3d t_err = fitted.rig().slave.world_from_base().translation() -
+                                gauge_from_world * truth.slave.world_from_base().translation();
   const Eigen::Vector3d true_normal = gauge_from_world * plane.normal;
   const Eigen::Vector3d n = fitted.plane().normal;
   auto offsets = [](const core::GimbalOffsets& f, const core::GimbalOffsets& t) {
     // Camera pitch and tilt zero act about the same axis: compared as their difference.
-    return json{{"tilt_zero_minus_pitch_mrad",
-                 ((f.tilt_zero_rad - f.camera_pitch_rad) - (t.tilt_zero_rad - t.camera_pitch_rad)) *
-                     1e3},
-                {"tilt_axis_skew_mrad", (f.tilt_axis_skew_rad - t.tilt_axis_skew_rad) * 1e3},
-                {"camera_yaw_mrad", (f.camera_yaw_rad - t.camera_yaw_rad) * 1e3},
-                {"camera_roll_mrad", (f.camera_roll_rad - t.camera_roll_rad) * 1e3},
-                {"camera_offset_mm",
-                 {(f.camera_offset_m - t.camera_offset_m).x() * 1e3,
-                  (f.camera_offset_m - t.camera_offset_m).y() * 1e3,
-                  (f.camera_offset_m - t.camera_offset_m).z() * 1e3}}};
+    return json{
+        {"tilt_zero_minus_pitch_mrad",
+         ((f.tilt_zero_rad - f.camera_pitch_rad) - (t.tilt_zero_rad - t.camera_pitch_rad)) * 1e3},
+        {"tilt_axis_skew_mrad", (f.tilt_axis_skew_rad - t.tilt_axis_skew_rad) * 1e3},
+        {"camera_yaw_mrad", (f.camera_yaw_rad - t.camera_yaw_rad) * 1e3},
+        {"camera_roll_mrad", (f.camera_roll_rad - t.camera_roll_rad) * 1e3},
+        {"camera_offset_mm",
+         {(f.camera_offset_m - t.camera_offset_m).x() * 1e3,
+          (f.camera_offset_m - t.camera_offset_m).y() * 1e3,
+          (f.camera_offset_m - t.camera_offset_m).z() * 1e3}}};
   };
   return {{"slave_base_rotation_mrad", {rot_mrad.x(), rot_mrad.y(), rot_mrad.z()}},
           {"slave_base_translation_mm", {t_err.x() * 1e3, t_err.y() * 1e3, t_err.z() * 1e3}},
-          {"plane_tilt_mrad",
-           std::atan2(n.cross(true_normal).norm(), n.dot(true_normal)) * 1e3},
+          {"plane_tilt_mrad", std::atan2(n.cross(true_normal).norm(), n.dot(true_normal)) * 1e3},
           {"plane_offset_m", fitted.plane().offset_m - plane.offset_m},
           {"master", offsets(fitted.rig().master.offsets(), truth.master.offsets())},
           {"slave", offsets(fitted.rig().slave.offsets(), truth.slave.offsets())}};
@@ -276,9 +274,9 @@ bench::SuiteResult run(const bench::SuiteArgs& args) {
             ++n;
             const core::InverseResult want = rig.truth().slave.point_at(s.target_in_world, r.slave);
             if (!want.ok()) continue;
-            const Eigen::Vector2d d(
-                core::angle_diff(r.slave.pan_rad, want.joints.pan_rad) * std::cos(want.joints.tilt_rad),
-                r.slave.tilt_rad - want.joints.tilt_rad);
+            const Eigen::Vector2d d(core::angle_diff(r.slave.pan_rad, want.joints.pan_rad) *
+                                        std::cos(want.joints.tilt_rad),
+                                    r.slave.tilt_rad - want.joints.tilt_rad);
             mean += d;
             sq += d.cwiseProduct(d);
           }
@@ -286,10 +284,11 @@ bench::SuiteResult run(const bench::SuiteArgs& args) {
             mean /= n;
             sq /= n;
           }
-          exact.push_back({{"range_factor", kRangeFactors[fi]},
-                           {"rms_mrad", n ? std::sqrt(sum_sq / n) * 1e3 : 0.0},
-                           {"mean_pan_tilt_mrad", {mean.x() * 1e3, mean.y() * 1e3}},
-                           {"rms_pan_tilt_mrad", {std::sqrt(sq.x()) * 1e3, std::sqrt(sq.y()) * 1e3}}});
+          exact.push_back(
+              {{"range_factor", kRangeFactors[fi]},
+               {"rms_mrad", n ? std::sqrt(sum_sq / n) * 1e3 : 0.0},
+               {"mean_pan_tilt_mrad", {mean.x() * 1e3, mean.y() * 1e3}},
+               {"rms_pan_tilt_mrad", {std::sqrt(sq.x()) * 1e3, std::sqrt(sq.y()) * 1e3}}});
         }
         m["errors_exact_range"] = exact;
         // The range-noise floor: the *true* rig (truth kinematics and lens) queried with the same

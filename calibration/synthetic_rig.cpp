@@ -205,8 +205,8 @@ std::vector<EvalSample> SyntheticRig::eval_set(int count, double range_factor,
       // measured (5 % of the true range would hand the query the truth).
       const double measured = s.true_range_m * (1.0 + range_sigma_fraction * gauss(rng));
       if (!(measured > 0.0)) continue;
-      s.query.range = core::RangeEstimate{measured, range_sigma_fraction * measured,
-                                          core::RangeNoise::kRange};
+      s.query.range =
+          core::RangeEstimate{measured, range_sigma_fraction * measured, core::RangeNoise::kRange};
     }
     s.query.slave_current = {0.0, 0.0};
     out.push_back(s);

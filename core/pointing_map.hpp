@@ -37,7 +37,7 @@ namespace ptz::core {
 // inverse range (the slave's parallax is linear in 1/range), which depends on it.
 enum class RangeNoise {
   kInverseRange,  // Gaussian in 1/range (triangulation: angle noise): 1/range_m used as is
-  kRange,         // Gaussian in range (a rangefinder's "+-5 %"): 1/range_m is biased by ~(sigma/r)^2
+  kRange,         // Gaussian in range (a rangefinder's "+-5 %"): 1/range_m biased by ~(sigma/r)^2
 };
 
 struct RangeEstimate {

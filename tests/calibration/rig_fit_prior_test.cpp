@@ -77,8 +77,8 @@ TEST_F(RigFitPriorTest, WithoutThePriorThePlaneTiltIsFree) {
   ASSERT_TRUE(fits_->free.ok()) << fits_->free.error;
   const core::RigModel& m = *fits_->free.map;
   EXPECT_GT(plane_tilt_rad(m), 0.03);  // measured 60 mrad (3.4 deg); the bench's data: 9-13 deg
-  const double skew_error = m.rig().slave.offsets().tilt_axis_skew_rad -
-                            rig_->truth().slave.offsets().tilt_axis_skew_rad;
+  const double skew_error =
+      m.rig().slave.offsets().tilt_axis_skew_rad - rig_->truth().slave.offsets().tilt_axis_skew_rad;
   EXPECT_GT(std::abs(skew_error), 0.5e-3);
   // Exact on its own plane, but not on the true one (a perfect range along the ray).
   EXPECT_LT(fits_->free.rms_slave_rad, 0.1e-3);
@@ -91,8 +91,8 @@ TEST_F(RigFitPriorTest, VerticalWallPriorRemovesTheTiltSkewDegeneracy) {
   // The prior's 1-sigma is 1 deg (17 mrad); the data pin the plane far closer once the skew is
   // tied: only the master's levelling error (1.2 mrad) and the noise remain.
   EXPECT_LT(plane_tilt_rad(m), 0.01);
-  const double skew_error = m.rig().slave.offsets().tilt_axis_skew_rad -
-                            rig_->truth().slave.offsets().tilt_axis_skew_rad;
+  const double skew_error =
+      m.rig().slave.offsets().tilt_axis_skew_rad - rig_->truth().slave.offsets().tilt_axis_skew_rad;
   EXPECT_LT(std::abs(skew_error), 0.4e-3);
   // Off the plane with a perfect range only the survey-limited translation/rotation trade is left.
   EXPECT_LT(exact_range_rms(m, *rig_, 0.5), 0.2e-3);
@@ -105,8 +105,8 @@ TEST_F(RigFitPriorTest, KnownNormalPriorAlsoFixesTheTilt) {
   std::mt19937_64 rng(9);
   const auto data = rig_->record(rig_->grid(5.0), rng);
   RigFitOptions ro = rig_->rig_fit_options(OffsetUse::kFold);
-  ro.plane_orientation_prior = PlaneOrientationPrior{
-      PlaneOrientationPrior::Relation::kParallel, Eigen::Vector3d::UnitY(), 0.0175};
+  ro.plane_orientation_prior = PlaneOrientationPrior{PlaneOrientationPrior::Relation::kParallel,
+                                                     Eigen::Vector3d::UnitY(), 0.0175};
   const RigFitResult r = fit_rig_model(data, ro);
   ASSERT_TRUE(r.ok()) << r.error;
   EXPECT_LT(plane_tilt_rad(*r.map), 0.01);
