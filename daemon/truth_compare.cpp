@@ -4,6 +4,7 @@
 #include <cmath>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <stdexcept>
 
 #include "core/angles.hpp"
@@ -64,7 +65,13 @@ void TruthIndex::parse_line(const std::string& line) {
       target.position_m = vec3(t.at("position_m"));
       target.in_front = t.at("in_front").get<bool>();
       target.in_image = t.at("in_image").get<bool>();
-      target.centre_px = {t.at("centre_px").at(0).get<double>(), t.at("centre_px").at(1).get<double>()};
+      // No centre_px when the target is not in front of the camera: no projection, never central.
+      if (const auto c = t.find("centre_px"); c != t.end()) {
+        target.centre_px = {c->at(0).get<double>(), c->at(1).get<double>()};
+        target.has_centre = true;
+      } else {
+        target.in_front = false;
+      }
       f.targets.push_back(target);
     }
     if (first_frame_ns_ < 0) first_frame_ns_ = f.exposure_mid_ns;
@@ -117,7 +124,10 @@ std::optional<ScoredTrack> TruthIndex::score(const nlohmann::json& track) const 
     s.target = best->name;
     s.true_range_m = (best->position_m - f.master_camera_m).norm();
     s.in_central_quarter = best->in_front && in_central_quarter(best->centre_px, width_, height_);
-    s.pointing_error_px = (best->centre_px - Eigen::Vector2d(0.5 * width_, 0.5 * height_)).norm();
+    s.pointing_error_px =
+        best->has_centre
+            ? (best->centre_px - Eigen::Vector2d(0.5 * width_, 0.5 * height_)).norm()
+            : std::numeric_limits<double>::infinity();  // behind the slave camera
   }
   return s;
 }

@@ -21,6 +21,7 @@ struct TruthTarget {
   Eigen::Vector3d position_m = Eigen::Vector3d::Zero();
   bool in_front = false, in_image = false;
   Eigen::Vector2d centre_px = Eigen::Vector2d::Zero();
+  bool has_centre = false;  // the truth file gives centre_px only for targets in front
 };
 
 struct TruthFrame {
