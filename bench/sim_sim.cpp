@@ -6,8 +6,12 @@
 //    GigE Vision fake cameras while a separate client process pulls both streams (8000-byte
 //    packets). Needs a private network namespace (unshare -rn); if that is impossible the number is
 //    rendering only (60 * ms_per_frame_1mp / 1000) and "core_fraction_mode" says so.
+//  - ms_per_frame_1mp_moving: the same with the gimbal panning between frames (as in the virtual
+//    run), so that every frame warps the backdrop again (the static figure reuses it).
 //  - virtual_speedup: scenario seconds per wall second of the default scenario on the virtual
-//    clock (both cameras, autopilot slewing the gimbals), and per CPU second.
+//    clock (both cameras, autopilot slewing the gimbals; the slave camera renders on its own
+//    thread), and per CPU second (virtual_speedup_cpu); virtual_speedup_serial(_cpu): the same
+//    run on one thread (identical frames: virtual_hashes_match).
 #include <sched.h>
 #include <sys/resource.h>
 #include <sys/wait.h>
@@ -117,7 +121,15 @@ ptz::bench::SuiteResult run(const ptz::bench::SuiteArgs& args) {
   CameraRenderer& r = rig.renderer(0);
   const auto& kin = rig.kinematics(GimbalRole::kMaster);
   const int n = args.quick ? 10 : 40;
-  std::vector<double> still_ms, slew_ms;
+  std::vector<double> still_ms, slew_ms, moving_ms;
+  for (int i = 0; i < n; ++i) {
+    constexpr double kPanStepRad = 0.01;  // per frame: 18 deg/s at 30 fps
+    const double t = 1.0 + i * 0.033;
+    const double c0 = thread_cpu_s();
+    r.render([&](double) { return kin.world_from_camera({0.3 + kPanStepRad * (i + 1), -0.03}); }, t,
+             static_cast<std::uint64_t>(i), frame.data(), &truth);
+    moving_ms.push_back((thread_cpu_s() - c0) * 1e3 / mp);
+  }
   for (int i = 0; i < n; ++i) {
     const double t = 1.0 + i * 0.033;
     const double c0 = thread_cpu_s();
@@ -132,14 +144,29 @@ ptz::bench::SuiteResult run(const ptz::bench::SuiteArgs& args) {
   }
   const double ms_1mp = ptz::bench::median(still_ms);
   const double ms_slew = ptz::bench::median(slew_ms);
+  const double ms_moving = ptz::bench::median(moving_ms);
 
   const double virtual_s = args.quick ? 2.0 : 10.0;
-  RigSim vrig(s);
-  const double w0 = wall_s(), cpu0 = process_cpu_s();
-  VirtualRunOptions vo;
-  vo.duration_s = virtual_s;
-  const VirtualRunResult vr = run_virtual(vrig, vo);
-  const double vwall = wall_s() - w0, vcpu = process_cpu_s() - cpu0;
+  struct Timed {
+    VirtualRunResult r;
+    double wall_s = 0.0, cpu_s = 0.0;
+  };
+  auto timed_virtual_run = [&](bool parallel) {
+    RigSim vrig(s);
+    Timed out;
+    const double w0 = wall_s(), cpu0 = process_cpu_s();
+    VirtualRunOptions vo;
+    vo.duration_s = virtual_s;
+    vo.parallel_cameras = parallel;
+    out.r = run_virtual(vrig, vo);
+    out.wall_s = wall_s() - w0;
+    out.cpu_s = process_cpu_s() - cpu0;
+    return out;
+  };
+  const Timed serial = timed_virtual_run(false);
+  const Timed parallel = timed_virtual_run(true);
+  const VirtualRunResult& vr = parallel.r;
+  const double vwall = parallel.wall_s, vcpu = parallel.cpu_s;
 
   double core_fraction = 0.06 * ms_1mp;  // rendering only: 60 frames/s * ms / 1000
   std::string mode = "render_only (serving in a network namespace failed)";
@@ -163,7 +190,12 @@ ptz::bench::SuiteResult run(const ptz::bench::SuiteArgs& args) {
                  {"two_cameras_30fps_core_fraction", core_fraction},
                  {"virtual_speedup", virtual_s / vwall},
                  {"ms_per_frame_1mp_slewing", ms_slew},
+                 {"ms_per_frame_1mp_moving", ms_moving},
                  {"virtual_speedup_cpu", virtual_s / vcpu},
+                 {"virtual_speedup_serial", virtual_s / serial.wall_s},
+                 {"virtual_speedup_serial_cpu", virtual_s / serial.cpu_s},
+                 {"virtual_hashes_match", serial.r.combined_hash == vr.combined_hash},
+                 {"render_avx2", render_uses_avx2()},
                  {"virtual_frames", vr.frames},
                  {"core_fraction_mode", mode},
                  {"served", served},
@@ -173,6 +205,7 @@ ptz::bench::SuiteResult run(const ptz::bench::SuiteArgs& args) {
   result.error_axis = "core fraction (2 cameras, 30 fps)";
   result.points.push_back({"render", "static", ms_1mp, 0.06 * ms_1mp});
   result.points.push_back({"render", "slewing", ms_slew, 0.06 * ms_slew});
+  result.points.push_back({"render", "moving", ms_moving, 0.06 * ms_moving});
   if (ok) result.points.push_back({"served", "two cameras", ms_1mp, core_fraction});
   return result;
 }

@@ -127,6 +127,13 @@ struct PixelOps<cv::Vec3b> {
 
 void set_render_simd(bool enabled) { g_simd_enabled.store(enabled); }
 bool render_simd() { return g_simd_enabled.load(); }
+bool render_uses_avx2() {
+#if PTZ_SIM_X86_SIMD
+  return render_simd() && __builtin_cpu_supports("avx2");
+#else
+  return false;
+#endif
+}
 
 std::unique_ptr<core::CameraModel> CameraRenderer::make_model(const CameraSpec& spec, double zoom) {
   const ZoomRow row = spec.lens.at(zoom);
@@ -457,7 +464,7 @@ void warp_gray(const cv::Mat& src, const std::vector<float>& grid_u,
   const int w = dst->cols, h = dst->rows;
   std::vector<std::int32_t> su(static_cast<size_t>(grid_w)), sv(static_cast<size_t>(grid_w));
 #if PTZ_SIM_X86_SIMD
-  const bool avx2 = render_simd() && __builtin_cpu_supports("avx2");
+  const bool avx2 = render_uses_avx2();
 #endif
   for (int y = 0; y < h; ++y) {
     row_nodes(grid_u, grid_v, grid_w, y, su.data(), sv.data());
@@ -697,7 +704,7 @@ void CameraRenderer::apply_noise_lut(const cv::Mat& radiance, std::uint64_t fram
   const int w = spec_.width, h = spec_.height;
   const std::uint8_t* lut = noise_lut_.data();
 #if PTZ_SIM_X86_SIMD
-  const bool avx2 = render_simd() && __builtin_cpu_supports("avx2");
+  const bool avx2 = render_uses_avx2();
 #endif
   for (int y = 0; y < h; ++y) {
     const std::uint8_t* in = radiance.ptr<std::uint8_t>(y);

@@ -26,6 +26,8 @@ namespace ptz::sim {
 // its scalar reference paths. Tests switch them off to compare; default on. Process-wide.
 void set_render_simd(bool enabled);
 bool render_simd();
+// True when render_simd() and this CPU runs the AVX2 paths.
+bool render_uses_avx2();
 
 // The true pose of a camera at a time (seconds since scenario start).
 using PoseAt = std::function<Eigen::Isometry3d(double t_s)>;
