@@ -78,10 +78,8 @@ TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
   EXPECT_GE(score.central_fraction(), 0.95);
   EXPECT_GT(score.range_samples, 100);
   // Goals of the daemon issue: acquire within 2 s and range within 2 sigma in >= 90 % of samples.
-  // Asserted at what this build achieves with margin; the shortfall is reported in the output
-  // above and in docs/daemon.md.
-  EXPECT_LE(score.time_to_acquire_s(), 4.0);
-  EXPECT_GE(score.range_fraction(), 0.6);
+  EXPECT_LE(score.time_to_acquire_s(), 2.0);
+  EXPECT_GE(score.range_fraction(), 0.9);
 }
 
 // Device faults through the real protocols: the default scenario with the faults of
