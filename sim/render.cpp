@@ -822,7 +822,6 @@ void CameraRenderer::render(const PoseAt& pose_at, double t_mid, std::uint64_t f
     }
   }
   (void)type;
-  cv::Mat mosaic;
   const cv::Mat* single = &radiance_;
   if (colour) {
     sample_.create(h, w, CV_8UC1);
@@ -840,7 +839,8 @@ void CameraRenderer::render(const PoseAt& pose_at, double t_mid, std::uint64_t f
   }
   // Cloud shadows: a smooth light field, evaluated where each grid ray meets the backdrop.
   if (world_->scenario().world.distractors.cloud_shadows) {
-    cv::Mat light(grid_h_, grid_w_, CV_32FC1);
+    cv::Mat& light = cloud_grid_;
+    light.create(grid_h_, grid_w_, CV_32FC1);
     const Eigen::Matrix3d rot = pose_mid.rotation();
     const Eigen::Vector3d origin = pose_mid.translation();
     for (int j = 0; j < grid_h_; ++j) {
@@ -859,14 +859,18 @@ void CameraRenderer::render(const PoseAt& pose_at, double t_mid, std::uint64_t f
         light.at<float>(j, i) = static_cast<float>(l);
       }
     }
-    cv::Mat full;
     const int gw_px = (grid_w_ - 1) * kGridStepPx + 1, gh_px = (grid_h_ - 1) * kGridStepPx + 1;
-    cv::resize(light, full, cv::Size(gw_px, gh_px), 0, 0, cv::INTER_LINEAR);
-    cv::Mat shaded;
-    single->convertTo(shaded, CV_32F);
-    cv::multiply(shaded, full(cv::Rect(0, 0, w, h)), shaded);
-    shaded.convertTo(mosaic, CV_8U);
-    single = &mosaic;
+    cv::resize(light, cloud_full_, cv::Size(gw_px, gh_px), 0, 0, cv::INTER_LINEAR);
+    // value * light in float, rounded to nearest (even) and saturated: what convertTo(CV_32F),
+    // multiply and convertTo(CV_8U) computed, in one pass and without per-frame buffers.
+    shaded_.create(h, w, CV_8UC1);
+    for (int y = 0; y < h; ++y) {
+      const std::uint8_t* in = single->ptr<std::uint8_t>(y);
+      const float* l = cloud_full_.ptr<float>(y);
+      std::uint8_t* o = shaded_.ptr<std::uint8_t>(y);
+      for (int x = 0; x < w; ++x) o[x] = cv::saturate_cast<std::uint8_t>(static_cast<float>(in[x]) * l[x]);
+    }
+    single = &shaded_;
   }
   const double gain = spec_.brightness_gain * world_->illumination(t_mid);
   apply_noise(*single, gain, frame_index, out);

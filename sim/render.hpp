@@ -105,6 +105,7 @@ class CameraRenderer {
   std::vector<float> grid_u_, grid_v_;      // per frame: panorama coordinates of grid nodes
   cv::Mat map_xy_, map_frac_;               // CV_16SC2, CV_16UC1 remap tables
   cv::Mat sample_, accum_, radiance_;
+  cv::Mat cloud_grid_, cloud_full_, shaded_;  // cloud shadows: light at grid nodes, per pixel; result
   std::vector<std::uint8_t> normals_;       // quantised standard normals (LUT column index)
   std::vector<std::uint8_t> noise_lut_;     // [value][normal] -> output DN
   double noise_lut_gain_ = -1.0;            // gain noise_lut_ was built for
