@@ -281,7 +281,9 @@ struct RealtimeDaemon::Impl {
   }
 
   void slave_vision_loop(int slot) {
-    if (options.vision_realtime_priority > 0) try_realtime(options.vision_realtime_priority);
+    // One below master vision: when both wait for a core, the master frame goes first (the
+    // frame-to-set-point latency runs through it).
+    if (options.vision_realtime_priority > 1) try_realtime(options.vision_realtime_priority - 1);
     drivers::Frame frame;
     while (!stopping.load()) {
       monitor.check_in(slot, now_ns());

@@ -31,8 +31,9 @@ namespace ptz::daemon {
 struct RealtimeOptions {
   double duration_s = 0.0;           // 0: until stop() (SIGTERM)
   // SCHED_FIFO priorities where permitted (0: none): control, bus and camera threads at
-  // realtime_priority; the two vision threads below it, above every normal process (so the
-  // frame-to-set-point latency does not depend on what else the machine runs).
+  // realtime_priority; master vision at vision_realtime_priority, below them and above every
+  // normal process (so the frame-to-set-point latency does not depend on what else the machine
+  // runs); slave vision one below master vision, which the set-point latency runs through.
   int realtime_priority = 20;
   int vision_realtime_priority = 10;
   double master_move_interval_s = 1.0;  // at most one master re-centring move per interval
