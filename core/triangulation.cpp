@@ -485,8 +485,8 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
   r->status = TriangulationStatus::kValid;
   // |x|^2 expanded in the depths (zh^2 = q / 4, |n1 a + n0 b|^2 = m1 + m0 + 2 n0 n1 k):
   // (q (m1 + m0) + |t|^2) / 4 + (q k / 2) n0 n1 + zh (n1 t.a + n0 t.b).
-  const double r2 = (0.25 * (q * (m1 + m0) + tt) + (hq * k * n0) * n1) +
-                    ((zh * tv0) * n1 + (zh * tv1) * n0);
+  const double r2 =
+      (0.25 * (q * (m1 + m0) + tt) + (hq * k * n0) * n1) + ((zh * tv0) * n1 + (zh * tv1) * n0);
   if (!options.compute_covariance) {
     r->range_m = sqrt_nonneg(r2);
     return;
@@ -496,7 +496,8 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
   // 1/|c| appears.
   //   k00c = (sa/2) q n1,  k00v = -(sa/2) q (t.c)(t.a) / n0,  w00 = k00c c + k00v b
   //   k10c = (sb/2) q n0,  k10v = -(sb/2) q (t.c)(t.b) / n1,  w10 = k10c c + k10v a
-  //   alpha = -(sa/2) q (u_num (t.a) / n0 + n1 + n0 k),  beta = (sb/2) q (n0 + n1 k - s_num (t.b) / n1)
+  //   alpha = -(sa/2) q (u_num (t.a) / n0 + n1 + n0 k),  beta = (sb/2) q (n0 + n1 k - s_num (t.b) /
+  //   n1)
   // each as (known) * n + (known) * n' (1/n = n / n^2 with 1/n^2 known before n).
   const double haq = 0.5 * sa * q, hbq = 0.5 * sb * q;
   const double k00c = haq * n1, k10c = hbq * n0;
@@ -529,8 +530,7 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
 // AVX-512VL adds no vector width here, only 32 registers: the scalar formulas above stay in
 // registers (with 16 they spill).
 PTZ_NO_SLP __attribute__((target("avx2,fma,avx512f,avx512vl"), flatten)) Triangulation
-mid2_single_avx512(
-    const Ray& a, const Ray& b, const TriangulationOptions& options) {
+mid2_single_avx512(const Ray& a, const Ray& b, const TriangulationOptions& options) {
   Triangulation r;
   mid2_fast(a, b, options, &r);
   return r;
@@ -543,7 +543,7 @@ PTZ_NO_SLP __attribute__((target("avx2,fma"), flatten)) Triangulation mid2_singl
 }
 #endif
 PTZ_NO_SLP PTZ_FLATTEN Triangulation mid2_single_generic(const Ray& a, const Ray& b,
-                                              const TriangulationOptions& options) {
+                                                         const TriangulationOptions& options) {
   Triangulation r;
   mid2_fast(a, b, options, &r);
   return r;
@@ -570,8 +570,8 @@ namespace {
 // The general path: `flatten` inlines the Eigen expression templates that -O2 would otherwise
 // leave as calls; the DLT's SVD and the non-default covariances stay out of line (noinline).
 template <typename T>
-PTZ_NOINLINE PTZ_FLATTEN TriangulationT<T> triangulate_general(const RayT<T>& a, const RayT<T>& b,
-                                                               const TriangulationOptions& options) {
+PTZ_NOINLINE PTZ_FLATTEN TriangulationT<T> triangulate_general(
+    const RayT<T>& a, const RayT<T>& b, const TriangulationOptions& options) {
   return triangulate_impl(a, b, options);
 }
 }  // namespace
@@ -599,194 +599,59 @@ namespace {
 // lane's status picked by the same checks in the same order. Independent pairs fill the pipeline
 // instead of waiting on one pair's divide/square-root chain. Without AVX2 the batch runs
 // mid2_fast() pair by pair.
-// Four lanes of AVX2; masks are the vector comparisons' integer vectors. (Eight lanes with
-// AVX-512 measured slower here: the divide/square-root unit, not the width, is the limit.)
+// Four lanes with AVX2, eight with AVX-512 (both chosen at run time); masks are the vector
+// comparisons' integer vectors. The divide/square-root unit takes as long for eight lanes as for
+// one (measured here: 8.2 cycles per square root, 4.3 per divide at any width), so the wider
+// blocks halve that cost per pair as well as the multiply-adds.
 typedef double V4 __attribute__((vector_size(32)));
 typedef long long M4 __attribute__((vector_size(32)));
+typedef double V8 __attribute__((vector_size(64)));
+typedef long long M8 __attribute__((vector_size(64)));
 
-// Lane-wise square root: one vsqrtpd. These block helpers carry the AVX2 target themselves (clang
-// checks intrinsics against the function's own target) and are only inlined into the AVX2 batch
-// function.
-template <typename V>
-__attribute__((always_inline, target("avx2,fma"))) inline void sqrtv(const V& x, V* out) {
-  static_assert(sizeof(V) == sizeof(__m256d), "four lanes of double");
-  *out = reinterpret_cast<V>(_mm256_sqrt_pd(reinterpret_cast<__m256d>(x)));
+// Lane-wise square root: one vsqrtpd (clang checks intrinsics against the function's own target,
+// so these carry it).
+__attribute__((always_inline, target("avx2,fma"))) inline void sqrtv(const V4& x, V4* out) {
+  *out = reinterpret_cast<V4>(_mm256_sqrt_pd(reinterpret_cast<__m256d>(x)));
+}
+__attribute__((always_inline, target("avx2,fma,avx512f,avx512vl,avx512dq"))) inline void sqrtv(
+    const V8& x, V8* out) {
+  // The zero-masked form with every lane selected: _mm512_sqrt_pd's undefined pass-through
+  // operand trips GCC 12's -Wmaybe-uninitialized.
+  constexpr __mmask8 kAllLanes = 0xFF;
+  *out = reinterpret_cast<V8>(_mm512_maskz_sqrt_pd(kAllLanes, reinterpret_cast<__m512d>(x)));
 }
 
-// One field of kN consecutive rays as a vector, built as one expression (element stores into
-// vectors in memory would stall on store forwarding).
-template <typename V, size_t... kI>
-__attribute__((always_inline, target("avx2,fma"))) inline void gather(const Ray* r, size_t offset,
-                                                  std::index_sequence<kI...>, V* out) {
-  *out = V{reinterpret_cast<const double*>(r + kI)[offset]...};
-}
+#define PTZ_MID2_BLOCK_TARGET "avx2,fma"
+#define PTZ_MID2_BLOCK mid2_block_avx2
+#define PTZ_MID2_GATHER gather_avx2
+#include "core/triangulation_block.inc"
+#undef PTZ_MID2_BLOCK_TARGET
+#undef PTZ_MID2_BLOCK
+#undef PTZ_MID2_GATHER
+#define PTZ_MID2_BLOCK_TARGET "avx2,fma,avx512f,avx512vl,avx512dq"
+#define PTZ_MID2_BLOCK mid2_block_avx512
+#define PTZ_MID2_GATHER gather_avx512
+#include "core/triangulation_block.inc"
+#undef PTZ_MID2_BLOCK_TARGET
+#undef PTZ_MID2_BLOCK
+#undef PTZ_MID2_GATHER
 
-template <typename V, typename M>
-__attribute__((always_inline, target("avx2,fma"))) inline void mid2_block(const Ray* ra, const Ray* rb,
-                                                      Triangulation* out,
-                                                      const TriangulationOptions& options) {
-  constexpr int kN = static_cast<int>(sizeof(V) / sizeof(double));
-  using V4 = V;  // the formulas below read as in the four-lane original
-  using M4 = M;
-  const auto lanes = std::make_index_sequence<kN>{};
-  static_assert(sizeof(Ray) == 7 * sizeof(double), "Ray: origin, direction, sigma");
-  V4 oa[3], da[3], ob[3], db[3];
-  for (size_t k = 0; k < 3; ++k) {
-    gather(ra, k, lanes, &oa[k]);
-    gather(ra, 3 + k, lanes, &da[k]);
-    gather(rb, k, lanes, &ob[k]);
-    gather(rb, 3 + k, lanes, &db[k]);
-  }
-  V4 sa, sb;
-  gather(ra, 6, lanes, &sa);
-  gather(rb, 6, lanes, &sb);
-  const V4 zero = V4{} * 0.0;
-  const V4 one = zero + 1.0, half = zero + 0.5;
-  const double eps = std::numeric_limits<double>::epsilon();
-  // ray_ok(): finite (x - x == 0), sigma >= 0, non-zero direction; then non-coincident origins.
-  V4 fin_a = (oa[0] - oa[0]) + (oa[1] - oa[1]) + (oa[2] - oa[2]);
-  fin_a += (da[0] - da[0]) + (da[1] - da[1]) + (da[2] - da[2]);
-  fin_a += sa - sa;
-  V4 fin_b = (ob[0] - ob[0]) + (ob[1] - ob[1]) + (ob[2] - ob[2]);
-  fin_b += (db[0] - db[0]) + (db[1] - db[1]) + (db[2] - db[2]);
-  fin_b += sb - sb;
-  const V4 na2 = da[0] * da[0] + da[1] * da[1] + da[2] * da[2];
-  const V4 nb2 = db[0] * db[0] + db[1] * db[1] + db[2] * db[2];
-  const V4 t[3] = {ob[0] - oa[0], ob[1] - oa[1], ob[2] - oa[2]};
-  const V4 t2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2];
-  const M4 input_ok = (fin_a == zero) & (fin_b == zero) & (sa >= zero) & (sb >= zero) &
-                      (na2 > zero) & (nb2 > zero) & (t2 > zero) & ((t2 - t2) == zero);
-  // unit(): directions within 4 eps of unit length are used as they are.
-  const V4 tol = zero + 4.0 * eps;
-  const M4 a_unit = ~((na2 - one > tol) | (one - na2 > tol));
-  const M4 b_unit = ~((nb2 - one > tol) | (one - nb2 > tol));
-  V4 v0[3] = {da[0], da[1], da[2]}, v1[3] = {db[0], db[1], db[2]};
-  // The divide/square-root unit is the bottleneck: normalise only when a lane needs it.
-  bool all_unit = true;
-  for (int l = 0; l < kN; ++l) all_unit = all_unit && a_unit[l] != 0 && b_unit[l] != 0;
-  if (!all_unit) {
-    V4 na, nb;
-    sqrtv(na2, &na);
-    sqrtv(nb2, &nb);
-    for (int k = 0; k < 3; ++k) {
-      v0[k] = a_unit ? da[k] : da[k] / na;
-      v1[k] = b_unit ? db[k] : db[k] / nb;
-    }
-  }
-  const V4 c[3] = {v0[1] * v1[2] - v0[2] * v1[1], v0[2] * v1[0] - v0[0] * v1[2],
-                   v0[0] * v1[1] - v0[1] * v1[0]};
-  const V4 c2 = c[0] * c[0] + c[1] * c[1] + c[2] * c[2];
-  const V4 d = v0[0] * v1[0] + v0[1] * v1[1] + v0[2] * v1[2];
-  V4 cn;
-  sqrtv(c2, &cn);
-  const M4 not_parallel = c2 > zero + kParallelEps * kParallelEps * eps * eps;
-  const V4 inv_c2 = one / c2;
-  const V4 txv1[3] = {t[1] * v1[2] - t[2] * v1[1], t[2] * v1[0] - t[0] * v1[2],
-                      t[0] * v1[1] - t[1] * v1[0]};
-  const V4 txv0[3] = {t[1] * v0[2] - t[2] * v0[1], t[2] * v0[0] - t[0] * v0[2],
-                      t[0] * v0[1] - t[1] * v0[0]};
-  const V4 s_num = txv1[0] * c[0] + txv1[1] * c[1] + txv1[2] * c[2];
-  const V4 u_num = txv0[0] * c[0] + txv0[1] * c[1] + txv0[2] * c[2];
-  V4 l0, l1;  // Mid2 depths by the law of sines
-  sqrtv(V4((txv1[0] * txv1[0] + txv1[1] * txv1[1] + txv1[2] * txv1[2]) * inv_c2), &l0);
-  sqrtv(V4((txv0[0] * txv0[0] + txv0[1] * txv0[1] + txv0[2] * txv0[2]) * inv_c2), &l1);
-  V4 x[3];
-  for (int k = 0; k < 3; ++k) x[k] = half * (l0 * v0[k] + t[k] + l1 * v1[k]);
-  const V4 xv0 = x[0] * v0[0] + x[1] * v0[1] + x[2] * v0[2];
-  const V4 xv1 = x[0] * v1[0] + x[1] * v1[1] + x[2] * v1[2];
-  const V4 tv1 = t[0] * v1[0] + t[1] * v1[1] + t[2] * v1[2];
-  const M4 in_front = (s_num > zero) & (u_num > zero) & (xv0 > zero) & (xv1 - tv1 > zero);
-  const V4 sigma_p2 = sa * sa + sb * sb;
-  // Thresholds in double, as in mid2_fast().
-  const V4 min_rad2 = zero + options.min_parallax_rad * options.min_parallax_rad;
-  const V4 sig_thr2 = (zero + options.min_parallax_sigmas * options.min_parallax_sigmas) * sigma_p2;
-  const V4 tan_min2 = min_rad2 > sig_thr2 ? min_rad2 : sig_thr2;
-  const M4 low = ~(c2 >= zero + kPrecisionParallaxEps * kPrecisionParallaxEps * eps * eps) |
-                 ((d > zero) & (c2 < d * d * tan_min2));
-  const V4 r2 = x[0] * x[0] + x[1] * x[1] + x[2] * x[2];
-
-  // The covariance of mid2_fast(), lane-wise (garbage in lanes that are not valid; never stored).
-  V4 cov[6] = {};
-  V4 range, range_sigma = zero + std::numeric_limits<double>::quiet_NaN();
-  if (options.compute_covariance) {
-    const V4 inv_r2 = one / r2;
-    const V4 inv_cn = cn * inv_c2;
-    const V4 inv_l0l1 = one / (l0 * l1);  // one divide for both reciprocals
-    const V4 inv_l0 = l1 * inv_l0l1, inv_l1 = l0 * inv_l0l1;
-    const V4 tv0 = t[0] * v0[0] + t[1] * v0[1] + t[2] * v0[2];
-    const V4 tc = (t[0] * c[0] + t[1] * c[1] + t[2] * c[2]) * inv_cn;
-    const V4 te0 = u_num * inv_cn, te1 = s_num * inv_cn;
-    const V4 h0c = -tc * tv0 * inv_l1 * inv_c2;
-    const V4 h0e = -(te0 * tv0 * inv_l1 * inv_cn + l1 * d) * inv_cn;
-    const V4 g1c = -tc * tv1 * inv_l0 * inv_c2;
-    const V4 g1e = (l0 * d - te1 * tv1 * inv_l0 * inv_cn) * inv_cn;
-    const V4 ha = half * sa, hb = half * sb;
-    const V4 k00c = ha * l0 * inv_cn, k00v = ha * h0c, k10c = hb * l1 * inv_cn, k10v = hb * g1c;
-    const V4 alpha = ha * (h0e - l0 * inv_cn), beta = hb * (l1 * inv_cn + g1e);
-    const V4 a2 = alpha * alpha, b2 = beta * beta;
-    V4 w00[3], w10[3], a2v1[3], b2v0[3];
-    for (int k = 0; k < 3; ++k) {
-      w00[k] = k00c * c[k] + k00v * v1[k];
-      w10[k] = k10c * c[k] + k10v * v0[k];
-      a2v1[k] = a2 * v1[k];
-      b2v0[k] = b2 * v0[k];
-    }
-    int e = 0;
-    for (int i = 0; i < 3; ++i) {
-      for (int j = i; j < 3; ++j) {
-        cov[e++] = w00[i] * w00[j] + w10[i] * w10[j] + a2v1[i] * v1[j] + b2v0[i] * v0[j];
-      }
-    }
-    const V4 p0 = x[0] * w00[0] + x[1] * w00[1] + x[2] * w00[2];
-    const V4 p2 = x[0] * w10[0] + x[1] * w10[1] + x[2] * w10[2];
-    const V4 p1 = alpha * xv1, p3 = beta * xv0;
-    sqrtv(V4((p0 * p0 + p1 * p1 + p2 * p2 + p3 * p3) * inv_r2), &range_sigma);
-  }
-  sqrtv(r2, &range);
-
-  // Every output field selected lane-wise, then stored without a branch (lanes of one block mix
-  // valid and invalid results at random in low-parallax scenes: branches would mispredict).
-  const M4 all_valid = input_ok & not_parallel & in_front & ~low;
-  const M4 has_point = input_ok & not_parallel;
-  const V4 nan = zero + std::numeric_limits<double>::quiet_NaN();
-  const auto code = [](TriangulationStatus s) { return static_cast<double>(static_cast<int>(s)); };
-  const V4 status =
-      input_ok ? (not_parallel ? (in_front ? (low ? zero + code(TriangulationStatus::kLowParallax)
-                                                  : zero + code(TriangulationStatus::kValid))
-                                           : zero + code(TriangulationStatus::kBehindCamera))
-                               : zero + code(TriangulationStatus::kParallel))
-               : zero + code(TriangulationStatus::kInvalidInput);
-  V4 point[3];
-  for (int k = 0; k < 3; ++k) point[k] = has_point ? oa[k] + x[k] : nan;
-  const V4 sin_out = input_ok ? cn : nan, cos_out = input_ok ? d : nan;
-  const V4 range_out = all_valid ? range : nan, sigma_out = all_valid ? range_sigma : nan;
-  for (int e = 0; e < 6; ++e) cov[e] = all_valid ? cov[e] : zero;
-  // Unrolled: lane indices become constants (extracts instead of indexed loads).
-#pragma GCC unroll 8
-  for (int l = 0; l < kN; ++l) {
-    Triangulation& r = out[l];
-    r.status = static_cast<TriangulationStatus>(static_cast<int>(status[l]));
-    r.point = Eigen::Vector3d(point[0][l], point[1][l], point[2][l]);
-    r.range_m = range_out[l];
-    r.range_sigma_m = sigma_out[l];
-    r.sin_parallax = sin_out[l];
-    r.cos_parallax = cos_out[l];
-    r.grazing_rad = std::numeric_limits<double>::quiet_NaN();
-    const double c00 = cov[0][l], c01 = cov[1][l], c02 = cov[2][l];
-    const double c11 = cov[3][l], c12 = cov[4][l], c22 = cov[5][l];
-    r.covariance << c00, c01, c02, c01, c11, c12, c02, c12, c22;
-  }
-}
-
-// Returns the number of pairs done (whole blocks).
-__attribute__((target("avx2,fma"))) size_t mid2_batch_avx2(const Ray* a, const Ray* b,
-                                                            Triangulation* out, size_t n,
-                                                            const TriangulationOptions& options) {
+// Returns the number of pairs done (whole blocks). noinline: clang's `flatten` on
+// triangulate_batch() would otherwise inline these into baseline-ISA code (SSE2 halves).
+PTZ_NOINLINE PTZ_FLATTEN __attribute__((target("avx2,fma"))) size_t mid2_batch_avx2(
+    const Ray* a, const Ray* b, Triangulation* out, size_t n, const TriangulationOptions& options) {
   constexpr size_t kN = 4;
-  for (size_t k = 0; k + kN <= n; k += kN) mid2_block<V4, M4>(a + k, b + k, out + k, options);
+  for (size_t k = 0; k + kN <= n; k += kN) mid2_block_avx2<V4, M4>(a + k, b + k, out + k, options);
   return n / kN * kN;
 }
-
+PTZ_NOINLINE PTZ_FLATTEN __attribute__((target("avx2,fma,avx512f,avx512vl,avx512dq"))) size_t
+mid2_batch_avx512(const Ray* a, const Ray* b, Triangulation* out, size_t n,
+                  const TriangulationOptions& options) {
+  constexpr size_t kN = 8;
+  for (size_t k = 0; k + kN <= n; k += kN)
+    mid2_block_avx512<V8, M8>(a + k, b + k, out + k, options);
+  return n / kN * kN;
+}
 
 }  // namespace
 #endif
@@ -801,8 +666,14 @@ PTZ_FLATTEN void triangulate_batch(std::span<const RayT<T>> a, std::span<const R
   if constexpr (std::is_same_v<T, double>) {
     if (options.method == TriangulationMethod::kMid2) {
       static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+      static const bool avx512 = avx2 && __builtin_cpu_supports("avx512f") &&
+                                 __builtin_cpu_supports("avx512vl") &&
+                                 __builtin_cpu_supports("avx512dq");
+      // Eight-lane blocks, then at most one four-lane block, then single calls.
+      if (avx512) done = mid2_batch_avx512(a.data(), b.data(), out.data(), n, options);
       if (avx2) {
-        done = mid2_batch_avx2(a.data(), b.data(), out.data(), n, options);
+        done +=
+            mid2_batch_avx2(a.data() + done, b.data() + done, out.data() + done, n - done, options);
       }
     }
   }

@@ -390,14 +390,17 @@ TEST(Triangulation, FloatAgreesWithDouble) {
   EXPECT_NEAR(f.range_sigma_m, d.range_sigma_m, 1e-3 * d.range_sigma_m);
 }
 
-// triangulate_batch() (vectorised Mid2 blocks plus a scalar tail) gives what triangulate() gives
-// pair by pair: the same status, and the same numbers to rounding, including every invalid case.
+// triangulate_batch() (vectorised Mid2 blocks of 8 and 4 lanes plus single calls) gives what
+// triangulate() gives pair by pair: the same status, and the same numbers to rounding, including
+// every invalid case.
 TEST(Triangulation, BatchMatchesSingleCalls) {
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   std::vector<Ray> a, b;
   const Eigen::Vector3d o0(1000.0, -2000.0, 50.0);
-  for (int i = 0; i < 403; ++i) {  // not a multiple of the block size
+  // 407 = 50 x 8 + 4 + 3: eight-lane blocks, one four-lane block and single calls with AVX-512
+  // (101 four-lane blocks and single calls with AVX2 only).
+  for (int i = 0; i < 407; ++i) {
     const Eigen::Vector3d target = o0 + Eigen::Vector3d(u(rng), u(rng) + 2.0, u(rng)) * 500.0;
     const Eigen::Vector3d o1 = o0 + Eigen::Vector3d(u(rng), u(rng), u(rng)) * 3.0;
     Ray ra = ray_to(o0, target, 1e-4 * (1.0 + u(rng)));
