@@ -97,7 +97,7 @@ class CameraRenderer {
   CameraSpec spec_;
   const World* world_;
   const Panorama* pano_;
-  int camera_index_;
+  [[maybe_unused]] int camera_index_;  // (the noise seed is derived from it at construction)
   RenderOptions options_;
   std::unique_ptr<core::CameraModel> model_;
   int grid_w_ = 0, grid_h_ = 0;
