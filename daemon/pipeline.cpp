@@ -114,6 +114,7 @@ const tracking::Track* TrackingPipeline::selected_track() const {
 }
 
 bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposure_ns) {
+  template_for_.reset();  // set below when the selected track is detected in this frame
   std::optional<Eigen::Matrix3d> world_from_camera;
   std::optional<core::JointAngles> joints;
   core::JointAngles master_now;
@@ -146,8 +147,6 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
   const cv::Mat grey_full = grey_ok ? spare_snapshot_image_ : image;  // header: survives the swap
 
   tracking::MasterView view{models_.master_camera.get(), *world_from_camera};
-  std::optional<std::uint64_t> template_for;  // the selected track, when detected in this frame
-  cv::Rect2d template_box;
   {
     std::lock_guard lock(state_mutex_);
     tracker_.update(exposure_ns, *detections_, &view);
@@ -173,8 +172,8 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
     master_goal_.reset();
     if (const tracking::Track* track = selected_track()) {
       if (track->detection_index >= 0) {
-        template_for = track->id;
-        template_box = (*detections_)[static_cast<size_t>(track->detection_index)].box_px;
+        template_for_ = track->id;
+        template_box_ = (*detections_)[static_cast<size_t>(track->detection_index)].box_px;
       }
       const tracking::MoveRequest move = tracking::check_region(
           *track, *models_.master_camera, *world_from_camera, options_.master_region);
@@ -186,16 +185,21 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
     }
     publish_control_input();
   }
-  if (!template_for) return true;
+  template_source_ = grey_full;
+  template_frame_size_ = image.size();
+  return true;
+}
 
-  // A fresh template of the target for the slave locator, from this frame (outside the lock).
-  cv::resize(detector_.blob_mask(), mask_full_, image.size(), 0, 0, cv::INTER_NEAREST);
+void TrackingPipeline::cut_master_template() {
+  if (!template_for_) return;
+  // From the last frame's blob mask and grey, outside the lock.
+  cv::resize(detector_.blob_mask(), mask_full_, template_frame_size_, 0, 0, cv::INTER_NEAREST);
   tracking::TargetTemplate fresh = tracking::make_target_template(
-      grey_full, mask_full_, template_box, models_.master_camera->pinhole().fx);
+      template_source_, mask_full_, template_box_, models_.master_camera->pinhole().fx);
   std::lock_guard lock(state_mutex_);
   template_ = std::move(fresh);
-  template_track_ = *template_for;
-  return true;
+  template_track_ = *template_for_;
+  template_for_.reset();
 }
 
 bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t exposure_ns) {

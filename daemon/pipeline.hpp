@@ -119,8 +119,11 @@ class TrackingPipeline {
   void on_slave_joints(std::int64_t measured_at_ns, const core::JointAngles& joints);
 
   // Master vision: detection, tracking, selection. Frames whose pose is unknown are skipped
-  // (returns false).
+  // (returns false). Then, from the same thread with `image` still valid, cut_master_template():
+  // the slave locator's template is cut after the control input is out, off the set-point's path.
   bool on_master_frame(const cv::Mat& image, std::int64_t exposure_ns);
+  // A fresh template of the selected target from the last master frame, if it was detected there.
+  void cut_master_template();
   // Slave vision: locate the selected target, close the loop, triangulate. False when there is no
   // selected target or no pose for this exposure.
   bool on_slave_frame(const cv::Mat& slave_gray, std::int64_t exposure_ns);
@@ -197,6 +200,12 @@ class TrackingPipeline {
   tracking::Detector detector_;
   const std::vector<tracking::Detection>* detections_ = nullptr;
   cv::Mat mask_full_, spare_snapshot_image_;
+  // The template to cut from the last master frame (vision thread only): for which track, where,
+  // and the frame's full-resolution grey (a header onto its snapshot).
+  std::optional<std::uint64_t> template_for_;
+  cv::Rect2d template_box_;
+  cv::Mat template_source_;
+  cv::Size template_frame_size_;
   tracking::PixelFormat master_format_ = tracking::PixelFormat::kMono8;
 
   // Slave vision thread only.

@@ -249,6 +249,7 @@ struct RealtimeDaemon::Impl {
         }
         estimate_ready.notify_one();
       }
+      pipeline->cut_master_template();  // after the control thread has its estimate
       std::lock_guard lock(open_mutex);
       take_range();  // this master frame may complete the open slave sample's range
     }

@@ -219,6 +219,7 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
     if (is_master) {
       ++summary.master_frames;
       pipeline.on_master_frame(image, frame.exposure_mid_ns);
+      pipeline.cut_master_template();
       take_range();
       // Centroid error of the selected track's detection against the truth in this frame.
       if (const auto sel = pipeline.selected()) {
