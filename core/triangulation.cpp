@@ -367,16 +367,19 @@ inline TriangulationT<T> triangulate_impl(const RayT<T>& ray_a, const RayT<T>& r
 // Mid2 in double: the default method's fast path (docs/geometry.md, "Fast path"). The same
 // quantities as triangulate_impl() + mid2_covariance(), with the work cut to what the result
 // needs:
-//  - three divide/square-root rounds instead of twelve scalar operations: 1/|c|^2; one packed
-//    square root for both depths (1/|c| = |c| / |c|^2, no divide); one packed reciprocal of the
-//    depths; one packed square root for the range and its sigma (sigma_r^2 = sum (x.w)^2 / |x|^2,
-//    so u = x / r is never formed);
+//  - divides and square roots: 1/|c|^2 and |c| together with one packed square root and one
+//    packed reciprocal of |t x b|^2, |t x a|^2 (1/|c| = |c| / |c|^2, 1/|t x a| = |t x a| /
+//    |t x a|^2); one divide 1/|x|^2 and one packed square root for the range and its sigma
+//    (sigma_r^2 = sum (x.w)^2 / |x|^2, so u = x / r is never formed);
+//  - every covariance coefficient in q = 1/|c|^2 and the depths' norms (no 1/|c|), and x.a, x.b,
+//    |x|^2 expanded in the depths, so nothing waits for x itself;
 //  - the tangent basis identities e0 = v0 x c_hat = (k v0 - v1) / |c| and e1 = v1 x c_hat =
 //    (v0 - k v1) / |c| (unit v0, v1): with g0.e0 = -l0 k / |c| and h1.e1 = l1 k / |c| the v0 part
 //    of w01 and the v1 part of w11 cancel exactly, so w01 = alpha v1 and w11 = beta v0 and the
-//    covariance is w00 w00^T + w10 w10^T + alpha^2 v1 v1^T + beta^2 v0 v0^T;
-//  - x.v0 and x.v1 of the cheirality test are reused for the range sigma.
-// Compiled twice: with AVX2+FMA (chosen at run time) and for the baseline ISA.
+//    covariance is w00 w00^T + w10 w10^T + alpha^2 v1 v1^T + beta^2 v0 v0^T (its columns as
+//    four-lane vectors).
+// Compiled three times: AVX-512VL (for its 32 registers), AVX2+FMA (chosen at run time) and the
+// baseline ISA.
 namespace {
 #if defined(__SSE2__)
 #define PTZ_TRIANGULATION_FAST_MID2 1

@@ -33,7 +33,8 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
   const V4 zero = V4{} * 0.0;
   const V4 one = zero + 1.0, half = zero + 0.5;
   const double eps = std::numeric_limits<double>::epsilon();
-  // ray_ok(): finite (x - x == 0), sigma >= 0, non-zero direction; then non-coincident origins.
+  // ray_ok(): finite (x - x == 0), sigma >= 0, non-zero direction whose squared norm is finite
+  // (as in mid2_fast()); then non-coincident origins.
   V4 fin_a = (oa[0] - oa[0]) + (oa[1] - oa[1]) + (oa[2] - oa[2]);
   fin_a += (da[0] - da[0]) + (da[1] - da[1]) + (da[2] - da[2]);
   fin_a += sa - sa;
@@ -45,7 +46,8 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
   const V4 t[3] = {ob[0] - oa[0], ob[1] - oa[1], ob[2] - oa[2]};
   const V4 t2 = t[0] * t[0] + t[1] * t[1] + t[2] * t[2];
   const M4 input_ok = (fin_a == zero) & (fin_b == zero) & (sa >= zero) & (sb >= zero) &
-                      (na2 > zero) & (nb2 > zero) & (t2 > zero) & ((t2 - t2) == zero);
+                      (na2 > zero) & (nb2 > zero) & ((na2 - na2) == zero) & ((nb2 - nb2) == zero) &
+                      (t2 > zero) & ((t2 - t2) == zero);
   // unit(): directions within 4 eps of unit length are used as they are.
   const V4 tol = zero + 4.0 * eps;
   const M4 a_unit = ~((na2 - one > tol) | (one - na2 > tol));

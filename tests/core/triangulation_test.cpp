@@ -415,6 +415,7 @@ TEST(Triangulation, BatchMatchesSingleCalls) {
       case 6: rb.direction = (rb.origin - target).normalized(); break;  // behind
       case 7: rb.sigma_rad = -1.0; break;
       case 8: rb.direction = (ra.direction + 1e-7 * perpendicular(ra.direction)).normalized(); break;
+      case 9: rb.direction *= 1e200; break;  // finite, but its squared norm overflows
       default: break;
     }
     a.push_back(ra);
