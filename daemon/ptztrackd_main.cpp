@@ -18,10 +18,12 @@
 namespace {
 
 constexpr const char* kRelease = "0.1.0";
+constexpr long kMaxOpencvThreads = 64;
 
 void usage(std::ostream& out) {
   out << "usage: ptztrackd --config FILE [--duration S] [--track-log FILE] [--record DIR]\n"
          "                 [--record-root DIR] [--rt-priority N] [--vision-rt-priority N]\n"
+         "                 [--opencv-threads N]\n"
          "                 run the rig (until SIGTERM, or for S seconds, then print a summary)\n"
          "       ptztrackd --check-config FILE   validate FILE and exit (0 if valid)\n"
          "       ptztrackd --simulate SCENARIO [--duration S]\n"
@@ -160,6 +162,14 @@ int main(int argc, char** argv) {
       }
       (arg == "--rt-priority" ? rt.realtime_priority : rt.vision_realtime_priority) =
           static_cast<int>(p);
+    } else if (arg == "--opencv-threads" && i + 1 < argc) {
+      char* end = nullptr;
+      const long n = std::strtol(argv[++i], &end, 10);
+      if (*end != '\0' || n < 0 || n > kMaxOpencvThreads) {
+        std::cerr << "ptztrackd: --opencv-threads needs 0.." << kMaxOpencvThreads << "\n";
+        return 2;
+      }
+      rt.opencv_threads = static_cast<int>(n);
     } else if (arg == "--version") {
       std::cout << "ptztrackd " << kRelease << "\n";
       return 0;

@@ -19,6 +19,7 @@
 #include <thread>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core/utility.hpp>
 
 #include "control/axis_limiter.hpp"
 #include "core/angles.hpp"
@@ -891,6 +892,7 @@ struct RealtimeDaemon::Impl {
     const int s_ctl = monitor.add("control", gap, t);
     const int s_io = monitor.add("io", gap, t);
     mode.store(static_cast<int>(Mode::kTracking));
+    cv::setNumThreads(options.opencv_threads > 0 ? options.opencv_threads : -1);  // -1: default
     threads.emplace_back([=, this] {
       capture_loop(hardware.master.camera.get(), 0, &master_box, &last_master_frame_ns, s_cap_m);
     });

@@ -36,6 +36,10 @@ struct RealtimeOptions {
   // runs); slave vision one below master vision, which the set-point latency runs through.
   int realtime_priority = 20;
   int vision_realtime_priority = 10;
+  // OpenCV's worker threads (cv::setNumThreads; 0: its default pool). 1: each vision thread runs
+  // its OpenCV calls itself. The two vision threads already fill a 2-core rig computer, and pool
+  // workers would inherit a vision thread's SCHED_FIFO priority and spin waiting for work.
+  int opencv_threads = 1;
   double master_move_interval_s = 1.0;  // at most one master re-centring move per interval
   double camera_lost_after_s = 0.5;  // no frame for this long: hold the slave, report the fault
   std::string track_log;             // write every TRACK line here as well ("" = no)
