@@ -90,6 +90,16 @@ void EgoBackground::anchor(const Eigen::Matrix3d& world_from_keyframe) {
   last_keyframe_from_camera_.setZero();  // force new maps
 }
 
+namespace {
+// A `size` view into `storage`, which is (re)allocated only when too small: at least `canvas`.
+cv::Mat roi_view(cv::Mat* storage, const cv::Size& canvas, const cv::Size& size, int type) {
+  if (storage->type() != type || storage->cols < size.width || storage->rows < size.height) {
+    storage->create(std::max(canvas.height, size.height), std::max(canvas.width, size.width), type);
+  }
+  return (*storage)(cv::Rect(0, 0, size.width, size.height));
+}
+}  // namespace
+
 void EgoBackground::update_maps(const Eigen::Matrix3d& keyframe_from_camera) {
   // Image -> canvas on the cached image grid rays.
   grid_.create(image_layout_.rows(), image_layout_.cols(), CV_32FC2);
@@ -120,6 +130,7 @@ void EgoBackground::update_maps(const Eigen::Matrix3d& keyframe_from_camera) {
   if (!footprint_inside_canvas()) return;
 
   // Canvas ROI -> image.
+  canvas_to_image_ = roi_view(&canvas_to_image_storage_, canvas_size_, roi_.size(), CV_32FC2);
   const Eigen::Matrix3d camera_from_keyframe = keyframe_from_camera.transpose();
   fill_grid_map(
       roi_, options_.map_grid_step_px,
@@ -128,7 +139,7 @@ void EgoBackground::update_maps(const Eigen::Matrix3d& keyframe_from_camera) {
         return camera_.project(d);
       },
       &canvas_to_image_, &grid_);
-  roi_valid_.create(roi_.size(), CV_8UC1);
+  roi_valid_ = roi_view(&roi_valid_storage_, canvas_size_, roi_.size(), CV_8UC1);
   const float wmax = static_cast<float>(camera_.size().width - 1);
   const float hmax = static_cast<float>(camera_.size().height - 1);
   for (int y = 0; y < roi_.height; ++y) {
@@ -224,6 +235,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
       cv::convertMaps(image_to_canvas_, cv::noArray(), fixed_b1_, fixed_b2_, CV_16SC2);
       fixed_maps_valid_ = true;
     }
+    warped_ = roi_view(&warped_storage_, canvas_size_, roi_.size(), CV_8UC1);
     if (fixed_maps_valid_) {
       cv::remap(gray, warped_, fixed_a1_, fixed_a2_, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
     } else {

@@ -73,6 +73,9 @@ class EgoBackground final : public BackgroundModel {
   bool maps_reused_ = false;
   cv::Mat warped_;  // CV_8UC1, roi size
   cv::Mat grid_;
+  // Canvas-sized buffers the roi-sized maps above are views into: a moving master changes the
+  // roi every frame, and a fresh buffer each time costs page faults (milliseconds here).
+  cv::Mat canvas_to_image_storage_, roi_valid_storage_, warped_storage_;
 };
 
 }  // namespace ptz::tracking

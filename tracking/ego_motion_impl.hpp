@@ -22,7 +22,7 @@ struct GridLayout {
 
 // Bilinear interpolation of a CV_32FC2 grid (layout above) to a dense CV_32FC2 map of roi.size().
 inline void interpolate_grid(const cv::Mat& grid, const GridLayout& layout, cv::Mat* map) {
-  cv::Mat full;
+  thread_local cv::Mat full;  // reused: a fresh buffer per call costs page faults
   cv::resize(grid, full, cv::Size(layout.cols() * layout.step, layout.rows() * layout.step), 0, 0,
              cv::INTER_LINEAR);
   full(cv::Rect(layout.step, layout.step, layout.roi.width, layout.roi.height)).copyTo(*map);
