@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstring>
 #include <stdexcept>
 
@@ -13,6 +14,10 @@ constexpr TimeNs kLookaheadNs = 300'000'000;  // read this far ahead of the repl
 constexpr TimeNs kLoaderPollNs = 5'000'000;
 constexpr TimeNs kFirstFrameLookaheadNs = 10'000'000'000;
 constexpr TimeNs kMaxLateNs = 100'000'000;  // a frame this late is skipped, not served
+// Encoder samples are interpolated only across gaps and steps this small (not across a pause in
+// the recording, nor across a wrap of the angle).
+constexpr TimeNs kMaxInterpolationGapNs = 50'000'000;
+constexpr double kMaxInterpolationStepRad = 0.5;
 
 TimeNs steady_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(
@@ -193,6 +198,19 @@ bool ReplaySource::axis_sample(size_t axis, TimeNs now, AxisSamplePayload* out) 
   }
   if (!s.current) return false;
   *out = *s.current->axis();
+  // Between two samples: the position at `now`, interpolated. Held, a 250 Hz recording would lag
+  // up to a sample period (4 mrad at 1 rad/s), on top of the replaying daemon's own bus delay.
+  if (!s.pending.empty()) {
+    const AxisSamplePayload& next = *s.pending.front()->axis();
+    const TimeNs t0 = replay_time(s.current->header.time_ns);
+    const TimeNs t1 = replay_time(s.pending.front()->header.time_ns);
+    if (t1 > t0 && t1 - t0 <= kMaxInterpolationGapNs &&
+        std::abs(next.position_rad - out->position_rad) < kMaxInterpolationStepRad) {
+      const double f = static_cast<double>(now - t0) / static_cast<double>(t1 - t0);
+      out->position_rad += f * (next.position_rad - out->position_rad);
+      out->velocity_rad_s += f * (next.velocity_rad_s - out->velocity_rad_s);
+    }
+  }
   return true;
 }
 

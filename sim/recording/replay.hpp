@@ -59,7 +59,8 @@ class ReplaySource {
   // `exposure_mid_ns`: the served frame's recorded exposure mid-point on the replay's time line.
   bool fill_frame(size_t camera, std::uint8_t* out, int width, int height, TimeNs now,
                   TimeNs* exposure_mid_ns = nullptr);
-  // Axis i: the newest sample due at `now`. False before the first.
+  // Axis i: the newest sample due at `now`, its position and velocity interpolated towards the
+  // next one when `now` lies between them. False before the first.
   bool axis_sample(size_t axis, TimeNs now, AxisSamplePayload* out);
 
   // Everything read has been served (the end of the recording, or its damage, is behind `now`).

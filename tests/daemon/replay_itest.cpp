@@ -110,6 +110,21 @@ void compare_tracks(const char* what, const std::vector<json>& first,
   EXPECT_GE(double(range_ok) / compared, 0.9);
 }
 
+// `ptztrack-sim --replay recording` serving a fresh ptztrackd for `seconds`; its TRACK lines go
+// to tracks<run>.jsonl. Commands must reach the replayed drives and be logged, not obeyed.
+void replay_into_a_fresh_daemon(const Rig& rig, const fs::path& recording, const char* seconds,
+                                const std::string& run) {
+  Child replay({kBin + "ptztrack-sim", "--replay", recording.string()}, rig.dir, "replay" + run);
+  ASSERT_TRUE(replay.wait_stderr("drive slave_tilt:", 90.0)) << read_file(replay.err);
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", seconds,
+                "--track-log", (rig.dir / ("tracks" + run + ".jsonl")).string()},
+               rig.dir, "daemon" + run);
+  ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
+  kill(replay.pid, SIGINT);
+  replay.wait_exit(30.0);
+  EXPECT_NE(read_file(replay.err).find("not obeyed"), std::string::npos) << read_file(replay.err);
+}
+
 TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
   PTZ_RUN_IN_NETNS("RecordReplay.ReplayingARecordingReproducesTheDaemonsTrackOutput");
   Rig rig;
@@ -152,18 +167,8 @@ TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
     EXPECT_NE(reader.manifest().value("config_toml", "").find("[master.camera]"), std::string::npos);
   }
 
-  {
-    Child replay({kBin + "ptztrack-sim", "--replay", sim_rec.string()}, rig.dir, "replay");
-    ASSERT_TRUE(replay.wait_stderr("drive slave_tilt:", 90.0)) << read_file(replay.err);
-    Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "36",
-                  "--track-log", (rig.dir / "tracks2.jsonl").string()},
-                 rig.dir, "daemon2");
-    ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
-    kill(replay.pid, SIGINT);
-    replay.wait_exit(30.0);
-    // Commands reached the replayed drives and were logged, not obeyed.
-    EXPECT_NE(read_file(replay.err).find("not obeyed"), std::string::npos) << read_file(replay.err);
-  }
+  replay_into_a_fresh_daemon(rig, sim_rec, "36", "2");
+  if (HasFatalFailure()) return;
   fs::remove_all(sim_rec);
 
   compare_tracks("simulator recording", read_tracks(rig.dir / "tracks1.jsonl"),
@@ -185,17 +190,8 @@ TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
     }
     EXPECT_EQ(reader.stop_reason(), "");
   }
-  {
-    Child replay({kBin + "ptztrack-sim", "--replay", daemon_rec.string()}, rig.dir, "replay3");
-    ASSERT_TRUE(replay.wait_stderr("drive slave_tilt:", 90.0)) << read_file(replay.err);
-    Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "30",
-                  "--track-log", (rig.dir / "tracks3.jsonl").string()},
-                 rig.dir, "daemon3");
-    ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
-    kill(replay.pid, SIGINT);
-    replay.wait_exit(30.0);
-    EXPECT_NE(read_file(replay.err).find("not obeyed"), std::string::npos) << read_file(replay.err);
-  }
+  replay_into_a_fresh_daemon(rig, daemon_rec, "30", "3");
+  if (HasFatalFailure()) return;
   fs::remove_all(daemon_rec);
   compare_tracks("daemon recording", recorded_tracks, read_tracks(rig.dir / "tracks3.jsonl"));
 }

@@ -3,7 +3,7 @@
 // slave_pan over Modbus and stream both cameras; ptztrack-sim --replay DIR then serves it again
 // through the same fake GigE Vision cameras and CANopen/Modbus drives. Checked: every frame served on
 // replay is byte-identical to a recorded one (and most recorded frames come back), the encoders read
-// over the protocols are the recorded samples (commands are logged, not obeyed), and a truncated
+// over the protocols lie on the recorded path (commands are logged, not obeyed), and a truncated
 // recording replays up to the damage and says where it stopped (file, offset, last frames).
 #include <gtest/gtest.h>
 
@@ -181,9 +181,14 @@ double move_interval(const std::vector<double>& t, const std::vector<double>& p,
   return j < p.size() ? t[j] - t[i] : NAN;
 }
 
+// Distance from x to the recorded path: the samples in order, joined by straight lines (replay
+// interpolates between consecutive samples).
 double nearest(const std::vector<double>& v, double x) {
   double best = 1e9;
-  for (double p : v) best = std::min(best, std::abs(p - x));
+  for (size_t i = 0; i < v.size(); ++i) {
+    best = std::min(best, std::abs(v[i] - x));
+    if (i + 1 < v.size() && (x - v[i]) * (x - v[i + 1]) <= 0.0) return 0.0;
+  }
   return best;
 }
 
@@ -256,7 +261,7 @@ TEST(SimRecordReplay, ReplayServesTheRecordedFramesAndEncoders) {
     }
     EXPECT_GT(distinct.size(), rec.frame_hashes.at(cam).size() * 7 / 10);
   }
-  // Encoders: what the protocols report is the recorded samples (to one count), and it runs
+  // Encoders: what the protocols report is on the recorded path (to one count), and it runs
   // through the recorded motion — not to the 1.0 rad that was commanded during the replay.
   for (const auto& [axis, count_rad] : {std::pair{size_t{0}, kCanopenCountRad},
                                        std::pair{size_t{2}, kModbusCountRad}}) {
