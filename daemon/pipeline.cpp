@@ -186,14 +186,13 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
     publish_control_input();
   }
   template_source_ = grey_full;
-  template_frame_size_ = image.size();
   return true;
 }
 
 void TrackingPipeline::cut_master_template() {
   if (!template_for_) return;
   // From the last frame's blob mask and grey, outside the lock.
-  cv::resize(detector_.blob_mask(), mask_full_, template_frame_size_, 0, 0, cv::INTER_NEAREST);
+  cv::resize(detector_.blob_mask(), mask_full_, template_source_.size(), 0, 0, cv::INTER_NEAREST);
   tracking::TargetTemplate fresh = tracking::make_target_template(
       template_source_, mask_full_, template_box_, models_.master_camera->pinhole().fx);
   std::lock_guard lock(state_mutex_);

@@ -205,7 +205,6 @@ class TrackingPipeline {
   std::optional<std::uint64_t> template_for_;
   cv::Rect2d template_box_;
   cv::Mat template_source_;
-  cv::Size template_frame_size_;
   tracking::PixelFormat master_format_ = tracking::PixelFormat::kMono8;
 
   // Slave vision thread only.

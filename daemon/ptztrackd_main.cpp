@@ -19,6 +19,7 @@ namespace {
 
 constexpr const char* kRelease = "0.1.0";
 constexpr long kMaxOpencvThreads = 64;
+constexpr long kMaxRtPriority = 99;  // SCHED_FIFO's range
 
 void usage(std::ostream& out) {
   out << "usage: ptztrackd --config FILE [--duration S] [--track-log FILE] [--record DIR]\n"
@@ -153,23 +154,19 @@ int main(int argc, char** argv) {
       rt.record_dir = argv[++i];
     } else if (arg == "--record-root" && i + 1 < argc) {
       rt.record_root = argv[++i];
-    } else if ((arg == "--rt-priority" || arg == "--vision-rt-priority") && i + 1 < argc) {
-      char* end = nullptr;
-      const long p = std::strtol(argv[++i], &end, 10);
-      if (*end != '\0' || p < 0 || p > 99) {
-        std::cerr << "ptztrackd: " << arg << " needs 0..99\n";
-        return 2;
-      }
-      (arg == "--rt-priority" ? rt.realtime_priority : rt.vision_realtime_priority) =
-          static_cast<int>(p);
-    } else if (arg == "--opencv-threads" && i + 1 < argc) {
+    } else if ((arg == "--rt-priority" || arg == "--vision-rt-priority" ||
+                arg == "--opencv-threads") &&
+               i + 1 < argc) {
+      const long max = arg == "--opencv-threads" ? kMaxOpencvThreads : kMaxRtPriority;
       char* end = nullptr;
       const long n = std::strtol(argv[++i], &end, 10);
-      if (*end != '\0' || n < 0 || n > kMaxOpencvThreads) {
-        std::cerr << "ptztrackd: --opencv-threads needs 0.." << kMaxOpencvThreads << "\n";
+      if (*end != '\0' || n < 0 || n > max) {
+        std::cerr << "ptztrackd: " << arg << " needs 0.." << max << "\n";
         return 2;
       }
-      rt.opencv_threads = static_cast<int>(n);
+      (arg == "--rt-priority"          ? rt.realtime_priority
+       : arg == "--vision-rt-priority" ? rt.vision_realtime_priority
+                                       : rt.opencv_threads) = static_cast<int>(n);
     } else if (arg == "--version") {
       std::cout << "ptztrackd " << kRelease << "\n";
       return 0;
