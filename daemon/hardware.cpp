@@ -108,25 +108,8 @@ std::shared_ptr<modbus::ModbusLink> modbus_link(RigHardware& hw, const Config& c
   auto it = hw.modbus_links.find(address);
   if (it != hw.modbus_links.end()) return it->second;
   modbus::LinkOptions o;
-  const size_t last = address.rfind(':');
-  if (address.rfind("tcp:", 0) == 0) {
-    o.transport = modbus::Transport::kTcp;
-    std::uint16_t port = 0;
-    if (last <= 4 || !parse_port(address.substr(last + 1), &port)) {
-      fail(config, key + ".address", "'" + address + "': expected tcp:HOST:PORT");
-    }
-    o.host = address.substr(4, last - 4);
-    o.port = port;
-  } else {
-    o.transport = modbus::Transport::kRtu;
-    const std::string baud = last == std::string::npos ? "" : address.substr(last + 1);
-    long b = 0;
-    for (char c : baud) b = (c >= '0' && c <= '9' && b < 10'000'000) ? b * 10 + (c - '0') : -1;
-    if (last <= 4 || baud.empty() || b <= 0) {
-      fail(config, key + ".address", "'" + address + "': expected rtu:/dev/DEVICE:BAUD");
-    }
-    o.device = address.substr(4, last - 4);
-    o.baud = static_cast<int>(b);
+  if (std::string why; !modbus::parse_link_address(address, &o, &why)) {
+    fail(config, key + ".address", "'" + address + "': " + why);
   }
   try {
     o.check();

@@ -91,6 +91,46 @@ const char* exception_name(int code) {
   }
 }
 
+bool parse_link_address(const std::string& address, LinkOptions* options, std::string* why) {
+  // Digits only, 1..max.
+  auto number = [](const std::string& text, long max, long* out) {
+    if (text.empty() || text.size() > 8) return false;
+    long v = 0;
+    for (char c : text) {
+      if (c < '0' || c > '9') return false;
+      v = v * 10 + (c - '0');
+    }
+    if (v < 1 || v > max) return false;
+    *out = v;
+    return true;
+  };
+  constexpr long kMaxPort = 65535, kMaxBaud = 10'000'000;
+  const size_t last = address.rfind(':');
+  long n = 0;
+  if (address.rfind("tcp:", 0) == 0) {
+    if (last <= 4 || !number(address.substr(last + 1), kMaxPort, &n)) {
+      *why = "expected tcp:HOST:PORT";
+      return false;
+    }
+    options->transport = Transport::kTcp;
+    options->host = address.substr(4, last - 4);
+    options->port = static_cast<int>(n);
+    return true;
+  }
+  if (address.rfind("rtu:", 0) == 0) {
+    if (last <= 4 || !number(address.substr(last + 1), kMaxBaud, &n)) {
+      *why = "expected rtu:/dev/DEVICE:BAUD";
+      return false;
+    }
+    options->transport = Transport::kRtu;
+    options->device = address.substr(4, last - 4);
+    options->baud = static_cast<int>(n);
+    return true;
+  }
+  *why = "expected tcp:HOST:PORT or rtu:DEVICE:BAUD";
+  return false;
+}
+
 void LinkOptions::check() const {
   auto bad = [](const std::string& field, const std::string& why) {
     throw std::invalid_argument("modbus link: " + field + " " + why);

@@ -51,6 +51,11 @@ struct LinkOptions {
   std::string describe() const;  // "tcp 127.0.0.1:502" or "rtu /dev/pts/3 115200 8N1"
 };
 
+// A configured link address, "tcp:HOST:PORT" or "rtu:DEVICE:BAUD", into `options` (transport,
+// host and port, or device and baud; the rest untouched). False, with `*why` ("expected
+// tcp:HOST:PORT"), when it is neither.
+bool parse_link_address(const std::string& address, LinkOptions* options, std::string* why);
+
 enum class ErrorKind {
   kNone,
   kTimeout,    // no (complete) reply within the time allowed

@@ -7,6 +7,8 @@
 #include <stdexcept>
 #include <toml++/toml.h>
 
+#include "drivers/modbus/modbus_link.hpp"
+
 namespace ptz::sim::recording {
 
 namespace {
@@ -59,22 +61,17 @@ DriveSpec drive_from_config(const toml::table& config, GimbalRole role, Joint jo
     if (d.unit_id < 1 || d.unit_id > 247) fail(where, key + ".unit_id", "not in 1..247");
     d.modbus_profile = (*t)["profile"].value_or(std::string());
     const std::string address = (*t)["address"].value_or(std::string());
-    if (address.rfind("tcp:", 0) == 0) {
+    drivers::modbus::LinkOptions link;
+    if (std::string why; !drivers::modbus::parse_link_address(address, &link, &why)) {
+      fail(where, key + ".address", why + ", got \"" + address + "\"");
+    }
+    if (link.transport == drivers::modbus::Transport::kTcp) {
       d.modbus_transport = "tcp";
-      const size_t colon = address.rfind(':');
-      char* end = nullptr;
-      const long port = std::strtol(address.c_str() + colon + 1, &end, 10);
-      if (colon < 4 || *end != '\0' || port < 1 || port > 65535) {
-        fail(where, key + ".address", "expected tcp:HOST:PORT, got \"" + address + "\"");
-      }
-      d.modbus_port = static_cast<int>(port);
-    } else if (address.rfind("rtu:", 0) == 0) {
-      d.modbus_transport = "rtu";
-      out->notes.push_back(section + ": recorded on serial line '" + address.substr(4) +
-                           "'; the replay serves it on a pseudo-terminal (its path is printed)");
+      d.modbus_port = link.port;
     } else {
-      fail(where, key + ".address", "expected tcp:HOST:PORT or rtu:DEVICE:BAUD, got \"" +
-                                        address + "\"");
+      d.modbus_transport = "rtu";
+      out->notes.push_back(section + ": recorded on serial line '" + link.device +
+                           "'; the replay serves it on a pseudo-terminal (its path is printed)");
     }
   } else {
     fail(where, key + ".protocol", "expected \"canopen\" or \"modbus\", got \"" + protocol + "\"");

@@ -174,5 +174,26 @@ TEST(ModbusLinkOptions, CheckNamesTheField) {
   EXPECT_EQ(LinkOptions{}.describe(), "tcp 127.0.0.1:502");
 }
 
+TEST(ModbusLinkAddress, TcpAndRtuParseAndBadOnesSayWhy) {
+  LinkOptions o;
+  std::string why;
+  ASSERT_TRUE(parse_link_address("tcp:127.0.0.1:1502", &o, &why));
+  EXPECT_EQ(o.transport, Transport::kTcp);
+  EXPECT_EQ(o.host, "127.0.0.1");
+  EXPECT_EQ(o.port, 1502);
+  ASSERT_TRUE(parse_link_address("rtu:/dev/ttyUSB0:115200", &o, &why));
+  EXPECT_EQ(o.transport, Transport::kRtu);
+  EXPECT_EQ(o.device, "/dev/ttyUSB0");
+  EXPECT_EQ(o.baud, 115200);
+  for (const char* bad : {"tcp:127.0.0.1:http", "tcp:127.0.0.1:0", "tcp:127.0.0.1:65536", "tcp:"}) {
+    EXPECT_FALSE(parse_link_address(bad, &o, &why)) << bad;
+    EXPECT_EQ(why, "expected tcp:HOST:PORT") << bad;
+  }
+  EXPECT_FALSE(parse_link_address("rtu:/dev/ttyUSB0", &o, &why));
+  EXPECT_EQ(why, "expected rtu:/dev/DEVICE:BAUD");
+  EXPECT_FALSE(parse_link_address("udp:127.0.0.1:502", &o, &why));
+  EXPECT_EQ(why, "expected tcp:HOST:PORT or rtu:DEVICE:BAUD");
+}
+
 }  // namespace
 }  // namespace ptz::drivers::modbus
