@@ -140,9 +140,8 @@ std::optional<std::string> rmem_max_warning(const std::string& camera_name, long
   std::ifstream in(path);
   long rmem_max = 0;
   if (!(in >> rmem_max) || rmem_max >= wanted_bytes) return std::nullopt;
-  // Ask for a margin of a few frames so bursts from two cameras fit.
-  constexpr long kSuggestFrames = 4;
-  const long suggest = wanted_bytes * kSuggestFrames;
+  // The wanted size already holds several frames (kAutoSocketBufferFrames): ask for exactly it.
+  const long suggest = wanted_bytes;
   return "camera '" + camera_name + "': net.core.rmem_max is " + std::to_string(rmem_max) +
          " bytes, smaller than the " + std::to_string(wanted_bytes) +
          "-byte stream socket buffer wanted: the kernel will drop stream packets in bursts. Fix: "
@@ -612,8 +611,9 @@ std::shared_ptr<AravisCamera::Session> AravisCamera::open_session(bool full_disc
   session->payload = arv_camera_get_payload(cam, &error);
   expect_ok("reading PayloadSize");
 
-  const long wanted = options_.socket_buffer_bytes > 0 ? options_.socket_buffer_bytes
-                                                       : static_cast<long>(session->payload);
+  const long wanted = options_.socket_buffer_bytes > 0
+                          ? options_.socket_buffer_bytes
+                          : kAutoSocketBufferFrames * static_cast<long>(session->payload);
   if (auto warning = rmem_max_warning(options_.name, wanted, options_.rmem_max_path)) {
     bool seen = false;
     {
@@ -643,12 +643,11 @@ void AravisCamera::start_stream(Session* s) {
                  "packet-timeout", static_cast<guint>(options_.packet_timeout_s * kUsPerS),
                  "frame-retention", static_cast<guint>(options_.frame_retention_s * kUsPerS),
                  nullptr);
-    if (options_.socket_buffer_bytes > 0) {
-      g_object_set(s->stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED,
-                   "socket-buffer-size", static_cast<gint>(options_.socket_buffer_bytes), nullptr);
-    } else {
-      g_object_set(s->stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_AUTO, nullptr);
-    }
+    const long bytes = options_.socket_buffer_bytes > 0
+                           ? options_.socket_buffer_bytes
+                           : kAutoSocketBufferFrames * static_cast<long>(s->payload);
+    g_object_set(s->stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED, "socket-buffer-size",
+                 static_cast<gint>(std::min<long>(bytes, G_MAXINT)), nullptr);
   }
   s->meta.assign(static_cast<std::size_t>(options_.n_buffers), BufferMeta{});
   for (int i = 0; i < options_.n_buffers; ++i) {

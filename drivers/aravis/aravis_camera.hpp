@@ -34,6 +34,9 @@ enum class DeviceClock {
   kFree,          // free-running camera clock: offset to steady_clock estimated from arrival times
 };
 
+// Frames the automatic stream socket buffer holds (socket_buffer_bytes = 0).
+inline constexpr long kAutoSocketBufferFrames = 4;
+
 struct AravisCameraOptions {
   std::string name = "camera";  // rig role ("master", "slave"): names every message
   // Which device: the Aravis device id (e.g. "Aravis-Fake-GV01", "Basler-21234567") or its IP
@@ -53,10 +56,13 @@ struct AravisCameraOptions {
   // GevSCPSFireTestPacket, otherwise (or when negotiation fails) `packet_size_bytes` is set.
   bool negotiate_packet_size = true;
   int packet_size_bytes = 1500;
-  // Aravis receives through an AF_PACKET ring when it may (CAP_NET_RAW); false forces the plain
-  // UDP socket, whose receive buffer net.core.rmem_max caps.
-  bool packet_socket = true;
-  // Stream socket receive buffer: 0 lets Aravis size it to one frame; > 0 fixes SO_RCVBUF.
+  // false: the plain UDP stream socket (the kernel demultiplexes by port). true: Aravis's AF_PACKET
+  // ring (needs CAP_NET_RAW), which captures every packet on the host until its filter is attached,
+  // so a stream opened while another camera streams can deliver that camera's frame as its own
+  // (docs/cameras.md, "Receiver"); the ring also holds a partly filled block up to 5 ms.
+  bool packet_socket = false;
+  // Stream socket receive buffer (SO_RCVBUF): 0 sizes it to kAutoSocketBufferFrames frames, so a
+  // stream thread held off the CPU for a frame time loses nothing; > 0 fixes it.
   int socket_buffer_bytes = 0;
   bool packet_resend = true;
   double packet_timeout_s = 0.02;    // wait for a missing packet before asking for a resend

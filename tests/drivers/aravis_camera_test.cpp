@@ -62,13 +62,13 @@ TEST(AravisCameraOptions, BadValuesNameTheirKey) {
 TEST(RmemMaxWarning, WarnsWithTheSysctlFixOnlyWhenTooSmall) {
   const std::string path = "/tmp/ptz_rmem_test_" + std::to_string(getpid());
   std::ofstream(path) << 212992 << "\n";
-  const auto warning = rmem_max_warning("slave", 1048576, path);
+  const auto warning = rmem_max_warning("slave", 4194304, path);
   ASSERT_TRUE(warning.has_value());
   EXPECT_NE(warning->find("slave"), std::string::npos);
   EXPECT_NE(warning->find("212992"), std::string::npos);
   EXPECT_NE(warning->find("sysctl -w net.core.rmem_max=4194304"), std::string::npos) << *warning;
   EXPECT_FALSE(rmem_max_warning("slave", 100000, path).has_value());
-  EXPECT_FALSE(rmem_max_warning("slave", 1048576, path + ".absent").has_value());
+  EXPECT_FALSE(rmem_max_warning("slave", 4194304, path + ".absent").has_value());
   std::remove(path.c_str());
 }
 
