@@ -145,6 +145,9 @@ void AsyncAxis::run() {
   const auto period = std::chrono::nanoseconds(static_cast<std::int64_t>(1e9 / options_.rate_hz));
   std::array<Command, kMaxQueued> commands{};
   AxisState state;
+  // A set-point the bus refused, written again after one period unless a newer set-point or a
+  // command replaces it: a one-shot move (park, manual slew) is not lost to one dropped reply.
+  std::optional<double> retry;
   for (;;) {
     size_t count = 0;
     std::optional<double> setpoint;
@@ -156,7 +159,8 @@ void AsyncAxis::run() {
       std::copy(commands_.begin(), commands_.begin() + static_cast<std::ptrdiff_t>(count),
                 commands.begin());
       queued_ = 0;
-      setpoint = setpoint_;
+      // A command (quick stop, mode change) cancels the retry of an older set-point.
+      setpoint = setpoint_ ? setpoint_ : (count == 0 ? retry : std::nullopt);
       setpoint_.reset();
     }
     CycleResult failed;
@@ -164,9 +168,13 @@ void AsyncAxis::run() {
       CycleResult r = execute(commands[i]);
       if (!r.is_ok() && failed.is_ok()) failed = std::move(r);
     }
+    retry.reset();
     if (setpoint) {
       CycleResult r = inner_->write_position(*setpoint);
-      if (!r.is_ok() && failed.is_ok()) failed = std::move(r);
+      if (!r.is_ok()) {
+        retry = setpoint;
+        if (failed.is_ok()) failed = std::move(r);
+      }
     }
     const CycleResult read = inner_->read(&state);
     std::lock_guard lock(mutex_);

@@ -7,7 +7,9 @@
 //
 // Cyclic calls never wait for the bus. What the bus says comes back one cycle later: a failed
 // write or command is returned by the next write_position() or command call, and read() returns
-// the error of the newest read attempt (the state then keeps its last good value).
+// the error of the newest read attempt (the state then keeps its last good value). A set-point the
+// bus refused is written again every period until it goes through, a newer one replaces it or a
+// command arrives; a failed command is not repeated (the caller sees its error and decides).
 #pragma once
 
 #include <array>

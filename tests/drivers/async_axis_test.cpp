@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -221,6 +223,55 @@ TEST(AsyncAxis, BusErrorsComeBackOnTheNextCall) {
   }
   ASSERT_FALSE(r.is_ok());
   EXPECT_NE(r.error.find("no reply"), std::string::npos);
+}
+
+TEST(AsyncAxis, ARefusedSetPointIsRetriedUntilTheBusTakesIt) {
+  Fixture f;
+  f.axis->configure();
+  f.axis->activate();
+  f.bus->fail_writes(true);
+  ASSERT_TRUE(f.axis->write_position(0.4).is_ok());  // one-shot: never sent again by the caller
+  auto writes_of = [&](const std::string& what) {
+    int n = 0;
+    for (const auto& c : f.bus->calls()) n += c == what ? 1 : 0;
+    return n;
+  };
+  const std::string write_04 = "write " + std::to_string(0.4);
+  for (int i = 0; i < 1000 && writes_of(write_04) < 3; ++i) std::this_thread::sleep_for(2ms);
+  EXPECT_GE(writes_of(write_04), 3) << "the refused set-point was not tried again";
+  f.bus->fail_writes(false);
+  EXPECT_TRUE(f.bus->wait_for_position(0.4)) << "the set-point was lost after the bus recovered";
+  // A newer set-point replaces a refused one: the old one is not written after it.
+  f.bus->fail_writes(true);
+  f.axis->write_position(-0.2);  // may return the earlier refusal: the call still queues -0.2
+  for (int i = 0; i < 1000 && writes_of("write " + std::to_string(-0.2)) < 2; ++i) {
+    std::this_thread::sleep_for(2ms);
+  }
+  f.axis->write_position(0.1);  // may report the refused -0.2: the call still queues 0.1
+  f.bus->fail_writes(false);
+  EXPECT_TRUE(f.bus->wait_for_position(0.1));
+  std::this_thread::sleep_for(20ms);  // a few worker periods
+  const auto calls = f.bus->calls();
+  ASSERT_FALSE(calls.empty());
+  std::string last_write;
+  for (const auto& c : calls) {
+    if (c.rfind("write ", 0) == 0) last_write = c;
+  }
+  EXPECT_EQ(last_write, "write " + std::to_string(0.1));
+  // A command cancels the retry: after a quick stop the refused set-point is not written.
+  f.bus->fail_writes(true);
+  f.axis->write_position(0.6);
+  for (int i = 0; i < 1000 && writes_of("write " + std::to_string(0.6)) < 1; ++i) {
+    std::this_thread::sleep_for(2ms);
+  }
+  f.axis->quick_stop();
+  f.bus->fail_writes(false);
+  std::this_thread::sleep_for(50ms);
+  const auto after = f.bus->calls();
+  const auto stop = std::find(after.begin(), after.end(), "quick_stop");
+  ASSERT_NE(stop, after.end());
+  EXPECT_EQ(std::count(stop, after.end(), "write " + std::to_string(0.6)), 0)
+      << "the refused set-point was written after the quick stop";
 }
 
 TEST(AsyncAxis, DeactivateStopsTheWorkerThenDisablesTheDrive) {
