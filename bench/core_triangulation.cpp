@@ -80,6 +80,7 @@ Case make_case(double range, double baseline, double sigma) {
 
 struct Samples {
   std::vector<Ray> a, b;
+  core::RayColumns columns_a, columns_b;  // the same rays as columns
   cv::Mat pts[2];  // 2 x N normalised image coordinates per camera
 };
 
@@ -101,6 +102,9 @@ Samples make_samples(const Case& c, size_t n, uint64_t seed) {
       r = Ray{c.cam[i].centre, dir.normalized(), c.sigma_rad};
     }
   }
+  s.columns_a.resize(n);
+  s.columns_b.resize(n);
+  for (size_t k = 0; k < n; ++k) s.columns_a.set(k, s.a[k]), s.columns_b.set(k, s.b[k]);
   return s;
 }
 
@@ -174,7 +178,7 @@ SuiteResult run(const SuiteArgs& args) {
   nlohmann::json cases = nlohmann::json::array();
   double worst_speedup = std::numeric_limits<double>::infinity();
   double worst_speedup_batch = worst_speedup, worst_speedup_batch_no_cov = worst_speedup;
-  double worst_speedup_single_vs_batch = worst_speedup;
+  double worst_speedup_single_vs_batch = worst_speedup, worst_speedup_columns = worst_speedup;
   double worst_rmse_ratio_dev = 0, worst_bias_ratio = 0, min_cov = 1, max_cov = 0;
   double min_cov_all = 1, max_cov_all = 0;
   size_t total_false_valid = 0, opencv_false_valid = 0;
@@ -192,6 +196,7 @@ SuiteResult run(const SuiteArgs& args) {
                                   " B=" + std::to_string(baseline).substr(0, 3) +
                                   " s=" + std::to_string(sigma * 1e3).substr(0, 4);
         double mid2_ns = 0, mid2_ns_no_cov = 0, mid2_batch_ns = 0, mid2_batch_ns_no_cov = 0;
+        double mid2_columns_ns = 0, mid2_columns_ns_no_cov = 0;
 
         for (const auto method : {TriangulationMethod::kMid2, TriangulationMethod::kMidpoint,
                                   TriangulationMethod::kDlt}) {
@@ -226,6 +231,20 @@ SuiteResult run(const SuiteArgs& args) {
           };
           const double ns_batch = batch_ns(opt);
           const double ns_batch_no_cov = batch_ns(opt_no_cov);
+          // The column batch (the default method only): one triangulate_batch() call over the
+          // same points as columns / N, results (covariance included) into preallocated columns.
+          const auto columns_ns = [&](const TriangulationOptions& o) {
+            core::TriangulationColumns columns;
+            columns.resize(n);
+            std::vector<double> per_pass;
+            for (int rep = 0; rep < kTimingRepeats; ++rep) {
+              const double start = thread_cpu_ns();
+              core::triangulate_batch(s.columns_a, s.columns_b, &columns, o);
+              do_not_optimize(columns.range_sigma_m.back());
+              per_pass.push_back((thread_cpu_ns() - start) / static_cast<double>(n));
+            }
+            return median(per_pass);
+          };
           Stats st;
           for (size_t k = 0; k < n; ++k) {
             const Triangulation t = core::triangulate(s.a[k], s.b[k], opt);
@@ -241,6 +260,10 @@ SuiteResult run(const SuiteArgs& args) {
             mid2_ns_no_cov = ns_no_cov;
             mid2_batch_ns = ns_batch;
             mid2_batch_ns_no_cov = ns_batch_no_cov;
+            mid2_columns_ns = columns_ns(opt);
+            mid2_columns_ns_no_cov = columns_ns(opt_no_cov);
+            j["ns_per_call_batch_columns"] = mid2_columns_ns;
+            j["ns_per_call_batch_columns_without_covariance"] = mid2_columns_ns_no_cov;
             if (st.valid) {
               const double cov = st.in_1sigma / static_cast<double>(st.valid);
               min_cov_all = std::min(min_cov_all, cov);
@@ -322,6 +345,11 @@ SuiteResult run(const SuiteArgs& args) {
         methods[0]["speedup_single_vs_opencv_batch"] = cv_ns / mid2_ns;
         methods[0]["speedup_vs_opencv_single_without_covariance"] = cv_single_ns / mid2_ns_no_cov;
         methods[0]["speedup_vs_opencv_batch_without_covariance"] = cv_ns / mid2_batch_ns_no_cov;
+        // The column batch against OpenCV's batch (its input is columns too: 2 x N per camera).
+        methods[0]["speedup_columns_vs_opencv_batch"] = cv_ns / mid2_columns_ns;
+        methods[0]["speedup_columns_vs_opencv_batch_without_covariance"] =
+            cv_ns / mid2_columns_ns_no_cov;
+        worst_speedup_columns = std::min(worst_speedup_columns, cv_ns / mid2_columns_ns);
         worst_speedup = std::min(worst_speedup, cv_single_ns / mid2_ns);
         worst_speedup_batch = std::min(worst_speedup_batch, cv_ns / mid2_batch_ns);
         worst_speedup_batch_no_cov =
@@ -399,12 +427,15 @@ SuiteResult run(const SuiteArgs& args) {
   summary["min_speedup_vs_opencv_batch"] = worst_speedup_batch;
   summary["min_speedup_vs_opencv_batch_without_covariance"] = worst_speedup_batch_no_cov;
   summary["min_speedup_single_vs_opencv_batch"] = worst_speedup_single_vs_batch;
+  summary["min_speedup_columns_vs_opencv_batch"] = worst_speedup_columns;
   summary["timing"] =
       "thread CPU time, median of 3 passes; ours ns_per_call: one triangulate() call per point "
       "(with covariance unless said), ns_per_call_batch: one triangulate_batch() call over all "
-      "points / N; opencv ns_per_call: one batch call over all points / N, "
-      "ns_per_call_single_point: one call per point. speedup_vs_opencv_single: single against "
-      "single; speedup_vs_opencv_batch: batch against batch";
+      "points / N, ns_per_call_batch_columns: one triangulate_batch() call over all points as "
+      "RayColumns into TriangulationColumns (covariance included) / N; opencv ns_per_call: one "
+      "batch call over all points / N, ns_per_call_single_point: one call per point. "
+      "speedup_vs_opencv_single: single against single; speedup_vs_opencv_batch: batch against "
+      "batch; speedup_columns_vs_opencv_batch: column batch against OpenCV's batch";
   summary["goal_cases"] = "parallax > 0.5 deg";
   summary["max_abs_rmse_over_first_order_minus_1"] = worst_rmse_ratio_dev;
   summary["max_abs_bias_over_first_order_sigma"] = worst_bias_ratio;

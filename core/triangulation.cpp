@@ -624,19 +624,54 @@ __attribute__((always_inline, target("avx2,fma,avx512f,avx512vl,avx512dq"))) inl
   *out = reinterpret_cast<V8>(_mm512_maskz_sqrt_pd(kAllLanes, reinterpret_cast<__m512d>(x)));
 }
 
+// -O2 does not unroll the blocks' three- and six-step loops over vector arrays by itself: the
+// arrays then live on the stack, and a block ran ~3x slower.
+#define PTZ_UNROLL _Pragma("GCC unroll 16")
+typedef int I4 __attribute__((vector_size(16)));  // status codes of a four-lane block
+typedef int I8 __attribute__((vector_size(32)));  // and of an eight-lane block
+
+// A block's rays, one vector per field (lane l = pair l of the block).
+template <typename V>
+struct Mid2LaneRays {
+  V oa[3], da[3], ob[3], db[3], sa, sb;
+};
+// A block's results, one vector per field; status as the enum's value; covariance xx, xy, xz, yy,
+// yz, zz.
+template <typename V>
+struct Mid2LaneResults {
+  V status, point[3], cov[6], range, range_sigma, sin_parallax, cos_parallax;
+};
+// The columns of one call of the column batch (RayColumns: origin x y z, direction x y z, sigma).
+struct Mid2Columns {
+  const double* a[7];
+  const double* b[7];
+  TriangulationStatus* status;
+  double* point[3];
+  double* covariance[6];
+  double *range_m, *range_sigma_m, *sin_parallax, *cos_parallax;
+};
+
 #define PTZ_MID2_BLOCK_TARGET "avx2,fma"
+#define PTZ_MID2_COMPUTE mid2_compute_avx2
 #define PTZ_MID2_BLOCK mid2_block_avx2
+#define PTZ_MID2_BLOCK_COLUMNS mid2_block_columns_avx2
 #define PTZ_MID2_GATHER gather_avx2
 #include "core/triangulation_block.inc"
 #undef PTZ_MID2_BLOCK_TARGET
+#undef PTZ_MID2_COMPUTE
 #undef PTZ_MID2_BLOCK
+#undef PTZ_MID2_BLOCK_COLUMNS
 #undef PTZ_MID2_GATHER
 #define PTZ_MID2_BLOCK_TARGET "avx2,fma,avx512f,avx512vl,avx512dq"
+#define PTZ_MID2_COMPUTE mid2_compute_avx512
 #define PTZ_MID2_BLOCK mid2_block_avx512
+#define PTZ_MID2_BLOCK_COLUMNS mid2_block_columns_avx512
 #define PTZ_MID2_GATHER gather_avx512
 #include "core/triangulation_block.inc"
 #undef PTZ_MID2_BLOCK_TARGET
+#undef PTZ_MID2_COMPUTE
 #undef PTZ_MID2_BLOCK
+#undef PTZ_MID2_BLOCK_COLUMNS
 #undef PTZ_MID2_GATHER
 
 // Returns the number of pairs done (whole blocks). noinline: clang's `flatten` on
@@ -654,6 +689,22 @@ mid2_batch_avx512(const Ray* a, const Ray* b, Triangulation* out, size_t n,
   for (size_t k = 0; k + kN <= n; k += kN)
     mid2_block_avx512<V8, M8>(a + k, b + k, out + k, options);
   return n / kN * kN;
+}
+// The column batch's blocks from pair `first` on; returns the pair after the last block done.
+PTZ_NOINLINE PTZ_FLATTEN __attribute__((target("avx2,fma"))) size_t mid2_columns_avx2(
+    const Mid2Columns& c, size_t first, size_t n, const TriangulationOptions& options) {
+  constexpr size_t kN = 4;
+  size_t k = first;
+  for (; k + kN <= n; k += kN) mid2_block_columns_avx2<V4, M4, I4>(c, k, options);
+  return k;
+}
+PTZ_NOINLINE PTZ_FLATTEN __attribute__((target("avx2,fma,avx512f,avx512vl,avx512dq"))) size_t
+mid2_columns_avx512(const Mid2Columns& c, size_t first, size_t n,
+                    const TriangulationOptions& options) {
+  constexpr size_t kN = 8;
+  size_t k = first;
+  for (; k + kN <= n; k += kN) mid2_block_columns_avx512<V8, M8, I8>(c, k, options);
+  return k;
 }
 
 }  // namespace
@@ -682,6 +733,38 @@ PTZ_FLATTEN void triangulate_batch(std::span<const RayT<T>> a, std::span<const R
   }
 #endif
   for (size_t i = done; i < n; ++i) out[i] = triangulate(a[i], b[i], options);
+}
+
+template <typename T>
+void triangulate_batch(const RayColumnsT<T>& a, const RayColumnsT<T>& b,
+                       TriangulationColumnsT<T>* out, const TriangulationOptions& options) {
+  const size_t n = std::min({a.size(), b.size(), out->size()});
+  size_t done = 0;
+#if defined(PTZ_TRIANGULATION_LANES)
+  if constexpr (std::is_same_v<T, double>) {
+    if (options.method == TriangulationMethod::kMid2) {
+      static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+      static const bool avx512 = avx2 && __builtin_cpu_supports("avx512f") &&
+                                 __builtin_cpu_supports("avx512vl") &&
+                                 __builtin_cpu_supports("avx512dq");
+      Mid2Columns c;
+      for (int k = 0; k < 3; ++k) {
+        c.a[k] = a.origin[k].data(), c.a[3 + k] = a.direction[k].data();
+        c.b[k] = b.origin[k].data(), c.b[3 + k] = b.direction[k].data();
+        c.point[k] = out->point[k].data();
+      }
+      c.a[6] = a.sigma_rad.data(), c.b[6] = b.sigma_rad.data();
+      c.status = out->status.data();
+      for (int e = 0; e < 6; ++e) c.covariance[e] = out->covariance[e].data();
+      c.range_m = out->range_m.data(), c.range_sigma_m = out->range_sigma_m.data();
+      c.sin_parallax = out->sin_parallax.data(), c.cos_parallax = out->cos_parallax.data();
+      // Eight-lane blocks, then at most one four-lane block, then single calls.
+      if (avx512) done = mid2_columns_avx512(c, done, n, options);
+      if (avx2) done = mid2_columns_avx2(c, done, n, options);
+    }
+  }
+#endif
+  for (size_t i = done; i < n; ++i) out->set(i, triangulate(a.get(i), b.get(i), options));
 }
 
 template <typename T>
@@ -732,6 +815,10 @@ template void triangulate_batch(std::span<const RayT<double>>, std::span<const R
                                 std::span<TriangulationT<double>>, const TriangulationOptions&);
 template void triangulate_batch(std::span<const RayT<float>>, std::span<const RayT<float>>,
                                 std::span<TriangulationT<float>>, const TriangulationOptions&);
+template void triangulate_batch(const RayColumnsT<double>&, const RayColumnsT<double>&,
+                                TriangulationColumnsT<double>*, const TriangulationOptions&);
+template void triangulate_batch(const RayColumnsT<float>&, const RayColumnsT<float>&,
+                                TriangulationColumnsT<float>*, const TriangulationOptions&);
 template TriangulationT<double> intersect_plane(const RayT<double>&, const PlaneT<double>&,
                                                 const RayPlaneOptions&);
 template TriangulationT<float> intersect_plane(const RayT<float>&, const PlaneT<float>&,

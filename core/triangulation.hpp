@@ -11,9 +11,12 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <limits>
+#include <new>
 #include <span>
+#include <vector>
 
 namespace ptz::core {
 
@@ -101,6 +104,109 @@ TriangulationT<T> triangulate(const RayT<T>& a, const RayT<T>& b,
 template <typename T>
 void triangulate_batch(std::span<const RayT<T>> a, std::span<const RayT<T>> b,
                        std::span<TriangulationT<T>> out, const TriangulationOptions& options = {});
+
+// Allocator of the column types below: every column starts on a 64-byte boundary (a cache line,
+// one eight-lane vector), so the batch's blocks load and store whole aligned vectors.
+template <typename T>
+struct ColumnAllocator {
+  using value_type = T;
+  static constexpr std::align_val_t kAlignment{64};
+  ColumnAllocator() = default;
+  template <typename U>
+  ColumnAllocator(const ColumnAllocator<U>&) {}
+  T* allocate(size_t n) { return static_cast<T*>(::operator new(n * sizeof(T), kAlignment)); }
+  void deallocate(T* p, size_t) { ::operator delete(p, kAlignment); }
+  template <typename U>
+  bool operator==(const ColumnAllocator<U>&) const {
+    return true;
+  }
+};
+template <typename T>
+using Column = std::vector<T, ColumnAllocator<T>>;
+
+// Rays as a structure of arrays: entry i of every column is ray i (same frame, units and meaning
+// as RayT). The layout of the column overload of triangulate_batch(), which loads and stores whole
+// vectors of pairs instead of gathering 56-byte rays and scattering 144-byte results.
+template <typename T>
+struct RayColumnsT {
+  Column<T> origin[3];     // x, y, z (m)
+  Column<T> direction[3];  // x, y, z; any length > 0
+  Column<T> sigma_rad;     // >= 0
+  // The shortest column's length (columns resized apart are never read past their end).
+  size_t size() const {
+    size_t n = sigma_rad.size();
+    for (int k = 0; k < 3; ++k) n = std::min({n, origin[k].size(), direction[k].size()});
+    return n;
+  }
+  void resize(size_t n) {
+    for (int k = 0; k < 3; ++k) origin[k].resize(n), direction[k].resize(n);
+    sigma_rad.resize(n);
+  }
+  void set(size_t i, const RayT<T>& r) {
+    for (int k = 0; k < 3; ++k) origin[k][i] = r.origin[k], direction[k][i] = r.direction[k];
+    sigma_rad[i] = r.sigma_rad;
+  }
+  RayT<T> get(size_t i) const {
+    RayT<T> r;
+    for (int k = 0; k < 3; ++k) r.origin[k] = origin[k][i], r.direction[k] = direction[k][i];
+    r.sigma_rad = sigma_rad[i];
+    return r;
+  }
+};
+using RayColumns = RayColumnsT<double>;
+
+// Two-ray results as a structure of arrays: entry i of every column is result i, the fields of
+// TriangulationT (grazing_rad, meaningless for two rays, is not stored). The covariance is stored
+// as its six unique entries (it is symmetric).
+template <typename T>
+struct TriangulationColumnsT {
+  enum CovarianceEntry { kXX, kXY, kXZ, kYY, kYZ, kZZ, kCovarianceEntries };
+  Column<TriangulationStatus> status;
+  Column<T> point[3];
+  Column<T> covariance[kCovarianceEntries];  // m^2
+  Column<T> range_m, range_sigma_m, sin_parallax, cos_parallax;
+  size_t size() const {
+    size_t n = std::min({status.size(), range_m.size(), range_sigma_m.size(), sin_parallax.size(),
+                         cos_parallax.size()});
+    for (const auto& c : point) n = std::min(n, c.size());
+    for (const auto& c : covariance) n = std::min(n, c.size());
+    return n;
+  }
+  void resize(size_t n) {
+    status.resize(n);
+    for (auto& c : point) c.resize(n);
+    for (auto& c : covariance) c.resize(n);
+    range_m.resize(n), range_sigma_m.resize(n), sin_parallax.resize(n), cos_parallax.resize(n);
+  }
+  void set(size_t i, const TriangulationT<T>& t) {
+    status[i] = t.status;
+    for (int k = 0; k < 3; ++k) point[k][i] = t.point[k];
+    covariance[kXX][i] = t.covariance(0, 0), covariance[kXY][i] = t.covariance(0, 1);
+    covariance[kXZ][i] = t.covariance(0, 2), covariance[kYY][i] = t.covariance(1, 1);
+    covariance[kYZ][i] = t.covariance(1, 2), covariance[kZZ][i] = t.covariance(2, 2);
+    range_m[i] = t.range_m, range_sigma_m[i] = t.range_sigma_m;
+    sin_parallax[i] = t.sin_parallax, cos_parallax[i] = t.cos_parallax;
+  }
+  TriangulationT<T> get(size_t i) const {
+    TriangulationT<T> t;
+    t.status = status[i];
+    for (int k = 0; k < 3; ++k) t.point[k] = point[k][i];
+    const T xx = covariance[kXX][i], xy = covariance[kXY][i], xz = covariance[kXZ][i];
+    const T yy = covariance[kYY][i], yz = covariance[kYZ][i], zz = covariance[kZZ][i];
+    t.covariance << xx, xy, xz, xy, yy, yz, xz, yz, zz;
+    t.range_m = range_m[i], t.range_sigma_m = range_sigma_m[i];
+    t.sin_parallax = sin_parallax[i], t.cos_parallax = cos_parallax[i];
+    return t;
+  }
+};
+using TriangulationColumns = TriangulationColumnsT<double>;
+
+// The column form of triangulate_batch(): pair i = (a.get(i), b.get(i)) into out->set(i, ...) for
+// i < min(a.size(), b.size(), out->size()), the same results as triangulate() per pair (status
+// exactly, numbers to rounding). `out` must be sized by the caller. Never throws, never allocates.
+template <typename T>
+void triangulate_batch(const RayColumnsT<T>& a, const RayColumnsT<T>& b,
+                       TriangulationColumnsT<T>* out, const TriangulationOptions& options = {});
 
 // Plane n . x = offset (n unit length after normalisation), with a 1-sigma uncertainty of the
 // offset (e.g. the ground height), in the rays' frame.

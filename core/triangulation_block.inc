@@ -1,9 +1,11 @@
 // Included twice by core/triangulation.cpp (inside its anonymous namespace), once per target:
-// the Mid2 block of triangulate_batch() for PTZ_MID2_BLOCK_TARGET, named PTZ_MID2_BLOCK (and its
-// lane gather PTZ_MID2_GATHER). GCC vectorises a block well only when the template itself carries
-// the target (without one it splits the wide vectors into SSE2 halves before inlining), and an
-// always_inline function cannot be inlined into a caller with fewer target features: hence one
-// copy of the same source per target. Not a header of its own.
+// the Mid2 blocks of triangulate_batch() for PTZ_MID2_BLOCK_TARGET: PTZ_MID2_COMPUTE (the
+// formulas, lane-wise), PTZ_MID2_BLOCK (rays gathered from and results scattered to arrays of
+// structs, with the lane gather PTZ_MID2_GATHER) and PTZ_MID2_BLOCK_COLUMNS (whole vectors
+// loaded from and stored to columns). GCC vectorises a block well only when the template itself
+// carries the target (without one it splits the wide vectors into SSE2 halves before inlining),
+// and an always_inline function cannot be inlined into a caller with fewer target features: hence
+// one copy of the same source per target. Not a header of its own.
 // One field of kN consecutive rays as a vector, built as one expression (element stores into
 // vectors in memory would stall on store forwarding).
 template <typename V, size_t... kI>
@@ -12,24 +14,19 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
   *out = V{reinterpret_cast<const double*>(r + kI)[offset]...};
 }
 
+// Mid2 on kN pairs: the formulas of mid2_fast() lane-wise, branch-free (garbage in lanes whose
+// status says the field is not set; the stores below select NaN / zero for them).
 template <typename V, typename M>
-__attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MID2_BLOCK(
-    const Ray* ra, const Ray* rb, Triangulation* out, const TriangulationOptions& options) {
+__attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MID2_COMPUTE(
+    const Mid2LaneRays<V>& in, const TriangulationOptions& options, Mid2LaneResults<V>* res) {
   constexpr int kN = static_cast<int>(sizeof(V) / sizeof(double));
   using V4 = V;  // the formulas below read as in the four-lane original
   using M4 = M;
-  const auto lanes = std::make_index_sequence<kN>{};
-  static_assert(sizeof(Ray) == 7 * sizeof(double), "Ray: origin, direction, sigma");
-  V4 oa[3], da[3], ob[3], db[3];
-  for (size_t k = 0; k < 3; ++k) {
-    PTZ_MID2_GATHER(ra, k, lanes, &oa[k]);
-    PTZ_MID2_GATHER(ra, 3 + k, lanes, &da[k]);
-    PTZ_MID2_GATHER(rb, k, lanes, &ob[k]);
-    PTZ_MID2_GATHER(rb, 3 + k, lanes, &db[k]);
-  }
-  V4 sa, sb;
-  PTZ_MID2_GATHER(ra, 6, lanes, &sa);
-  PTZ_MID2_GATHER(rb, 6, lanes, &sb);
+  const V4* const oa = in.oa;
+  const V4* const da = in.da;
+  const V4* const ob = in.ob;
+  const V4* const db = in.db;
+  const V4 sa = in.sa, sb = in.sb;
   const V4 zero = V4{} * 0.0;
   const V4 one = zero + 1.0, half = zero + 0.5;
   const double eps = std::numeric_limits<double>::epsilon();
@@ -55,11 +52,13 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
   V4 v0[3] = {da[0], da[1], da[2]}, v1[3] = {db[0], db[1], db[2]};
   // The divide/square-root unit is the bottleneck: normalise only when a lane needs it.
   bool all_unit = true;
+  PTZ_UNROLL
   for (int l = 0; l < kN; ++l) all_unit = all_unit && a_unit[l] != 0 && b_unit[l] != 0;
   if (!all_unit) {
     V4 na, nb;
     sqrtv(na2, &na);
     sqrtv(nb2, &nb);
+    PTZ_UNROLL
     for (int k = 0; k < 3; ++k) {
       v0[k] = a_unit ? da[k] : da[k] / na;
       v1[k] = b_unit ? db[k] : db[k] / nb;
@@ -83,6 +82,7 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
   sqrtv(V4((txv1[0] * txv1[0] + txv1[1] * txv1[1] + txv1[2] * txv1[2]) * inv_c2), &l0);
   sqrtv(V4((txv0[0] * txv0[0] + txv0[1] * txv0[1] + txv0[2] * txv0[2]) * inv_c2), &l1);
   V4 x[3];
+  PTZ_UNROLL
   for (int k = 0; k < 3; ++k) x[k] = half * (l0 * v0[k] + t[k] + l1 * v1[k]);
   const V4 xv0 = x[0] * v0[0] + x[1] * v0[1] + x[2] * v0[2];
   const V4 xv1 = x[0] * v1[0] + x[1] * v1[1] + x[2] * v1[2];
@@ -117,6 +117,7 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
     const V4 alpha = ha * (h0e - l0 * inv_cn), beta = hb * (l1 * inv_cn + g1e);
     const V4 a2 = alpha * alpha, b2 = beta * beta;
     V4 w00[3], w10[3], a2v1[3], b2v0[3];
+    PTZ_UNROLL
     for (int k = 0; k < 3; ++k) {
       w00[k] = k00c * c[k] + k00v * v1[k];
       w10[k] = k10c * c[k] + k10v * v0[k];
@@ -124,7 +125,9 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
       b2v0[k] = b2 * v0[k];
     }
     int e = 0;
+    PTZ_UNROLL
     for (int i = 0; i < 3; ++i) {
+      PTZ_UNROLL
       for (int j = i; j < 3; ++j) {
         cov[e++] = w00[i] * w00[j] + w10[i] * w10[j] + a2v1[i] * v1[j] + b2v0[i] * v0[j];
       }
@@ -142,18 +145,47 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
   const M4 has_point = input_ok & not_parallel;
   const V4 nan = zero + std::numeric_limits<double>::quiet_NaN();
   const auto code = [](TriangulationStatus s) { return static_cast<double>(static_cast<int>(s)); };
-  const V4 status =
+  res->status =
       input_ok ? (not_parallel ? (in_front ? (low ? zero + code(TriangulationStatus::kLowParallax)
                                                   : zero + code(TriangulationStatus::kValid))
                                            : zero + code(TriangulationStatus::kBehindCamera))
                                : zero + code(TriangulationStatus::kParallel))
                : zero + code(TriangulationStatus::kInvalidInput);
-  V4 point[3];
-  for (int k = 0; k < 3; ++k) point[k] = has_point ? oa[k] + x[k] : nan;
-  const V4 sin_out = input_ok ? cn : nan, cos_out = input_ok ? d : nan;
-  const V4 range_out = all_valid ? range : nan, sigma_out = all_valid ? range_sigma : nan;
-  for (int e = 0; e < 6; ++e) cov[e] = all_valid ? cov[e] : zero;
-    // Unrolled: lane indices become constants (extracts instead of indexed loads).
+  PTZ_UNROLL
+  for (int k = 0; k < 3; ++k) res->point[k] = has_point ? oa[k] + x[k] : nan;
+  res->sin_parallax = input_ok ? cn : nan;
+  res->cos_parallax = input_ok ? d : nan;
+  res->range = all_valid ? range : nan;
+  res->range_sigma = all_valid ? range_sigma : nan;
+  PTZ_UNROLL
+  for (int e = 0; e < 6; ++e) res->cov[e] = all_valid ? cov[e] : zero;
+}
+
+// Mid2 on the kN pairs ra[0..kN), rb[0..kN) into out[0..kN) (arrays of structs).
+template <typename V, typename M>
+__attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MID2_BLOCK(
+    const Ray* ra, const Ray* rb, Triangulation* out, const TriangulationOptions& options) {
+  constexpr int kN = static_cast<int>(sizeof(V) / sizeof(double));
+  const auto lanes = std::make_index_sequence<kN>{};
+  static_assert(sizeof(Ray) == 7 * sizeof(double), "Ray: origin, direction, sigma");
+  Mid2LaneRays<V> in;
+  PTZ_UNROLL
+  for (size_t k = 0; k < 3; ++k) {
+    PTZ_MID2_GATHER(ra, k, lanes, &in.oa[k]);
+    PTZ_MID2_GATHER(ra, 3 + k, lanes, &in.da[k]);
+    PTZ_MID2_GATHER(rb, k, lanes, &in.ob[k]);
+    PTZ_MID2_GATHER(rb, 3 + k, lanes, &in.db[k]);
+  }
+  PTZ_MID2_GATHER(ra, 6, lanes, &in.sa);
+  PTZ_MID2_GATHER(rb, 6, lanes, &in.sb);
+  Mid2LaneResults<V> res;
+  PTZ_MID2_COMPUTE<V, M>(in, options, &res);
+  const V& status = res.status;
+  const V* const point = res.point;
+  const V* const cov = res.cov;
+  const V &range_out = res.range, &sigma_out = res.range_sigma;
+  const V &sin_out = res.sin_parallax, &cos_out = res.cos_parallax;
+  // Unrolled: lane indices become constants (extracts instead of indexed loads).
 #pragma GCC unroll 8
   for (int l = 0; l < kN; ++l) {
     Triangulation& r = out[l];
@@ -168,4 +200,35 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
     const double c11 = cov[3][l], c12 = cov[4][l], c22 = cov[5][l];
     r.covariance << c00, c01, c02, c01, c11, c12, c02, c12, c22;
   }
+}
+
+// Mid2 on the kN pairs k..k+kN of columns `c` (whole-vector loads and stores, no gather/scatter).
+template <typename V, typename M, typename I>
+__attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MID2_BLOCK_COLUMNS(
+    const Mid2Columns& c, size_t k, const TriangulationOptions& options) {
+  const auto load = [k](const double* column, V* v) { std::memcpy(v, column + k, sizeof(V)); };
+  const auto store = [k](const V& v, double* column) { std::memcpy(column + k, &v, sizeof(V)); };
+  Mid2LaneRays<V> in;
+  PTZ_UNROLL
+  for (int i = 0; i < 3; ++i) {
+    load(c.a[i], &in.oa[i]);
+    load(c.a[3 + i], &in.da[i]);
+    load(c.b[i], &in.ob[i]);
+    load(c.b[3 + i], &in.db[i]);
+  }
+  load(c.a[6], &in.sa);
+  load(c.b[6], &in.sb);
+  Mid2LaneResults<V> res;
+  PTZ_MID2_COMPUTE<V, M>(in, options, &res);
+  const I status = __builtin_convertvector(res.status, I);
+  static_assert(sizeof(TriangulationStatus) == sizeof(int), "status column of ints");
+  std::memcpy(c.status + k, &status, sizeof(I));
+  PTZ_UNROLL
+  for (int i = 0; i < 3; ++i) store(res.point[i], c.point[i]);
+  PTZ_UNROLL
+  for (int e = 0; e < 6; ++e) store(res.cov[e], c.covariance[e]);
+  store(res.range, c.range_m);
+  store(res.range_sigma, c.range_sigma_m);
+  store(res.sin_parallax, c.sin_parallax);
+  store(res.cos_parallax, c.cos_parallax);
 }

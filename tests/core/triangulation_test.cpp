@@ -393,13 +393,15 @@ TEST(Triangulation, FloatAgreesWithDouble) {
 // triangulate_batch() (vectorised Mid2 blocks of 8 and 4 lanes plus single calls) gives what
 // triangulate() gives pair by pair: the same status, and the same numbers to rounding, including
 // every invalid case.
-TEST(Triangulation, BatchMatchesSingleCalls) {
+// Pairs for the batch tests: random geometry with every invalid case mixed in. 407 = 50 x 8 + 4 +
+// 3: eight-lane blocks, one four-lane block and single calls with AVX-512 (101 four-lane blocks
+// and single calls with AVX2 only).
+void hard_pairs(std::vector<Ray>* pa, std::vector<Ray>* pb) {
+  std::vector<Ray>& a = *pa;
+  std::vector<Ray>& b = *pb;
   std::mt19937_64 rng(7);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  std::vector<Ray> a, b;
   const Eigen::Vector3d o0(1000.0, -2000.0, 50.0);
-  // 407 = 50 x 8 + 4 + 3: eight-lane blocks, one four-lane block and single calls with AVX-512
-  // (101 four-lane blocks and single calls with AVX2 only).
   for (int i = 0; i < 407; ++i) {
     const Eigen::Vector3d target = o0 + Eigen::Vector3d(u(rng), u(rng) + 2.0, u(rng)) * 500.0;
     const Eigen::Vector3d o1 = o0 + Eigen::Vector3d(u(rng), u(rng), u(rng)) * 3.0;
@@ -421,6 +423,36 @@ TEST(Triangulation, BatchMatchesSingleCalls) {
     a.push_back(ra);
     b.push_back(rb);
   }
+}
+
+// Batch result against the single call: status exactly, numbers to rounding (the vector code may
+// fuse multiply-adds); a diagnostic point of an invalid result can be arbitrarily
+// ill-conditioned, so only valid points are compared.
+template <typename T>
+void expect_same_result(const TriangulationT<T>& batch, const TriangulationT<T>& one, double tol) {
+  ASSERT_EQ(batch.status, one.status);
+  const auto same = [tol](double x, double y) {
+    return (std::isnan(x) && std::isnan(y)) ||
+           std::abs(x - y) <= tol * std::max({1.0, std::abs(x), std::abs(y)});
+  };
+  EXPECT_TRUE(same(batch.sin_parallax, one.sin_parallax));
+  EXPECT_TRUE(same(batch.cos_parallax, one.cos_parallax));
+  if (!one.valid()) {
+    EXPECT_EQ(batch.point.allFinite(), one.point.allFinite());
+    EXPECT_TRUE(batch.covariance.isZero(0));
+    EXPECT_TRUE(std::isnan(batch.range_m));
+    return;
+  }
+  for (int k = 0; k < 3; ++k) EXPECT_TRUE(same(batch.point[k], one.point[k]));
+  EXPECT_TRUE(same(batch.range_m, one.range_m));
+  EXPECT_TRUE(same(batch.range_sigma_m, one.range_sigma_m));
+  const double scale = std::max(1e-30, double(one.covariance.cwiseAbs().maxCoeff()));
+  EXPECT_LE(double((batch.covariance - one.covariance).cwiseAbs().maxCoeff()), tol * scale);
+}
+
+TEST(Triangulation, BatchMatchesSingleCalls) {
+  std::vector<Ray> a, b;
+  hard_pairs(&a, &b);
   for (const bool covariance : {true, false}) {
     for (const TriangulationMethod m : kAllMethods) {
       TriangulationOptions o = with(m);
@@ -430,24 +462,7 @@ TEST(Triangulation, BatchMatchesSingleCalls) {
       for (size_t i = 0; i < a.size(); ++i) {
         const Triangulation one = triangulate(a[i], b[i], o);
         SCOPED_TRACE(testing::Message() << "pair " << i << " method " << to_string(m));
-        ASSERT_EQ(out[i].status, one.status);
-        // Rounding only (the vector code may fuse multiply-adds); a diagnostic point of an
-        // invalid result can be arbitrarily ill-conditioned, so only valid points are compared.
-        const auto same = [](double x, double y) {
-          return (std::isnan(x) && std::isnan(y)) ||
-                 std::abs(x - y) <= 1e-9 * std::max({1.0, std::abs(x), std::abs(y)});
-        };
-        EXPECT_TRUE(same(out[i].sin_parallax, one.sin_parallax));
-        EXPECT_TRUE(same(out[i].cos_parallax, one.cos_parallax));
-        if (!one.valid()) {
-          EXPECT_EQ(out[i].point.allFinite(), one.point.allFinite());
-          continue;
-        }
-        for (int k = 0; k < 3; ++k) EXPECT_TRUE(same(out[i].point[k], one.point[k]));
-        EXPECT_TRUE(same(out[i].range_m, one.range_m));
-        EXPECT_TRUE(same(out[i].range_sigma_m, one.range_sigma_m));
-        const double scale = std::max(1e-30, one.covariance.cwiseAbs().maxCoeff());
-        EXPECT_LE((out[i].covariance - one.covariance).cwiseAbs().maxCoeff(), 1e-9 * scale);
+        expect_same_result(out[i], one, 1e-9);
       }
     }
   }
@@ -504,6 +519,75 @@ TEST(Triangulation, Mid2FastPathCovarianceMatchesNumericJacobianEverywhere) {
     EXPECT_NEAR(t.range_m, (t.point - a.origin).norm(), 1e-9 * t.range_m);
   }
   EXPECT_GT(checked, 100);
+}
+
+TEST(Triangulation, ColumnBatchMatchesSingleCalls) {
+  std::vector<Ray> a, b;
+  hard_pairs(&a, &b);
+  RayColumns ca, cb;
+  ca.resize(a.size());
+  cb.resize(b.size());
+  for (size_t i = 0; i < a.size(); ++i) ca.set(i, a[i]), cb.set(i, b[i]);
+  ASSERT_EQ(ca.get(5).origin, a[5].origin);
+  for (const bool covariance : {true, false}) {
+    for (const TriangulationMethod m : kAllMethods) {
+      TriangulationOptions o = with(m);
+      o.compute_covariance = covariance;
+      TriangulationColumns out;
+      out.resize(a.size());
+      triangulate_batch(ca, cb, &out, o);
+      for (size_t i = 0; i < a.size(); ++i) {
+        SCOPED_TRACE(testing::Message() << "pair " << i << " method " << to_string(m));
+        expect_same_result(out.get(i), triangulate(a[i], b[i], o), 1e-9);
+      }
+    }
+  }
+  // Float runs the scalar code pair by pair.
+  RayColumnsT<float> fa, fb;
+  fa.resize(a.size());
+  fb.resize(b.size());
+  for (size_t i = 0; i < a.size(); ++i) {
+    fa.set(i, RayT<float>{a[i].origin.cast<float>(), a[i].direction.cast<float>(),
+                          float(a[i].sigma_rad)});
+    fb.set(i, RayT<float>{b[i].origin.cast<float>(), b[i].direction.cast<float>(),
+                          float(b[i].sigma_rad)});
+  }
+  TriangulationColumnsT<float> fout;
+  fout.resize(a.size());
+  triangulate_batch(fa, fb, &fout);
+  for (size_t i = 0; i < a.size(); ++i) {
+    SCOPED_TRACE(testing::Message() << "float pair " << i);
+    expect_same_result(fout.get(i), triangulate(fa.get(i), fb.get(i)), 0.0);
+  }
+}
+
+TEST(Triangulation, ColumnBatchStopsAtTheShortestColumn) {
+  std::vector<Ray> a, b;
+  hard_pairs(&a, &b);
+  RayColumns ca, cb;
+  ca.resize(a.size());
+  cb.resize(b.size());
+  for (size_t i = 0; i < a.size(); ++i) ca.set(i, a[i]), cb.set(i, b[i]);
+  ca.direction[1].resize(21);  // one short input column: 21 pairs (two blocks of 8, 4, 1)
+  EXPECT_EQ(ca.size(), 21u);
+  TriangulationColumns out;
+  out.resize(a.size());
+  out.point[2].resize(300);
+  EXPECT_EQ(out.size(), 300u);
+  // Sentinels past the 21st pair must stay untouched.
+  for (size_t i = 21; i < 300; ++i) {
+    out.range_m[i] = -1.0;
+    out.status[i] = TriangulationStatus::kGrazing;
+  }
+  triangulate_batch(ca, cb, &out);
+  for (size_t i = 0; i < 21; ++i) {
+    SCOPED_TRACE(testing::Message() << "pair " << i);
+    expect_same_result(out.get(i), triangulate(a[i], b[i]), 1e-9);
+  }
+  for (size_t i = 21; i < 300; ++i) {
+    ASSERT_EQ(out.range_m[i], -1.0);
+    ASSERT_EQ(out.status[i], TriangulationStatus::kGrazing);
+  }
 }
 
 }  // namespace
