@@ -118,6 +118,7 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
   const double t_mid = t_end - 0.5 * spec_.exposure_s;
   std::vector<JointSample> hist;
   std::array<core::JointAngles, 2> truth_joints{};
+  std::optional<double> truth_zoom;
   {
     // Everything read from the rig's joint history is copied here, under its mutex: the drive loop
     // and the other camera step it concurrently (deque push/pop), and an unlocked read there used
@@ -126,6 +127,7 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
     rig_->advance_to(t_end);
     hist = rig_->history(spec_.gimbal, t_mid - spec_.exposure_s, t_end);
     if (truth_) truth_joints = sample_gimbal_joints(*rig_, t_mid);
+    if (truth_) truth_zoom = sample_slave_zoom(*rig_, t_mid);
   }
   const core::GimbalKinematics& kin = rig_->kinematics(spec_.gimbal);
   const std::uint64_t k = frames_.load();
@@ -133,6 +135,10 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
   const bool full = width == static_cast<guint32>(spec_.width) &&
                     height == static_cast<guint32>(spec_.height);
   std::uint8_t* target = full ? data : scratch_.data();
+  // A zoom drive: the lens at its position at the exposure mid-point (from the copied history).
+  if (rig_->zoom_drive(index_) != nullptr) {
+    r.set_zoom(RigSim::interpolate_zoom(hist, t_mid));
+  }
   r.render([&](double t) { return kin.world_from_camera(RigSim::interpolate(hist, t)); }, t_mid, k,
            target, &truth_targets_);
   if (!full) {  // the client shrank the image: send the top-left part
@@ -154,6 +160,7 @@ void FakeGvCamera::fill(ArvBuffer* buffer) {
     rec.hash = frame_hash(data, static_cast<size_t>(width) * height);
     rec.targets = truth_targets_;
     rec.gimbal_joints = truth_joints;
+    rec.slave_zoom = truth_zoom;
     truth_->write_frame(rec, *rig_);
   }
   if (sink_) {

@@ -26,6 +26,7 @@ std::uint64_t render_from_history(RigSim& rig, size_t camera, std::uint64_t k, d
   const CameraSpec& spec = rig.scenario().cameras[camera];
   const core::GimbalKinematics& kin = rig.kinematics(spec.gimbal);
   buf->resize(static_cast<size_t>(spec.width) * static_cast<size_t>(spec.height));
+  if (rig.zoom_drive(camera) != nullptr) rig.renderer(camera).set_zoom(RigSim::interpolate_zoom(hist, t_mid));
   rig.renderer(camera).render(
       [&](double t) { return kin.world_from_camera(RigSim::interpolate(hist, t)); }, t_mid, k,
       buf->data(), truth);
@@ -141,6 +142,7 @@ CycleResult InProcessCamera::take_latest(drivers::Frame* frame, drivers::TimeNs)
     r.hash = frame_hash(frame->data.data(), frame->data.size());
     r.targets = truth_targets_;
     r.gimbal_joints = sample_gimbal_joints(*rig_, t_mid);  // under rig_->mutex() (held above)
+    r.slave_zoom = sample_slave_zoom(*rig_, t_mid);
     truth_->write_frame(r, *rig_);
   }
   ++next_frame_;

@@ -185,6 +185,7 @@ CameraRenderer::CameraRenderer(const CameraSpec& spec, const World& world,
       camera_index_(camera_index),
       options_(options),
       model_(make_model(spec, spec.lens.zoom)),
+      zoom_(spec.lens.zoom),
       seed_(hash64(world.scenario().seed, 0xCA, static_cast<std::uint64_t>(camera_index))) {
   if (pano_->gray.cols > kMaxPanoramaCols) {
     throw std::invalid_argument("sim: panorama too wide for camera " + spec.name +
@@ -194,18 +195,7 @@ CameraRenderer::CameraRenderer(const CameraSpec& spec, const World& world,
   grid_w_ = (w - 1) / kGridStepPx + 2;
   grid_h_ = (h - 1) / kGridStepPx + 2;
   grid_dirs_.resize(static_cast<size_t>(grid_w_ * grid_h_));
-  const core::Pinhole& k = model_->pinhole();
-  for (int j = 0; j < grid_h_; ++j) {
-    for (int i = 0; i < grid_w_; ++i) {
-      const Eigen::Vector2d px(i * kGridStepPx, j * kGridStepPx);
-      const auto r = model_->unproject(px);
-      Eigen::Vector3d d = r.ok() ? r.dir_in_camera
-                                 : Eigen::Vector3d((px.x() - k.cx) / k.fx, (px.y() - k.cy) / k.fy,
-                                                   1.0)
-                                       .normalized();
-      grid_dirs_[static_cast<size_t>(j * grid_w_ + i)] = d.cast<float>();
-    }
-  }
+  build_grid_dirs();
   grid_u_.resize(grid_dirs_.size());
   grid_v_.resize(grid_dirs_.size());
   map_xy_.create(h, w, CV_16SC2);
@@ -218,6 +208,29 @@ CameraRenderer::CameraRenderer(const CameraSpec& spec, const World& world,
     const double z = rng.normal() / kNoiseStepSigma + 0.5 * kNoiseLevels;
     n = static_cast<std::uint8_t>(std::clamp(std::floor(z), 0.0, kNoiseLevels - 1.0));
   }
+}
+
+void CameraRenderer::build_grid_dirs() {
+  const core::Pinhole& k = model_->pinhole();
+  for (int j = 0; j < grid_h_; ++j) {
+    for (int i = 0; i < grid_w_; ++i) {
+      const Eigen::Vector2d px(i * kGridStepPx, j * kGridStepPx);
+      const auto r = model_->unproject(px);
+      Eigen::Vector3d d = r.ok() ? r.dir_in_camera
+                                 : Eigen::Vector3d((px.x() - k.cx) / k.fx, (px.y() - k.cy) / k.fy,
+                                                   1.0)
+                                       .normalized();
+      grid_dirs_[static_cast<size_t>(j * grid_w_ + i)] = d.cast<float>();
+    }
+  }
+}
+
+void CameraRenderer::set_zoom(double zoom) {
+  if (zoom == zoom_) return;
+  model_ = make_model(spec_, zoom);
+  zoom_ = zoom;
+  build_grid_dirs();
+  backdrop_valid_ = false;  // the cached backdrop was warped through the previous lens
 }
 
 Eigen::Vector3f CameraRenderer::grid_dir(double x, double y) const {

@@ -68,8 +68,13 @@ class CameraRenderer {
                  int camera_index, RenderOptions options = {});
 
   const CameraSpec& spec() const { return spec_; }
-  // The true lens model (at the scenario's zoom).
+  // The true lens model (at the scenario's zoom, or the last set_zoom()).
   const core::CameraModel& model() const { return *model_; }
+  // The lens at another zoom position (a zoom drive moved it): rebuilds the model and the lens
+  // grid, and drops the cached backdrop. No-op when the position is unchanged. Not thread-safe
+  // (call from the rendering thread, before render()).
+  void set_zoom(double zoom);
+  double zoom() const { return zoom_; }
 
   // Renders the frame whose exposure is centred at t_mid_s into `out` (width*height bytes, Mono8 or
   // BayerRG8 as configured). `truth` receives one entry per target. Not thread-safe (scratch buffers).
@@ -87,6 +92,7 @@ class CameraRenderer {
   void render_sample(const Eigen::Isometry3d& world_from_camera, double t_s, cv::Mat* image,
                      std::vector<TargetTruth>* truth, bool record);
   void build_maps(const Eigen::Matrix3d& world_from_camera_rotation);
+  void build_grid_dirs();
   Eigen::Vector3f grid_dir(double x, double y) const;
   void rebuild_noise_lut(double gain, int quant_step);
   void apply_noise_lut(const cv::Mat& radiance, std::uint64_t frame_index, std::uint8_t* out);
@@ -100,6 +106,7 @@ class CameraRenderer {
   [[maybe_unused]] int camera_index_;  // (the noise seed is derived from it at construction)
   RenderOptions options_;
   std::unique_ptr<core::CameraModel> model_;
+  double zoom_ = 0.0;  // zoom position model_ is at
   int grid_w_ = 0, grid_h_ = 0;
   std::vector<Eigen::Vector3f> grid_dirs_;  // unit directions in the camera frame, row-major
   std::vector<float> grid_u_, grid_v_;      // per frame: panorama coordinates of grid nodes

@@ -20,7 +20,7 @@ core::GimbalKinematics make_kinematics(const GimbalSpec& g) {
 }
 
 int gi(GimbalRole g) { return g == GimbalRole::kMaster ? 0 : 1; }
-int ji(Joint j) { return j == Joint::kPan ? 0 : 1; }
+int ji(Joint j) { return j == Joint::kPan ? 0 : j == Joint::kTilt ? 1 : 2; }
 
 }  // namespace
 
@@ -33,6 +33,12 @@ RigSim::RigSim(const Scenario& scenario, RenderOptions options)
   double pad = 0.0;
   for (const auto& c : scenario_.cameras) {
     pad = std::max(pad, CameraRenderer::max_field_angle(*CameraRenderer::make_model(c, c.lens.zoom)));
+    // A zoomed lens: also its widest field (the drive may go anywhere in its travel).
+    if (const DriveSpec* z = scenario_.drive_for(c.gimbal, Joint::kZoom)) {
+      for (double at : {z->min_rad, z->max_rad}) {
+        pad = std::max(pad, CameraRenderer::max_field_angle(*CameraRenderer::make_model(c, at)));
+      }
+    }
   }
   pad = std::min(pad + kPanoramaPadMarginRad, core::kPi);
   panoramas_.push_back(world_->render_panorama(scenario_.master.position_m, pad));
@@ -53,6 +59,7 @@ RigSim::RigSim(const Scenario& scenario, DrivesOnly)
 }
 
 void RigSim::make_drives() {
+  for (const CameraSpec& c : scenario_.cameras) initial_zoom_[static_cast<size_t>(gi(c.gimbal))] = c.lens.zoom;
   for (size_t i = 0; i < scenario_.drives.size(); ++i) {
     const DriveSpec& d = scenario_.drives[i];
     const GimbalSpec& g = scenario_.gimbal(d.gimbal);
@@ -65,14 +72,19 @@ void RigSim::make_drives() {
     o.following_error_window_rad = d.following_error_window_rad;
     o.hard_min_rad = d.min_rad - kHardLimitMarginRad;
     o.hard_max_rad = d.max_rad + kHardLimitMarginRad;
-    o.initial_position_rad = d.joint == Joint::kPan ? g.initial_pan_rad : g.initial_tilt_rad;
+    o.initial_position_rad = d.joint == Joint::kPan    ? g.initial_pan_rad
+                             : d.joint == Joint::kTilt ? g.initial_tilt_rad
+                                                       : initial_zoom_[static_cast<size_t>(gi(d.gimbal))];
     o.seed = hash64(scenario_.seed, 0xD0, i);
     drives_.push_back(std::make_unique<DriveDynamics>(o));
     joint_drive_[static_cast<size_t>(gi(d.gimbal))][static_cast<size_t>(ji(d.joint))] =
         drives_.back().get();
   }
   for (GimbalRole g : {GimbalRole::kMaster, GimbalRole::kSlave}) {
-    history_[static_cast<size_t>(gi(g))].push_back({0.0, joints_at(g, 0.0)});
+    const DriveDynamics* zoom = joint_drive_[static_cast<size_t>(gi(g))][2];
+    history_[static_cast<size_t>(gi(g))].push_back(
+        {0.0, joints_at(g, 0.0),
+         zoom ? zoom->true_position_rad() : initial_zoom_[static_cast<size_t>(gi(g))]});
   }
 }
 
@@ -106,8 +118,9 @@ void RigSim::advance_to(double t) {
       const DriveDynamics* tilt = joint_drive_[static_cast<size_t>(g)][1];
       j.pan_rad = pan ? pan->true_position_rad() : spec.initial_pan_rad;
       j.tilt_rad = tilt ? tilt->true_position_rad() : spec.initial_tilt_rad;
+      const DriveDynamics* zoom = joint_drive_[static_cast<size_t>(g)][2];
       auto& h = history_[static_cast<size_t>(g)];
-      h.push_back({time_s_, j});
+      h.push_back({time_s_, j, zoom ? zoom->true_position_rad() : initial_zoom_[static_cast<size_t>(g)]});
       while (h.size() > 2 && h.front().t_s < time_s_ - kHistoryS) h.pop_front();
     }
   }
@@ -158,6 +171,38 @@ core::JointAngles RigSim::interpolate(const std::vector<JointSample>& h, double 
           a.joints.tilt_rad + w * (b.joints.tilt_rad - a.joints.tilt_rad)};
 }
 
+double RigSim::interpolate_zoom(const std::vector<JointSample>& h, double t) {
+  if (t <= h.front().t_s) return h.front().zoom;
+  if (t >= h.back().t_s) return h.back().zoom;
+  auto it = std::lower_bound(h.begin(), h.end(), t,
+                             [](const JointSample& s, double v) { return s.t_s < v; });
+  const JointSample& b = *it;
+  const JointSample& a = *(it - 1);
+  const double w = (t - a.t_s) / std::max(b.t_s - a.t_s, 1e-12);
+  return a.zoom + w * (b.zoom - a.zoom);
+}
+
+const DriveDynamics* RigSim::zoom_drive(size_t camera) const {
+  if (camera >= scenario_.cameras.size()) return nullptr;
+  return joint_drive_[static_cast<size_t>(gi(scenario_.cameras[camera].gimbal))][2];
+}
+
+double RigSim::zoom_at(GimbalRole g, double t) const {
+  const auto& h = history_[static_cast<size_t>(gi(g))];
+  if (h.empty()) {
+    const DriveDynamics* zoom = joint_drive_[static_cast<size_t>(gi(g))][2];
+    return zoom ? zoom->true_position_rad() : initial_zoom_[static_cast<size_t>(gi(g))];
+  }
+  if (t <= h.front().t_s) return h.front().zoom;
+  if (t >= h.back().t_s) return h.back().zoom;
+  auto it = std::lower_bound(h.begin(), h.end(), t,
+                             [](const JointSample& s, double v) { return s.t_s < v; });
+  const JointSample& b = *it;
+  const JointSample& a = *(it - 1);
+  const double w = (t - a.t_s) / std::max(b.t_s - a.t_s, 1e-12);
+  return a.zoom + w * (b.zoom - a.zoom);
+}
+
 Eigen::Isometry3d RigSim::world_from_camera(GimbalRole g, double t) const {
   return kinematics(g).world_from_camera(joints_at(g, t));
 }
@@ -165,6 +210,7 @@ Eigen::Isometry3d RigSim::world_from_camera(GimbalRole g, double t) const {
 void RigSim::render(size_t camera, double t_mid, std::uint64_t frame_index, std::uint8_t* out,
                     std::vector<TargetTruth>* truth) {
   const GimbalRole g = scenario_.cameras[camera].gimbal;
+  if (zoom_drive(camera) != nullptr) renderers_[camera]->set_zoom(zoom_at(g, t_mid));
   renderers_[camera]->render([&](double t) { return world_from_camera(g, t); }, t_mid, frame_index,
                              out, truth);
 }

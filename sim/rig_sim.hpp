@@ -28,6 +28,7 @@ namespace ptz::sim {
 struct JointSample {
   double t_s = 0.0;
   core::JointAngles joints;
+  double zoom = 0.0;  // the gimbal's lens zoom position (slave with a zoom drive; else unused)
 };
 
 class RigSim {
@@ -69,6 +70,14 @@ class RigSim {
   // can be rendered without holding mutex() while the drives keep stepping.
   std::vector<JointSample> history(GimbalRole g, double t0_s, double t1_s) const;
   static core::JointAngles interpolate(const std::vector<JointSample>& h, double t_s);
+  static double interpolate_zoom(const std::vector<JointSample>& h, double t_s);
+
+  // The zoom drive of camera i's lens, or nullptr (the lens then stays at its scenario `zoom`:
+  // the renderer is never re-zoomed and every frame is as without zoom drives).
+  const DriveDynamics* zoom_drive(size_t camera) const;
+  // The true (mechanical) zoom position of a gimbal's lens at scenario time t (history; its
+  // start value without a zoom drive). Caller holds mutex() as for joints_at().
+  double zoom_at(GimbalRole g, double t_s) const;
 
   // Renders camera i's frame with exposure mid-point t_mid (history must cover the exposure).
   void render(size_t camera, double t_mid_s, std::uint64_t frame_index, std::uint8_t* out,
@@ -84,7 +93,8 @@ class RigSim {
   std::vector<Panorama> panoramas_;  // [0] master, [1] slave
   std::vector<std::unique_ptr<CameraRenderer>> renderers_;
   std::vector<std::unique_ptr<DriveDynamics>> drives_;  // parallel to scenario_.drives
-  std::array<std::array<DriveDynamics*, 2>, 2> joint_drive_{};  // [gimbal][joint]
+  std::array<std::array<DriveDynamics*, 3>, 2> joint_drive_{};  // [gimbal][pan, tilt, zoom]
+  std::array<double, 2> initial_zoom_{};  // each gimbal's camera lens `zoom` at start
   std::array<std::deque<JointSample>, 2> history_;
   double time_s_ = 0.0;
   std::mutex mutex_;

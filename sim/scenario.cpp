@@ -385,7 +385,7 @@ DriveSpec read_drive(const std::string& name, Reader r) {
   d.name = name;
   d.gimbal = r.choice("gimbal", std::nullopt, {"master", "slave"}) == 0 ? GimbalRole::kMaster
                                                                          : GimbalRole::kSlave;
-  d.joint = r.choice("joint", std::nullopt, {"pan", "tilt"}) == 0 ? Joint::kPan : Joint::kTilt;
+  d.joint = static_cast<Joint>(r.choice("joint", std::nullopt, {"pan", "tilt", "zoom"}));
   d.protocol = r.choice("protocol", std::nullopt, {"canopen", "modbus"}) == 0
                    ? DriveProtocol::kCanopen
                    : DriveProtocol::kModbus;
@@ -397,6 +397,21 @@ DriveSpec read_drive(const std::string& name, Reader r) {
     d.modbus_transport = r.choice("transport", "tcp", {"tcp", "rtu"}) == 0 ? "tcp" : "rtu";
     constexpr std::int64_t kDefaultModbusPort = 1502;  // unprivileged stand-in for 502
     d.modbus_port = static_cast<int>(r.integer("port", kDefaultModbusPort, 1, 65535));
+  }
+  if (d.joint == Joint::kZoom) {
+    // The zoom motor: travel and rates in zoom-table units (range checked against the lens later).
+    if (d.gimbal != GimbalRole::kSlave) r.fail("gimbal", "a zoom drive belongs to the slave");
+    constexpr Range kZoomTravel{0.0, 1e6, false};
+    d.min_rad = r.number("min", kZoomTravel);
+    d.max_rad = r.number("max", kZoomTravel);
+    if (d.max_rad <= d.min_rad) r.fail("max", "must be greater than min");
+    d.max_velocity_rad_s = r.number("max_velocity_per_s", std::nullopt, {0.0, 1e6, true});
+    d.max_acceleration_rad_s2 = r.number("max_acceleration_per_s2", std::nullopt, {0.0, 1e7, true});
+    d.encoder_bits = static_cast<int>(r.integer("encoder_bits", 20, 8, 32));
+    d.repeatability_rad = r.number("repeatability", 0.0, {0.0, 1.0, false});
+    d.following_error_window_rad = r.number("following_error_window", 0.05, {0.0, 1e6, true});
+    r.done();
+    return d;
   }
   const double lim = d.joint == Joint::kPan ? 360.0 : 90.0;
   d.min_rad = r.angle_deg("min_deg", -lim, {-lim, lim});
@@ -599,6 +614,28 @@ Scenario read_scenario(const toml::table& root, const std::string& source) {
           !units.insert({d.modbus_transport, d.modbus_port, d.unit_id}).second) {
         drives->fail(where + ".unit_id", "unit id " + std::to_string(d.unit_id) + " used twice");
       }
+      if (d.joint == Joint::kZoom) {
+        // The zoom drive moves the slave lens through its zoom table: the table must span the
+        // drive's travel, and the lens starts at the table's `zoom`.
+        const CameraSpec* cam = s.camera("slave");
+        if (cam == nullptr) drives->fail(where + ".gimbal", "a zoom drive needs a slave camera");
+        const auto& table = cam->lens.zoom_table;
+        if (table.size() < 2) {
+          drives->fail(where + ".joint",
+                       "the slave lens has a fixed focal length: give cameras.slave.lens a "
+                       "zoom_table of at least two rows");
+        }
+        if (d.min_rad < table.front().zoom || d.max_rad > table.back().zoom) {
+          drives->fail(where + ".min", "zoom travel [" + fmt(d.min_rad) + ", " + fmt(d.max_rad) +
+                                           "] outside the slave's zoom table [" +
+                                           fmt(table.front().zoom) + ", " +
+                                           fmt(table.back().zoom) + "]");
+        }
+        if (cam->lens.zoom < d.min_rad || cam->lens.zoom > d.max_rad) {
+          drives->fail(where + ".min", "cameras.slave.lens.zoom " + fmt(cam->lens.zoom) +
+                                           " (the start position) outside the drive's travel");
+        }
+      }
       s.drives.push_back(d);
     }
     drives->done();
@@ -632,7 +669,14 @@ const char* to_string(GimbalRole role) {
 const char* to_string(DriveProtocol protocol) {
   return protocol == DriveProtocol::kCanopen ? "canopen" : "modbus";
 }
-const char* to_string(Joint joint) { return joint == Joint::kPan ? "pan" : "tilt"; }
+const char* to_string(Joint joint) {
+  switch (joint) {
+    case Joint::kPan: return "pan";
+    case Joint::kTilt: return "tilt";
+    case Joint::kZoom: return "zoom";
+  }
+  return "invalid";
+}
 const char* to_string(FaultKind kind) {
   switch (kind) {
     case FaultKind::kCameraLost: return "camera_lost";

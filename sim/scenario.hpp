@@ -65,7 +65,9 @@ struct LensSpec {
   LensModelKind model = LensModelKind::kBrownConrady;
   double cx_px = 0.0, cy_px = 0.0;  // principal point at zoom rows' zero offset
   std::vector<ZoomRow> zoom_table;   // sorted by zoom, at least one row
-  double zoom = 0.0;                 // zoom position used (fixed in this version)
+  // Zoom position at start; the whole run without a zoom drive (a `[drives.X]` with joint "zoom"
+  // on this camera's gimbal), else the drive's initial position.
+  double zoom = 0.0;
   // The row interpolated at `zoom` (clamped to the table).
   ZoomRow at(double zoom_position) const;
 };
@@ -94,7 +96,8 @@ struct CameraSpec {
 
 enum class DriveProtocol { kCanopen, kModbus };
 const char* to_string(DriveProtocol protocol);
-enum class Joint { kPan, kTilt };
+// kZoom: the slave lens's zoom motor; its position is the zoom table's `zoom` (dimensionless).
+enum class Joint { kPan, kTilt, kZoom };
 const char* to_string(Joint joint);
 
 struct DriveSpec {
@@ -107,6 +110,8 @@ struct DriveSpec {
   std::string modbus_profile;  // register-map profile name (sim/modbus)
   std::string modbus_transport = "tcp";  // "tcp" or "rtu"
   int modbus_port = 0;         // TCP port for transport "tcp"
+  // Travel and limits: rad for pan/tilt; for a zoom drive in zoom units (the zoom table's `zoom`:
+  // min_rad..max_rad are the zoom range, velocity in zoom units per second, and so on).
   double min_rad = -1e9, max_rad = 1e9;
   double max_velocity_rad_s = 1.0;
   double max_acceleration_rad_s2 = 2.0;

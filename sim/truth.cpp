@@ -68,6 +68,11 @@ std::array<core::JointAngles, 2> sample_gimbal_joints(const RigSim& rig, double 
   return {rig.joints_at(GimbalRole::kMaster, t_s), rig.joints_at(GimbalRole::kSlave, t_s)};
 }
 
+std::optional<double> sample_slave_zoom(const RigSim& rig, double t_s) {
+  if (rig.scenario().drive_for(GimbalRole::kSlave, Joint::kZoom) == nullptr) return std::nullopt;
+  return rig.zoom_at(GimbalRole::kSlave, t_s);
+}
+
 void TruthWriter::write_frame(const FrameTruthRecord& f, const RigSim& rig) {
   nlohmann::json j = {{"type", "frame"},
                       {"camera", f.camera},
@@ -79,6 +84,7 @@ void TruthWriter::write_frame(const FrameTruthRecord& f, const RigSim& rig) {
                       {"hash", f.hash}};
   j["gimbals"] = {{"master", pose_json(rig, GimbalRole::kMaster, f.gimbal_joints[0])},
                   {"slave", pose_json(rig, GimbalRole::kSlave, f.gimbal_joints[1])}};
+  if (f.slave_zoom) j["slave_zoom"] = *f.slave_zoom;
   nlohmann::json targets = nlohmann::json::array();
   for (const auto& t : f.targets) {
     nlohmann::json o = {{"name", scenario_->targets[static_cast<size_t>(t.target_index)].name},

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <fstream>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -29,11 +30,16 @@ struct FrameTruthRecord {
   // sample_gimbal_joints() while it holds rig.mutex(): the joint history is stepped by other
   // threads (drive loop, the other camera), so the writer must not read it.
   std::array<core::JointAngles, 2> gimbal_joints{};
+  // The slave lens's true zoom position at t_mid_s (sample_slave_zoom(), same lock); written as
+  // "slave_zoom" only when the scenario has a slave zoom drive.
+  std::optional<double> slave_zoom;
 };
 
 // Both gimbals' joint angles at scenario time t_s, for FrameTruthRecord::gimbal_joints. The caller
 // holds rig.mutex() (or is the only thread touching the rig).
 std::array<core::JointAngles, 2> sample_gimbal_joints(const RigSim& rig, double t_s);
+// The slave's zoom position at t_s when the scenario has a slave zoom drive, else nullopt.
+std::optional<double> sample_slave_zoom(const RigSim& rig, double t_s);
 
 // FNV-1a 64-bit hash of a byte buffer (frame hashes in truth files and determinism tests).
 std::uint64_t fnv1a64(const std::uint8_t* data, size_t size);
