@@ -54,12 +54,38 @@ AxisConfig read_axis(TomlReader t, double range_lo_deg, double range_hi_deg) {
   return a;
 }
 
+// A lens motor: Modbus only (its driver reports raw encoder counts, drivers/modbus/modbus_axis.hpp),
+// travel and rates in counts.
+AxisConfig read_zoom_axis(TomlReader t) {
+  AxisConfig a;
+  a.counts = true;
+  a.protocol = t.choice("protocol", {"canopen", "modbus"});
+  if (a.protocol != "modbus") {
+    t.fail("protocol", "a zoom axis must be a Modbus lens motor (CANopen zoom axes are not "
+                       "supported in this version)");
+  }
+  a.modbus_address = t.string("address");
+  if (a.modbus_address.rfind("tcp:", 0) != 0 && a.modbus_address.rfind("rtu:", 0) != 0) {
+    t.fail("address", "must start with tcp: or rtu:");
+  }
+  a.unit_id = static_cast<int>(t.integer("unit_id", 0, 247, 1));
+  a.profile = t.string("profile");
+  constexpr double kMaxCounts = 2147483647.0;  // a signed 32-bit position register
+  a.min_rad = t.number("min", -kMaxCounts, kMaxCounts);
+  a.max_rad = t.number("max", -kMaxCounts, kMaxCounts);
+  if (!(a.min_rad < a.max_rad)) t.fail("min", "must be below max");
+  a.max_velocity_rad_s = t.number("max_velocity_per_s", 1e-3, 1e9);
+  a.max_acceleration_rad_s2 = t.number("max_acceleration_per_s2", 1e-3, 1e10);
+  t.finish();
+  return a;
+}
+
 GimbalConfig read_gimbal(TomlReader t) {
   GimbalConfig g;
   g.camera = read_camera(t.table("camera"));
   g.pan = read_axis(t.table("pan"), -540.0, 540.0);
   g.tilt = read_axis(t.table("tilt"), -90.0, 90.0);
-  if (auto zoom = t.optional_table("zoom")) g.zoom = read_axis(*zoom, -1e9, 1e9);
+  if (auto zoom = t.optional_table("zoom")) g.zoom = read_zoom_axis(*zoom);
   t.finish();
   return g;
 }
@@ -102,10 +128,20 @@ Config load_config(const std::string& file) {
     calibration.fail("slave_intrinsics",
                      "'" + c.slave_intrinsics_file + "' does not exist or is not a file");
   }
+  if (calibration.has("slave_zoom_lens")) {
+    c.slave_zoom_lens_file = resolve(calibration.string("slave_zoom_lens"), file);
+    if (!fs::is_regular_file(c.slave_zoom_lens_file)) {
+      calibration.fail("slave_zoom_lens",
+                       "'" + c.slave_zoom_lens_file + "' does not exist or is not a file");
+    }
+  }
   calibration.finish();
 
   c.master = read_gimbal(root.table("master"));
   c.slave = read_gimbal(root.table("slave"));
+  if (c.master.zoom) {
+    throw ConfigError(file + ": master.zoom: only the slave has a zoom axis");
+  }
 
   // The controller's limits are the slave's axes' soft limits; one source of truth.
   TomlReader control = root.table("control");
@@ -134,20 +170,30 @@ Config load_config(const std::string& file) {
   c.pointing.check("control");
 
   if (auto zoom = root.optional_table("zoom")) {
-    control::ZoomPolicyOptions z;
+    ZoomConfig zc;
+    control::ZoomPolicyOptions& z = zc.policy;
     z.target_size_fraction = zoom->number("target_size_fraction", 0.01, 1.0, 0.25);
     z.image_width_px = c.slave.camera.width;
     z.min_focal_px = zoom->number("min_focal_px", 1.0, 1e6);
     z.max_focal_px = zoom->number("max_focal_px", 1.0, 1e6);
     z.uncertainty_sigmas = zoom->number("uncertainty_sigmas", 0.0, 10.0, 3.0);
     z.max_focal_change_per_s = zoom->number("max_focal_change_per_s", 0.01, 10.0, 0.5);
+    zc.command_rate_hz = zoom->number("command_rate_hz", 0.5, 100.0, 10.0);
+    if (zc.command_rate_hz > c.service.control_rate_hz) {
+      zoom->fail("command_rate_hz", "must not exceed control.rate_hz");
+    }
     try {
       z.check("zoom");
     } catch (const std::invalid_argument& e) {
       throw ConfigError(file + ": " + e.what());
     }
     zoom->finish();
-    c.zoom = z;
+    c.zoom = zc;
+    if (c.slave.zoom && c.slave_zoom_lens_file.empty()) {
+      throw ConfigError(file + ": calibration.slave_zoom_lens: required when [zoom] and "
+                               "slave.zoom are configured (the zoom lens model maps focal length "
+                               "to zoom position; ptztrack-calib zoom writes zoom_lens.json)");
+    }
   }
 
   TomlReader outputs = root.table("outputs");

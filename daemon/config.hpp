@@ -40,6 +40,8 @@ struct AxisConfig {
   int unit_id = 1;
   std::string profile;       // register map profile name
   int encoder_bits = 20;
+  // Zoom axes (slave.zoom) are in encoder counts: limits in counts, velocity in counts/s.
+  bool counts = false;
   double min_rad = 0.0, max_rad = 0.0;  // soft limits
   double max_velocity_rad_s = 0.0, max_acceleration_rad_s2 = 0.0;
 };
@@ -63,14 +65,25 @@ struct ServiceConfig {
   double park_timeout_s = 10.0;  // SIGTERM: park within this time, then stop anyway
 };
 
+// The zoom loop (docs/daemon.md#zoom): runs when both `[zoom]` and `slave.zoom` are configured.
+struct ZoomConfig {
+  control::ZoomPolicyOptions policy;
+  double command_rate_hz = 10.0;  // zoom set-points per second (the policy steps at this rate)
+};
+
 struct Config {
   std::string file;
   SiteConfig site;
   std::string calibration_file;  // pointing calibration (ptztrack-calib fit); must exist
   std::string slave_intrinsics_file;  // slave camera at its working zoom, OpenCV YAML; must exist
+  // The slave's zoom lens model (`ptztrack-calib zoom` zoom_lens.json, zoom in the zoom axis's
+  // encoder counts); required when the zoom loop runs, else "".
+  std::string slave_zoom_lens_file;
   GimbalConfig master, slave;
   control::PointingOptions pointing;
-  std::optional<control::ZoomPolicyOptions> zoom;
+  std::optional<ZoomConfig> zoom;
+  // True when the zoom loop runs: `[zoom]` and `slave.zoom` both given.
+  bool zoom_loop() const { return zoom.has_value() && slave.zoom.has_value(); }
   OutputsConfig outputs;
   ServiceConfig service;
 };

@@ -1,5 +1,6 @@
 #include "daemon/hardware.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <stdexcept>
 
@@ -17,6 +18,7 @@ namespace ptz::daemon {
 namespace {
 
 namespace canopen = drivers::canopen;
+constexpr double kZoomReadRateHz = 50.0;  // zoom axis reads per second (at most the control rate)
 namespace modbus = drivers::modbus;
 
 [[noreturn]] void fail(const Config& config, const std::string& key, const std::string& reason) {
@@ -141,7 +143,7 @@ std::unique_ptr<drivers::Axis> make_axis(RigHardware& hw, const Config& config,
   modbus::ModbusAxisOptions o;
   o.name = key;
   o.unit_id = a.unit_id;
-  o.unit = modbus::AxisUnit::kRadians;
+  o.unit = a.counts ? modbus::AxisUnit::kCounts : modbus::AxisUnit::kRadians;
   o.limits = limits_of(a);
   modbus::RegisterMap profile;
   try {
@@ -155,7 +157,10 @@ std::unique_ptr<drivers::Axis> make_axis(RigHardware& hw, const Config& config,
     // Modbus is request/response: its transactions run on the axis's own thread so that a slow
     // reply never blocks the control cycle (docs/daemon.md).
     drivers::AsyncAxisOptions async;
-    async.rate_hz = options.control_rate_hz;
+    // A lens motor is read at a lower rate: its position changes slowly, and the link it may share
+    // with the slave's pan/tilt drives stays free for their set-points.
+    async.rate_hz = a.counts ? std::min(options.control_rate_hz, kZoomReadRateHz)
+                             : options.control_rate_hz;
     async.realtime_priority = options.realtime_priority;
     return std::make_unique<drivers::AsyncAxis>(
         std::make_unique<modbus::ModbusAxis>(o, std::move(profile), std::move(link)), async);

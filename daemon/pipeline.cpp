@@ -1,6 +1,8 @@
 #include "daemon/pipeline.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <limits>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
 
@@ -35,6 +37,9 @@ void PipelineOptions::check() const {
   if (!(epipolar_gate_sigmas > 0.0)) throw std::invalid_argument("pipeline.epipolar_gate_sigmas: must be > 0");
   if (!(pair_max_dt_s >= 0.0)) throw std::invalid_argument("pipeline.pair_max_dt_s: must be >= 0");
   if (!(range_max_age_s > 0.0)) throw std::invalid_argument("pipeline.range_max_age_s: must be > 0");
+  if (!(zoom_size_smoothing_s >= 0.0)) {
+    throw std::invalid_argument("pipeline.zoom_size_smoothing_s: must be >= 0");
+  }
 }
 
 // The pointing map as the controller needs it: a world direction (and range) becomes a master pixel
@@ -108,6 +113,35 @@ void TrackingPipeline::on_slave_joints(std::int64_t measured_at_ns, const core::
   }
 }
 
+void TrackingPipeline::on_slave_zoom(std::int64_t measured_at_ns, double zoom_encoder) {
+  std::lock_guard lock(poses_mutex_);
+  if (zoom_count_ > 0 && measured_at_ns <= zoom_samples_[(zoom_count_ - 1) % kZoomSamples].t_ns) return;
+  zoom_samples_[zoom_count_ % kZoomSamples] = {measured_at_ns, zoom_encoder};
+  ++zoom_count_;
+}
+
+std::optional<double> TrackingPipeline::slave_zoom_at(std::int64_t t_ns) const {
+  if (zoom_count_ == 0) return std::nullopt;
+  const size_t n = std::min(zoom_count_, kZoomSamples);
+  const size_t newest = zoom_count_ - 1;
+  auto at = [&](size_t back) -> const ZoomSample& { return zoom_samples_[(newest - back) % kZoomSamples]; };
+  if (t_ns >= at(0).t_ns) return at(0).zoom;
+  for (size_t back = 1; back < n; ++back) {
+    const ZoomSample& a = at(back);
+    if (a.t_ns <= t_ns) {
+      const ZoomSample& b = at(back - 1);
+      const double w = static_cast<double>(t_ns - a.t_ns) / static_cast<double>(b.t_ns - a.t_ns);
+      return a.zoom + w * (b.zoom - a.zoom);
+    }
+  }
+  return at(n - 1).zoom;
+}
+
+ZoomInput TrackingPipeline::zoom_input() const {
+  std::lock_guard lock(control_input_mutex_);
+  return control_input_.zoom;
+}
+
 const tracking::Track* TrackingPipeline::selected_track() const {
   const auto id = selector_.selected();
   return id ? tracker_.find(*id) : nullptr;
@@ -174,6 +208,20 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
       if (track->detection_index >= 0) {
         template_for_ = track->id;
         template_box_ = (*detections_)[static_cast<size_t>(track->detection_index)].box_px;
+        // The zoom policy's target size: the blob's larger extent as an angle, smoothed in log.
+        const double size = std::max(template_box_.width, template_box_.height) /
+                            models_.master_camera->pinhole().fx;
+        if (size_track_ != track->id || !std::isfinite(size_rad_) || !(size_rad_ > 0.0)) {
+          size_rad_ = size;
+        } else if (size > 0.0) {
+          const double dt_s = static_cast<double>(exposure_ns - size_time_ns_) / kNsPerS;
+          const double w = options_.zoom_size_smoothing_s > 0.0
+                               ? 1.0 - std::exp(-std::max(dt_s, 0.0) / options_.zoom_size_smoothing_s)
+                               : 1.0;
+          size_rad_ = std::exp(std::log(size_rad_) + w * (std::log(size) - std::log(size_rad_)));
+        }
+        size_track_ = track->id;
+        size_time_ns_ = exposure_ns;
       }
       const tracking::MoveRequest move = tracking::check_region(
           *track, *models_.master_camera, *world_from_camera, options_.master_region);
@@ -222,12 +270,24 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
     master_exposure_ns = last_master_exposure_ns_;
   }
   std::optional<core::JointAngles> slave_joints, master_joints;
+  std::optional<double> zoom;
   {
     std::lock_guard lock(poses_mutex_);
     slave_joints = slave_poses_.joints_at(exposure_ns);
     master_joints = master_poses_.joints_at(exposure_ns);
+    if (models_.slave_zoom_lens) zoom = slave_zoom_at(exposure_ns);
   }
   if (!slave_joints || !master_joints) return false;
+  // The slave's intrinsics for this frame: at the zoom measured at its exposure (zoom loop), else
+  // the fixed calibration. camera_at builds the model on the stack (no heap).
+  std::optional<core::BrownConradyCamera> zoomed;
+  if (models_.slave_zoom_lens) {
+    if (!zoom) return false;  // no zoom sample yet: the intrinsics are unknown
+    zoomed = models_.slave_zoom_lens->camera_at(*zoom);
+    if (!zoomed) return false;
+  }
+  const core::CameraModel& slave_camera = zoomed ? static_cast<const core::CameraModel&>(*zoomed)
+                                                 : *models_.slave_camera;
   const Eigen::Isometry3d world_from_slave = models_.slave_gimbal.world_from_camera(*slave_joints);
   const Eigen::Isometry3d world_from_master =
       models_.master_gimbal.world_from_camera(*master_joints);
@@ -240,10 +300,10 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
   const Eigen::Vector3d master_origin = world_from_master.translation();
   const Eigen::Vector3d expected_point =
       master_origin + master_dir * (recent_range ? last_range_m : kFarRangeM);
-  const auto expected_px = models_.slave_camera->project(world_from_slave.inverse() * expected_point);
-  const Eigen::Vector2d centre(models_.slave_camera->pinhole().cx, models_.slave_camera->pinhole().cy);
+  const auto expected_px = slave_camera.project(world_from_slave.inverse() * expected_point);
+  const Eigen::Vector2d centre(slave_camera.pinhole().cx, slave_camera.pinhole().cy);
   const tracking::SlaveLocation location =
-      locator_.locate(slave_gray, *models_.slave_camera, target, expected_px.value_or(centre));
+      locator_.locate(slave_gray, slave_camera, target, expected_px.value_or(centre));
 
   // The rest of the heavy part, still outside the lock: closed-loop offset, the slave ray and the
   // view for the cross-view match.
@@ -261,12 +321,12 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
     observation.valid = true;
     observation.track_id = track.id;
     observation.exposure_ns = exposure_ns;
-    observation.view = tracking::make_slave_view(slave_gray, *models_.slave_camera, location,
+    observation.view = tracking::make_slave_view(slave_gray, slave_camera, location,
                                                  models_.master_camera->pinhole().fx,
                                                  options_.cross_view);
     observation.ray = core::Ray{
         world_from_slave.translation(), slave_dir,
-        std::sqrt(std::pow(options_.slave_locate_sigma_px / models_.slave_camera->pinhole().fx, 2) +
+        std::sqrt(std::pow(options_.slave_locate_sigma_px / slave_camera.pinhole().fx, 2) +
                   std::pow(options_.encoder_sigma_rad, 2) +
                   std::pow(angular_rate * options_.timestamp_sigma_s, 2))};
   }
@@ -276,6 +336,8 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
   const auto previous_status = report_.triangulation;
   report_.track_id = track.id;
   report_.located = location.status;
+  report_.slave_zoom = zoom.value_or(std::numeric_limits<double>::quiet_NaN());
+  report_.slave_focal_px = slave_camera.pinhole().fx;
   report_.confidence = location.confidence;
   if (!location.ok()) {
     // Keep the last range for pointing while it is recent; the slave did not see the target now.
@@ -423,6 +485,10 @@ void TrackingPipeline::publish_control_input() {
     in.estimate.azimuth_rate_rad_s = rate.x();
     in.estimate.elevation_rate_rad_s = rate.y();
     in.estimate.measured_at_ns = last_master_exposure_ns_;
+    in.zoom.has_track = true;
+    in.zoom.angular_size_rad =
+        size_track_ == track->id ? size_rad_ : std::numeric_limits<double>::quiet_NaN();
+    in.zoom.angular_sigma_rad = track->filter.position_sigma_rad();
   }
   in.has_range = report_.has_range();
   in.range_track_id = report_.track_id;

@@ -18,6 +18,7 @@
 #include <Eigen/Geometry>
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -28,6 +29,7 @@
 #include "core/gimbal.hpp"
 #include "core/pointing_map.hpp"
 #include "core/triangulation.hpp"
+#include "core/zoom_lens.hpp"
 #include "tracking/detector.hpp"
 #include "tracking/ego_motion.hpp"
 #include "tracking/selection.hpp"
@@ -42,6 +44,17 @@ struct PipelineModels {
   std::shared_ptr<const core::CameraModel> slave_camera;   // at the slave's current zoom
   core::GimbalKinematics master_gimbal, slave_gimbal;      // world (ENU) frame
   std::shared_ptr<const core::PointingMap> pointing_map;
+  // The slave's zoom lens (zoom loop only; else null): the slave frames are then seen through the
+  // intrinsics at the zoom axis's measured position at their exposure (on_slave_zoom), not
+  // through slave_camera.
+  std::shared_ptr<const core::ZoomLens> slave_zoom_lens;
+};
+
+// What the zoom policy needs from the selected track (control thread, TrackingPipeline::zoom_input).
+struct ZoomInput {
+  bool has_track = false;
+  double angular_size_rad = std::numeric_limits<double>::quiet_NaN();  // master blob extent
+  double angular_sigma_rad = std::numeric_limits<double>::quiet_NaN();  // track's 1-sigma
 };
 
 struct PipelineOptions {
@@ -76,6 +89,9 @@ struct PipelineOptions {
   // epipolar line. Off by default: no range then.
   bool range_without_match = false;
   double range_max_age_s = 1.0;            // older ranges are not used for pointing
+  // Zoom loop: the master blob's extent (noisy frame to frame: segmentation, quantisation at the
+  // working scale) is smoothed in log with this time constant before the zoom policy sees it.
+  double zoom_size_smoothing_s = 1.0;
   void check() const;                      // throws std::invalid_argument naming the field
 };
 
@@ -103,6 +119,9 @@ struct TargetReport {
   // The range was paired with an older master frame (the one exposed nearest the slave frame had
   // not arrived yet); it is replaced (same range_time_ns, range_serial + 1) when that one arrives.
   bool range_provisional = false;
+  // Zoom loop: the zoom position (encoder counts) and focal length (px) this frame was seen at.
+  double slave_zoom = std::numeric_limits<double>::quiet_NaN();
+  double slave_focal_px = std::numeric_limits<double>::quiet_NaN();
   bool has_range() const { return triangulation == core::TriangulationStatus::kValid; }
 };
 
@@ -117,6 +136,11 @@ class TrackingPipeline {
   // Encoder samples, in time order per gimbal.
   void on_master_joints(std::int64_t measured_at_ns, const core::JointAngles& joints);
   void on_slave_joints(std::int64_t measured_at_ns, const core::JointAngles& joints);
+  // Zoom axis samples (zoom loop), in time order: encoder counts. No allocation.
+  void on_slave_zoom(std::int64_t measured_at_ns, double zoom_encoder);
+  // The selected track's angular size and uncertainty for the zoom policy. Real-time safe (the
+  // control input's lock, a copy of three numbers).
+  ZoomInput zoom_input() const;
 
   // Master vision: detection, tracking, selection. Frames whose pose is unknown are skipped
   // (returns false). Then, from the same thread with `image` still valid, cut_master_template():
@@ -179,7 +203,16 @@ class TrackingPipeline {
     bool has_offset = false;
     control::SlaveOffset offset;
     std::optional<core::JointAngles> master_goal;
+    ZoomInput zoom;
   };
+  // Zoom samples (poses lock): a fixed ring, newest at zoom_next_ - 1.
+  struct ZoomSample {
+    std::int64_t t_ns = 0;
+    double zoom = 0.0;
+  };
+  static constexpr size_t kZoomSamples = 256;  // > 1 s at 250 Hz: covers a frame's latency
+  // The zoom at t (interpolated; clamped to the ring's ends); nullopt before the first sample.
+  std::optional<double> slave_zoom_at(std::int64_t t_ns) const;
   // State lock held for all of these.
   const MasterSnapshot* nearest_snapshot(std::int64_t t_ns) const;
   // `final`: the best pairing this slave frame gets (else provisional: the observation stays
@@ -195,6 +228,8 @@ class TrackingPipeline {
   tracking::PoseBuffer master_poses_, slave_poses_;
   std::int64_t last_master_joint_ns_ = 0, last_slave_joint_ns_ = 0;
   core::JointAngles last_master_joints_, last_slave_joints_;
+  std::array<ZoomSample, kZoomSamples> zoom_samples_{};
+  size_t zoom_count_ = 0;  // samples ever pushed
 
   // Master vision thread only.
   tracking::Detector detector_;
@@ -222,6 +257,10 @@ class TrackingPipeline {
   tracking::TargetTemplate template_;
   std::uint64_t template_track_ = 0;
   std::optional<core::JointAngles> master_goal_;
+  // The selected track's angular extent in the last master frame it was detected in.
+  std::uint64_t size_track_ = 0;
+  double size_rad_ = std::numeric_limits<double>::quiet_NaN();
+  std::int64_t size_time_ns_ = 0;  // master exposure of the last size sample
   TargetReport report_;
   std::int64_t last_master_exposure_ns_ = 0;
   control::SlaveOffset last_offset_;

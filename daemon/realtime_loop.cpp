@@ -10,6 +10,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <limits>
 #include <sstream>
 #include <filesystem>
 #include <mutex>
@@ -42,6 +43,8 @@ using json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 constexpr std::int64_t kNsPerS = 1'000'000'000;
+// A zoom set-point within this many counts of the last one is not sent again.
+constexpr double kZoomCommandDeadbandCounts = 1.0;
 
 std::int64_t now_ns() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
@@ -161,6 +164,12 @@ struct RealtimeDaemon::Impl {
         local_frame(core::Geodetic{config.site.latitude_rad * kRadToDeg,
                                    config.site.longitude_rad * kRadToDeg, config.site.height_m}) {
     pipeline_options.pointing = config.pointing;
+    zoom_loop = config.zoom_loop() && hardware.slave.zoom != nullptr && models.slave_zoom_lens != nullptr;
+    if (config.zoom_loop() && !zoom_loop) {
+      throw std::runtime_error("zoom: [zoom] and slave.zoom are configured, but the zoom axis or "
+                               "the slave's zoom lens model is missing");
+    }
+    if (!zoom_loop) models.slave_zoom_lens.reset();  // the slave then uses its fixed intrinsics
     make_pipeline();
     m_latency = &metrics.histogram("ptztrack_frame_to_setpoint_seconds",
                                    "Master frame arrival to the slave set-point using it",
@@ -342,6 +351,34 @@ struct RealtimeDaemon::Impl {
     drivers::AxisState states[4];
     control::AxisLimiter manual_pan(limiter_options(sp.limits()));
     control::AxisLimiter manual_tilt(limiter_options(st.limits()));
+    // The zoom loop (config.zoom_loop()): the policy on the selected track at zoom.command_rate_hz,
+    // focal length -> zoom position through the lens model, a profile move of the zoom axis (its
+    // transactions on the axis's own thread). Everything here is set up before the first cycle.
+    drivers::Axis* zoom_axis = zoom_loop ? hardware.slave.zoom.get() : nullptr;
+    const core::ZoomLens* zoom_lens = zoom_loop ? models.slave_zoom_lens.get() : nullptr;
+    control::ZoomPolicyOptions zoom_options;
+    if (zoom_loop) zoom_options = config.zoom->policy;
+    double lens_min_focal = 0.0, lens_max_focal = 0.0;
+    if (zoom_lens != nullptr) {
+      const double f0 = zoom_lens->steps().front().pinhole.fx;
+      const double f1 = zoom_lens->steps().back().pinhole.fx;
+      lens_min_focal = std::min(f0, f1);
+      lens_max_focal = std::max(f0, f1);
+      // The policy's range within what the lens can do.
+      zoom_options.min_focal_px = std::clamp(zoom_options.min_focal_px, lens_min_focal, lens_max_focal);
+      zoom_options.max_focal_px = std::clamp(zoom_options.max_focal_px, lens_min_focal, lens_max_focal);
+      if (!(zoom_options.min_focal_px < zoom_options.max_focal_px)) {
+        zoom_options.min_focal_px = lens_min_focal;
+        zoom_options.max_focal_px = lens_max_focal;
+      }
+    }
+    control::ZoomPolicy zoom_policy(zoom_loop ? zoom_options : control::ZoomPolicyOptions{});
+    const std::int64_t zoom_period =
+        zoom_loop ? static_cast<std::int64_t>(1e9 / config.zoom->command_rate_hz) : 0;
+    std::int64_t next_zoom_ns = 0;
+    bool zoom_started = false, zoom_read_ok = false;
+    double zoom_last_command = std::numeric_limits<double>::quiet_NaN();
+    drivers::AxisState zoom_state;
     Mode last_mode = Mode::kIdle;
     std::uint64_t last_master_seen = 0;
     std::int64_t next_master_move_ns = 0;
@@ -444,6 +481,10 @@ struct RealtimeDaemon::Impl {
         fault_from_control.store(true, std::memory_order_release);
       }
       const bool cameras_ok = cameras_ok_at(now_ns());
+      if (zoom_axis != nullptr) {
+        zoom_read_ok = zoom_axis->read(&zoom_state).is_ok();
+        if (zoom_read_ok) zoom_position.store(zoom_state.position_rad);
+      }
 
       Mode m = static_cast<Mode>(mode.load());
       if (m == Mode::kTracking && restart_pipeline.exchange(false)) {
@@ -458,6 +499,7 @@ struct RealtimeDaemon::Impl {
         std::shared_lock life(pipeline_life);  // never waits: only this thread takes it exclusively
         pipeline->on_master_joints(states[0].measured_at_ns, {states[0].position_rad, states[1].position_rad});
         pipeline->on_slave_joints(states[2].measured_at_ns, {states[2].position_rad, states[3].position_rad});
+        if (zoom_read_ok) pipeline->on_slave_zoom(zoom_state.measured_at_ns, zoom_state.position_rad);
         if (m == Mode::kTracking) {
           if (const auto choice = select_request.exchange(kNoRequest); choice != kNoRequest) {
             pipeline->select(choice < 0 ? std::nullopt
@@ -509,6 +551,39 @@ struct RealtimeDaemon::Impl {
                      states[3].position_rad, static_cast<int>(states[0].drive_state), static_cast<int>(states[1].drive_state),
                      static_cast<int>(states[2].drive_state), static_cast<int>(states[3].drive_state), master_goal.has_value());
       }
+      if (zoom_axis != nullptr && zoom_read_ok && m == Mode::kTracking && cameras_ok &&
+          t >= next_zoom_ns && zoom_state.drive_state == drivers::DriveState::kEnabled) {
+        // From the zoom where it is (the first time), at most x(1 + max_focal_change_per_s) per s.
+        if (!zoom_started) {
+          if (const auto at = zoom_lens->intrinsics_at(zoom_state.position_rad)) {
+            zoom_policy.reset(at->pinhole.fx);
+            zoom_started = true;
+          }
+        }
+        ZoomInput in;
+        {
+          std::shared_lock life(pipeline_life);
+          in = pipeline->zoom_input();
+        }
+        const double step_s = static_cast<double>(zoom_period) * 1e-9;
+        const double focal = in.has_track
+                                 ? zoom_policy.step(in.angular_size_rad, in.angular_sigma_rad, step_s)
+                                 : zoom_policy.focal_px();
+        zoom_focal_goal.store(focal);
+        if (zoom_started) {
+          if (const auto goal = zoom_lens->zoom_for_focal(std::clamp(focal, lens_min_focal, lens_max_focal))) {
+            const drivers::AxisLimits& l = zoom_axis->limits();
+            const double position = std::clamp(*goal, l.min_rad, l.max_rad);
+            // Set-points the drive rounds to the same count are not sent again.
+            if (!(std::abs(position - zoom_last_command) < kZoomCommandDeadbandCounts)) {
+              zoom_axis->write_position(position);
+              zoom_last_command = position;
+              zoom_setpoint.store(position);
+            }
+          }
+        }
+        next_zoom_ns = t + zoom_period;
+      }
       if (m == Mode::kTracking && master_goal && cameras_ok && t >= next_master_move_ns) {
         const double gp = master_goal->pan_rad, gt = master_goal->tilt_rad;
         if (gp >= mp.limits().min_rad && gp <= mp.limits().max_rad && gt >= mt.limits().min_rad &&
@@ -533,6 +608,10 @@ struct RealtimeDaemon::Impl {
               {"quality", s.quality},
               {"selected", true}};
     const TargetReport& r = s.report;
+    if (zoom_loop && std::isfinite(r.slave_zoom)) {  // the zoom this slave frame was seen at
+      j["slave_zoom"] = r.slave_zoom;
+      j["slave_focal_px"] = r.slave_focal_px;
+    }
     if (r.has_range() && r.range_time_ns == s.exposure_ns) {
       j["range_m"] = r.range_m;
       j["range_sigma_m"] = r.range_sigma_m;
@@ -576,7 +655,13 @@ struct RealtimeDaemon::Impl {
                   {"drive", drive_word(static_cast<drivers::DriveState>(
                                 std::max(axis_drive[pan].load(), axis_drive[tilt].load())))}};
     };
-    return {{"class", "RIG"}, {"master", gimbal(0, 1)}, {"slave", gimbal(2, 3)}};
+    json rig = {{"class", "RIG"}, {"master", gimbal(0, 1)}, {"slave", gimbal(2, 3)}};
+    if (zoom_loop) {
+      rig["slave"]["zoom"] = zoom_position.load();
+      rig["slave"]["zoom_setpoint"] = zoom_setpoint.load();
+      rig["slave"]["zoom_focal_goal_px"] = zoom_focal_goal.load();
+    }
+    return rig;
   }
 
   json health_json() {
@@ -716,7 +801,9 @@ struct RealtimeDaemon::Impl {
                                 line.substr(0, line.size() - 1));
         }
         const Eigen::Vector2d err(s.report.offset_pan_rad, s.report.offset_tilt_rad);
-        m_pointing_error->set(err.norm() * models.slave_camera->pinhole().fx);
+        m_pointing_error->set(err.norm() * (zoom_loop && std::isfinite(s.report.slave_focal_px)
+                                                ? s.report.slave_focal_px
+                                                : models.slave_camera->pinhole().fx));
         if (cot && j.contains("lat_deg")) {
           CotTrack c;
           c.uid = "ptztrack.track." + std::to_string(s.track_id);
@@ -843,6 +930,7 @@ struct RealtimeDaemon::Impl {
     hardware.slave.tilt->set_mode(drivers::AxisMode::kCyclicSynchronousPosition);
     hardware.master.pan->set_mode(drivers::AxisMode::kProfilePosition);
     hardware.master.tilt->set_mode(drivers::AxisMode::kProfilePosition);
+    if (zoom_loop) hardware.slave.zoom->set_mode(drivers::AxisMode::kProfilePosition);
     for (drivers::Camera* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) {
       c->configure();
       c->activate();
@@ -1036,6 +1124,11 @@ struct RealtimeDaemon::Impl {
   std::atomic<int> select_request{kNoRequest};
   std::atomic<double> manual_goal_pan{0.0}, manual_goal_tilt{0.0};
   std::atomic<double> slave_setpoint_pan{0.0}, slave_setpoint_tilt{0.0};
+  // Zoom loop (config.zoom_loop() and the axis and lens model there): set in the constructor.
+  bool zoom_loop = false;
+  std::atomic<double> zoom_position{std::numeric_limits<double>::quiet_NaN()};  // counts
+  std::atomic<double> zoom_setpoint{std::numeric_limits<double>::quiet_NaN()};
+  std::atomic<double> zoom_focal_goal{std::numeric_limits<double>::quiet_NaN()};  // px
   std::atomic<double> axis_state[4] = {};
   std::atomic<int> axis_drive[4] = {};
   // Drive states when a fault stopped the rig: written once by control, then read by io.

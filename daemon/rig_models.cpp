@@ -2,6 +2,7 @@
 
 #include <fstream>
 #include <memory>
+#include <vector>
 #include <stdexcept>
 
 #include <nlohmann/json.hpp>
@@ -10,6 +11,66 @@
 #include "calibration/pointing_file.hpp"
 
 namespace ptz::daemon {
+
+std::shared_ptr<const core::ZoomLens> load_zoom_lens(const std::string& file) {
+  nlohmann::json doc;
+  {
+    std::ifstream in(file);
+    if (!in) throw std::runtime_error(file + ": cannot open");
+    try {
+      doc = nlohmann::json::parse(in);
+    } catch (const nlohmann::json::exception& e) {
+      throw std::runtime_error(file + ": not JSON (" + e.what() + ")");
+    }
+  }
+  auto fail = [&](const std::string& key, const std::string& why) -> void {
+    throw std::runtime_error(file + ": " + key + ": " + why);
+  };
+  if (!doc.is_object() || doc.value("format", "") != "ptztrack-zoom-lens") {
+    fail("format", "expected \"ptztrack-zoom-lens\" (ptztrack-calib zoom's zoom_lens.json)");
+  }
+  if (!doc.contains("version") || !doc["version"].is_number_integer() || doc["version"] != 1) {
+    fail("version", "expected 1");
+  }
+  for (const char* k : {"width", "height"}) {
+    if (!doc.contains(k) || !doc[k].is_number_integer()) fail(k, "expected an integer");
+  }
+  if (!doc.contains("steps") || !doc["steps"].is_array()) fail("steps", "expected an array");
+  std::vector<core::ZoomStep> steps;
+  for (size_t i = 0; i < doc["steps"].size(); ++i) {
+    const nlohmann::json& j = doc["steps"][i];
+    const std::string where = "steps[" + std::to_string(i) + "]";
+    auto num = [&](const char* k, bool required) {
+      if (!j.is_object() || !j.contains(k)) {
+        if (required) fail(where + "." + k, "missing");
+        return 0.0;
+      }
+      if (!j[k].is_number()) fail(where + "." + k, "expected a number");
+      return j[k].get<double>();
+    };
+    core::ZoomStep z;
+    z.zoom_encoder = num("zoom_encoder", true);
+    z.pinhole.fx = num("fx", true);
+    z.pinhole.fy = num("fy", true);
+    z.pinhole.cx = num("cx", true);
+    z.pinhole.cy = num("cy", true);
+    z.pinhole.skew = num("skew", false);
+    z.distortion.k1 = num("k1", false);
+    z.distortion.k2 = num("k2", false);
+    z.distortion.k3 = num("k3", false);
+    z.distortion.p1 = num("p1", false);
+    z.distortion.p2 = num("p2", false);
+    z.focus_encoder = num("focus_encoder", false);
+    z.focal_per_focus = num("focal_per_focus", false);
+    steps.push_back(z);
+  }
+  try {
+    return std::make_shared<const core::ZoomLens>(doc["width"].get<int>(), doc["height"].get<int>(),
+                                                  std::move(steps));
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error(file + ": " + e.what());
+  }
+}
 
 PipelineModels load_pipeline_models(const Config& config) {
   const std::string& file = config.calibration_file;
@@ -56,6 +117,25 @@ PipelineModels load_pipeline_models(const Config& config) {
   };
   expect_size(*models.master_camera, config.master.camera, file + ": master camera");
   expect_size(*models.slave_camera, config.slave.camera, config.slave_intrinsics_file);
+  if (config.zoom_loop()) {
+    models.slave_zoom_lens = load_zoom_lens(config.slave_zoom_lens_file);
+    const core::ZoomLens& lens = *models.slave_zoom_lens;
+    if (lens.width() != config.slave.camera.width || lens.height() != config.slave.camera.height) {
+      throw std::runtime_error(config.slave_zoom_lens_file + ": calibrated for " +
+                               std::to_string(lens.width()) + "x" + std::to_string(lens.height()) +
+                               ", configured " + std::to_string(config.slave.camera.width) + "x" +
+                               std::to_string(config.slave.camera.height));
+    }
+    const AxisConfig& axis = *config.slave.zoom;
+    if (axis.max_rad < lens.min_zoom_encoder() || axis.min_rad > lens.max_zoom_encoder()) {
+      throw std::runtime_error(config.slave_zoom_lens_file + ": zoom encoder range [" +
+                               std::to_string(lens.min_zoom_encoder()) + ", " +
+                               std::to_string(lens.max_zoom_encoder()) +
+                               "] does not overlap slave.zoom's travel [" +
+                               std::to_string(axis.min_rad) + ", " + std::to_string(axis.max_rad) +
+                               "]");
+    }
+  }
   return models;
 }
 

@@ -5,13 +5,24 @@
 //   ptztrack-sim-calibration --scenario FILE --out DIR
 //     DIR/calibration.json       pointing calibration, RigModel over the true kinematics and lens
 //     DIR/slave_intrinsics.yaml  the slave camera at the scenario's zoom (OpenCV YAML)
+//     DIR/slave_zoom_lens.json   with a slave zoom drive: the slave's zoom lens as `ptztrack-calib
+//                                zoom` writes it (zoom_lens.json), zoom in the drive's wire counts
+//                                (docs/daemon.md#zoom)
+#include <cmath>
 #include <cstdio>
+#include <fstream>
+#include <stdexcept>
+#include <vector>
 #include <filesystem>
 #include <memory>
 #include <string>
 
 #include "calibration/pointing_file.hpp"
 #include "calibration/intrinsics_session.hpp"
+#include "calibration/zoom_session.hpp"
+#include "core/zoom_lens.hpp"
+#include "drivers/modbus/register_map.hpp"
+#include "sim/modbus/modbus_rig.hpp"
 #include "sim/rig_sim.hpp"
 #include "sim/scenario.hpp"
 
@@ -64,6 +75,37 @@ int main(int argc, char** argv) {
         (cv::Mat_<double>(1, 5) << d.k1, d.k2, d.p1, d.p2, d.k3), slave_bc->width(),
         slave_bc->height());
     std::printf("%s/calibration.json\n%s/slave_intrinsics.yaml\n", out.c_str(), out.c_str());
+    if (const ptz::sim::DriveSpec* zoom =
+            scenario.drive_for(ptz::sim::GimbalRole::kSlave, ptz::sim::Joint::kZoom)) {
+      // The zoom drive's position is the zoom table's `zoom`; on the wire it is counts: the Modbus
+      // profile's counts per revolution (or 2^encoder_bits on CANopen) per 2 pi of the model.
+      constexpr double kTwoPi = 6.283185307179586;
+      double counts_per_unit = std::ldexp(1.0, zoom->encoder_bits) / kTwoPi;
+      if (zoom->protocol == ptz::sim::DriveProtocol::kModbus) {
+        const auto map = ptz::drivers::modbus::load_register_map(ptz::drivers::modbus::profile_path(
+            ptz::sim::modbus::scenario_profile(zoom->modbus_profile)));
+        counts_per_unit = static_cast<double>(map.counts_per_rev) / kTwoPi;
+      }
+      // The table is interpolated linearly in zoom by the renderer and in log f by core::ZoomLens:
+      // dense steps over the drive's travel keep the two within a fraction of a pixel of focal.
+      constexpr int kZoomSteps = 65;
+      const ptz::sim::CameraSpec& cam = scenario.cameras[slave];
+      std::vector<ptz::core::ZoomStep> steps;
+      for (int i = 0; i < kZoomSteps; ++i) {
+        const double z = zoom->min_rad + (zoom->max_rad - zoom->min_rad) * i / (kZoomSteps - 1);
+        const auto model = ptz::sim::CameraRenderer::make_model(cam, z);
+        const auto* bc = dynamic_cast<const ptz::core::BrownConradyCamera*>(model.get());
+        if (bc == nullptr) throw std::runtime_error("the slave zoom lens must be brown_conrady");
+        ptz::core::ZoomStep step;
+        step.zoom_encoder = z * counts_per_unit;
+        step.pinhole = bc->pinhole();
+        step.distortion = bc->distortion();
+        steps.push_back(step);
+      }
+      const ptz::core::ZoomLens lens(cam.width, cam.height, std::move(steps));
+      std::ofstream(out + "/slave_zoom_lens.json") << ptz::calibration::zoom_lens_to_json(lens).dump(2) << "\n";
+      std::printf("%s/slave_zoom_lens.json\n", out.c_str());
+    }
     return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "ptztrack-sim-calibration: %s\n", e.what());

@@ -1,0 +1,144 @@
+// The slave's motorised zoom end to end through the real protocols: ptztrack-sim serves
+// sim/scenarios/zoom.toml (the default scenario plus a Modbus lens motor, unit 3 on the slave's
+// link) in a private network namespace, ptztrackd runs config/sim-zoom.toml (its zoom policy on the
+// selected track, the zoom lens model from ptztrack-sim-calibration). Scored against the truth
+// file: the zoom moves and keeps the car's image size steadier than its angular size, the daemon
+// sees each slave frame through the focal length of the zoom the lens really was at, and the
+// slave stays centred.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <map>
+
+#include "daemon/truth_compare.hpp"
+#include "sim/scenario.hpp"
+#include "tests/daemon/e2e_support.hpp"
+
+namespace {
+
+using namespace ptz::daemon::testing;
+
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  return v[static_cast<size_t>(q * static_cast<double>(v.size() - 1))];
+}
+
+TEST(RealtimeRig, ZoomFollowsThePolicyAndKeepsTheSlaveCentred) {
+  PTZ_RUN_IN_NETNS("RealtimeRig.ZoomFollowsThePolicyAndKeepsTheSlaveCentred");
+  Rig rig;
+  const std::string scenario_path = kSource + "/sim/scenarios/zoom.toml";
+  ASSERT_EQ(std::system((kBin + "ptztrack-sim-calibration --scenario " + scenario_path + " --out " +
+                         (rig.dir / "cal").string() + " >/dev/null")
+                            .c_str()),
+            0);
+  ASSERT_TRUE(fs::exists(rig.dir / "cal" / "slave_zoom_lens.json"));
+  std::string text = read_file(fs::path(kSource) / "config" / "sim-zoom.toml");
+  replace(&text, "file = \"../build/sim/calibration.json\"",
+          "file = \"" + (rig.dir / "cal" / "calibration.json").string() + "\"");
+  replace(&text, "slave_intrinsics = \"../build/sim/slave_intrinsics.yaml\"",
+          "slave_intrinsics = \"" + (rig.dir / "cal" / "slave_intrinsics.yaml").string() + "\"");
+  replace(&text, "slave_zoom_lens = \"../build/sim/slave_zoom_lens.json\"",
+          "slave_zoom_lens = \"" + (rig.dir / "cal" / "slave_zoom_lens.json").string() + "\"");
+  rig.config = rig.dir / "ptztrackd.toml";
+  std::ofstream(rig.config) << text;
+
+  Child sim({kBin + "ptztrack-sim", "--scenario", scenario_path, "--duration", "60", "--truth",
+             rig.truth.string()},
+            rig.dir, "sim");
+  ASSERT_TRUE(sim.wait_stderr("drive slave_zoom:", 90.0)) << read_file(sim.err);
+  const fs::path tracks = rig.dir / "tracks.jsonl";
+  // The car enters the master image ~12.7 s in; it is followed from ~200 m to ~400 m range.
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "38",
+                "--track-log", tracks.string()},
+               rig.dir, "daemon");
+  ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
+  const json summary = json::parse(read_file(daemon.out));
+  std::printf("daemon summary: %s\n", summary.dump().c_str());
+  EXPECT_EQ(summary["setpoints_outside_limits"].get<int>(), 0);
+
+  // Still centred, scored as the default scenario's e2e test scores it.
+  ptz::daemon::TruthIndex index(rig.truth.string(), 1280, 800);
+  const std::vector<json> track_lines = read_tracks(tracks);
+  const auto score = index.score_run(track_lines);
+  std::printf("zoom e2e: acquire %.2f s, central quarter %.1f %% of %d, pointing p50 %.1f p95 %.1f "
+              "px, range within 2 sigma %.1f %% of %d\n",
+              score.time_to_acquire_s(), 100 * score.central_fraction(),
+              score.slave_frames_after_acquisition, score.pointing_error_p50_px,
+              score.pointing_error_p95_px, 100 * score.range_fraction(), score.range_samples);
+  ASSERT_GE(score.acquired_s, 0.0) << "never acquired";
+  EXPECT_GT(score.slave_frames_after_acquisition, 300);
+  EXPECT_GE(score.central_fraction(), 0.9);
+
+  // The truth: per slave frame the lens's zoom and the car's box in the image.
+  const ptz::sim::Scenario scenario = ptz::sim::load_scenario(scenario_path);
+  const ptz::sim::LensSpec& lens = scenario.camera("slave")->lens;
+  struct SlaveTruth {
+    double zoom = 0.0, focal_px = 0.0, extent_px = 0.0;
+    bool car_in_image = false;
+  };
+  std::map<std::int64_t, SlaveTruth> truth;  // by exposure_mid_ns
+  {
+    std::ifstream in(rig.truth);
+    std::string line;
+    while (std::getline(in, line)) {
+      const json j = json::parse(line, nullptr, false);
+      if (!j.is_object() || j.value("type", "") != "frame" || j.value("camera", "") != "slave") continue;
+      ASSERT_TRUE(j.contains("slave_zoom")) << "truth frames carry the slave zoom";
+      SlaveTruth t;
+      t.zoom = j["slave_zoom"].get<double>();
+      t.focal_px = lens.at(t.zoom).focal_length_px;
+      for (const json& target : j["targets"]) {
+        if (target["name"] != "car" || !target.value("in_image", false) || !target.contains("box_px")) continue;
+        const auto b = target["box_px"];
+        t.extent_px = std::max(b[2].get<double>() - b[0].get<double>(),
+                               b[3].get<double>() - b[1].get<double>());
+        t.car_in_image = true;
+      }
+      truth[j["exposure_mid_ns"].get<std::int64_t>()] = t;
+    }
+  }
+  ASSERT_GT(truth.size(), 300u);
+
+  // Over the followed part (TRACK lines' slave frames): the zoom moved, the car's image extent
+  // (fraction of the width) stays near the policy's 6 % and varies less than its angular size.
+  std::vector<double> zooms, fractions, angular, focal_error;
+  for (const json& t : track_lines) {
+    // The slave frame of this TRACK line (exposure times agree to well under a frame period).
+    constexpr std::int64_t kMatchNs = 2'000'000;
+    const std::int64_t mono_ns = t["mono_ns"].get<std::int64_t>();
+    const auto it = truth.lower_bound(mono_ns - kMatchNs);
+    if (it == truth.end() || it->first > mono_ns + kMatchNs) continue;
+    zooms.push_back(it->second.zoom);
+    if (it->second.car_in_image) {
+      fractions.push_back(it->second.extent_px / 1280.0);
+      angular.push_back(it->second.extent_px / it->second.focal_px);
+    }
+    // The intrinsics the daemon used for this frame: at the zoom the lens was at.
+    if (t.contains("slave_focal_px")) {
+      focal_error.push_back(std::abs(t["slave_focal_px"].get<double>() - it->second.focal_px) /
+                            it->second.focal_px);
+    }
+  }
+  ASSERT_GT(fractions.size(), 200u);
+  ASSERT_GT(focal_error.size(), 200u) << "TRACK lines carry slave_focal_px with the zoom loop";
+  const double zoom_lo = quantile(zooms, 0.02), zoom_hi = quantile(zooms, 0.98);
+  const double fraction_p50 = quantile(fractions, 0.5);
+  const double fraction_spread = quantile(fractions, 0.9) / quantile(fractions, 0.1);
+  const double angular_spread = quantile(angular, 0.9) / quantile(angular, 0.1);
+  std::printf("zoom e2e: zoom %.3f..%.3f (start 0.5), car extent p50 %.3f of the width (policy "
+              "0.06), spread p90/p10 %.2f in the image against %.2f in angle, focal error p50 "
+              "%.4f p99 %.4f\n",
+              zoom_lo, zoom_hi, fraction_p50, fraction_spread, angular_spread,
+              quantile(focal_error, 0.5), quantile(focal_error, 0.99));
+  EXPECT_GT(zoom_hi - zoom_lo, 0.15) << "the zoom followed the target's size";
+  EXPECT_GT(fraction_p50, 0.03);
+  EXPECT_LT(fraction_p50, 0.12);
+  EXPECT_LT(fraction_spread, angular_spread) << "the zoom compensates the range";
+  EXPECT_LT(quantile(focal_error, 0.5), 0.01);
+  EXPECT_LT(quantile(focal_error, 0.95), 0.03);
+}
+
+}  // namespace
