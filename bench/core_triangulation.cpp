@@ -40,6 +40,7 @@ constexpr int kTimingRepeats = 3;
 constexpr double kTargetElevationRad = 0.0349065850398865915;  // 2 deg
 constexpr double kGoalParallaxRad = 0.00872664625997164788;    // 0.5 deg: goals apply above
 constexpr double kOneSigmaCoverage = 0.682689492137;
+constexpr double kSameToRounding = 1e-9;  // relative: batch and single call agree to rounding
 
 struct Camera {
   Eigen::Matrix3d world_from_camera_rotation;
@@ -181,7 +182,7 @@ SuiteResult run(const SuiteArgs& args) {
   double worst_speedup_single_vs_batch = worst_speedup, worst_speedup_columns = worst_speedup;
   double worst_rmse_ratio_dev = 0, worst_bias_ratio = 0, min_cov = 1, max_cov = 0;
   double min_cov_all = 1, max_cov_all = 0;
-  size_t total_false_valid = 0, opencv_false_valid = 0;
+  size_t total_false_valid = 0, opencv_false_valid = 0, total_batch_mismatches = 0;
   uint64_t seed = 1;
   for (const double range : kRangesM) {
     for (const double baseline : kBaselinesM) {
@@ -217,7 +218,7 @@ SuiteResult run(const SuiteArgs& args) {
           });
           // One triangulate_batch() call over the same points / N: the same accounting as
           // OpenCV's batch call below (out[] preallocated, as OpenCV's output after pass 1).
-          std::vector<Triangulation> out(timed);
+          std::vector<Triangulation> out(n);
           const auto batch_ns = [&](const TriangulationOptions& o) {
             std::vector<double> per_pass;
             for (int rep = 0; rep < kTimingRepeats; ++rep) {
@@ -233,8 +234,8 @@ SuiteResult run(const SuiteArgs& args) {
           const double ns_batch_no_cov = batch_ns(opt_no_cov);
           // The column batch (the default method only): one triangulate_batch() call over the
           // same points as columns / N, results (covariance included) into preallocated columns.
+          core::TriangulationColumns columns;
           const auto columns_ns = [&](const TriangulationOptions& o) {
-            core::TriangulationColumns columns;
             columns.resize(n);
             std::vector<double> per_pass;
             for (int rep = 0; rep < kTimingRepeats; ++rep) {
@@ -264,6 +265,28 @@ SuiteResult run(const SuiteArgs& args) {
             mid2_columns_ns_no_cov = columns_ns(opt_no_cov);
             j["ns_per_call_batch_columns"] = mid2_columns_ns;
             j["ns_per_call_batch_columns_without_covariance"] = mid2_columns_ns_no_cov;
+            // The timed batches' results against the single calls the statistics above come
+            // from: pairs whose status differs or whose range or range sigma differs by more
+            // than rounding (the accuracy fields hold for the batches only if these are 0).
+            core::triangulate_batch<double>(s.a, s.b, out, opt);
+            core::triangulate_batch(s.columns_a, s.columns_b, &columns, opt);
+            size_t batch_mismatches = 0, columns_mismatches = 0;
+            const auto differs = [](const Triangulation& x, const Triangulation& y) {
+              const auto near = [](double p, double q) {
+                return (std::isnan(p) && std::isnan(q)) ||
+                       std::abs(p - q) <= kSameToRounding * std::max(std::abs(p), std::abs(q));
+              };
+              return x.status != y.status || !near(x.range_m, y.range_m) ||
+                     !near(x.range_sigma_m, y.range_sigma_m);
+            };
+            for (size_t k = 0; k < n; ++k) {
+              const Triangulation one = core::triangulate(s.a[k], s.b[k], opt);
+              batch_mismatches += differs(out[k], one) ? 1 : 0;
+              columns_mismatches += differs(columns.get(k), one) ? 1 : 0;
+            }
+            j["batch_mismatches_vs_single"] = batch_mismatches;
+            j["batch_columns_mismatches_vs_single"] = columns_mismatches;
+            total_batch_mismatches += batch_mismatches + columns_mismatches;
             if (st.valid) {
               const double cov = st.in_1sigma / static_cast<double>(st.valid);
               min_cov_all = std::min(min_cov_all, cov);
@@ -445,6 +468,7 @@ SuiteResult run(const SuiteArgs& args) {
   summary["coverage_1sigma_max_all_cases"] = max_cov_all;
   summary["coverage_1sigma_gaussian"] = kOneSigmaCoverage;
   summary["false_valid_total_ours"] = total_false_valid;
+  summary["batch_mismatches_vs_single_total"] = total_batch_mismatches;
   summary["false_valid_total_opencv"] = opencv_false_valid;
   summary["plot_error"] = "range_rmse_m / first_order_sigma_m";
   result.json["summary"] = summary;

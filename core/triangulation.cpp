@@ -656,23 +656,27 @@ struct Mid2Columns {
 #define PTZ_MID2_BLOCK mid2_block_avx2
 #define PTZ_MID2_BLOCK_COLUMNS mid2_block_columns_avx2
 #define PTZ_MID2_GATHER gather_avx2
+#define PTZ_MID2_TRANSPOSE8 transpose8_avx2
 #include "core/triangulation_block.inc"
 #undef PTZ_MID2_BLOCK_TARGET
 #undef PTZ_MID2_COMPUTE
 #undef PTZ_MID2_BLOCK
 #undef PTZ_MID2_BLOCK_COLUMNS
 #undef PTZ_MID2_GATHER
+#undef PTZ_MID2_TRANSPOSE8
 #define PTZ_MID2_BLOCK_TARGET "avx2,fma,avx512f,avx512vl,avx512dq"
 #define PTZ_MID2_COMPUTE mid2_compute_avx512
 #define PTZ_MID2_BLOCK mid2_block_avx512
 #define PTZ_MID2_BLOCK_COLUMNS mid2_block_columns_avx512
 #define PTZ_MID2_GATHER gather_avx512
+#define PTZ_MID2_TRANSPOSE8 transpose8_avx512
 #include "core/triangulation_block.inc"
 #undef PTZ_MID2_BLOCK_TARGET
 #undef PTZ_MID2_COMPUTE
 #undef PTZ_MID2_BLOCK
 #undef PTZ_MID2_BLOCK_COLUMNS
 #undef PTZ_MID2_GATHER
+#undef PTZ_MID2_TRANSPOSE8
 
 // Returns the number of pairs done (whole blocks). noinline: clang's `flatten` on
 // triangulate_batch() would otherwise inline these into baseline-ISA code (SSE2 halves).

@@ -161,6 +161,36 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
   for (int e = 0; e < 6; ++e) res->cov[e] = all_valid ? cov[e] : zero;
 }
 
+// 8 x 8 transpose of doubles: out[l][i] = r[i][l] (unpack pairs, then 256-bit and 512-bit
+// halves: 24 shuffles).
+// A template (D = __m512d) so that the AVX2 copy never compiles it.
+template <typename D>
+__attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MID2_TRANSPOSE8(
+    const D* r, D* out) {
+  constexpr __mmask8 kAll = 0xFF;  // zero-masked forms: see the block's stores below
+  D a[8], b[8];
+  PTZ_UNROLL
+  for (int i = 0; i < 8; i += 2) {
+    a[i] = _mm512_maskz_unpacklo_pd(kAll, r[i], r[i + 1]);      // r_i[0] r_i+1[0] r_i[2] ...
+    a[i + 1] = _mm512_maskz_unpackhi_pd(kAll, r[i], r[i + 1]);  // lanes 1, 3, 5, 7
+  }
+  // Within each group of four rows: 128-bit blocks (lanes 0,4 | 2,6) and (1,5 | 3,7).
+  const __m512i lo = _mm512_setr_epi64(0, 1, 8, 9, 4, 5, 12, 13);
+  const __m512i hi = _mm512_setr_epi64(2, 3, 10, 11, 6, 7, 14, 15);
+  PTZ_UNROLL
+  for (int g = 0; g < 8; g += 4) {
+    b[g + 0] = _mm512_maskz_permutex2var_pd(kAll, a[g + 0], lo, a[g + 2]);  // lanes 0 and 4
+    b[g + 1] = _mm512_maskz_permutex2var_pd(kAll, a[g + 1], lo, a[g + 3]);  // lanes 1 and 5
+    b[g + 2] = _mm512_maskz_permutex2var_pd(kAll, a[g + 0], hi, a[g + 2]);  // lanes 2 and 6
+    b[g + 3] = _mm512_maskz_permutex2var_pd(kAll, a[g + 1], hi, a[g + 3]);  // lanes 3 and 7
+  }
+  PTZ_UNROLL
+  for (int l = 0; l < 4; ++l) {
+    out[l] = _mm512_maskz_shuffle_f64x2(kAll, b[l], b[4 + l], 0x44);      // lane l: rows 0-7
+    out[l + 4] = _mm512_maskz_shuffle_f64x2(kAll, b[l], b[4 + l], 0xEE);  // lane l + 4
+  }
+}
+
 // Mid2 on the kN pairs ra[0..kN), rb[0..kN) into out[0..kN) (arrays of structs).
 template <typename V, typename M>
 __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MID2_BLOCK(
@@ -185,6 +215,55 @@ __attribute__((always_inline, target(PTZ_MID2_BLOCK_TARGET))) inline void PTZ_MI
   const V* const cov = res.cov;
   const V &range_out = res.range, &sigma_out = res.range_sigma;
   const V &sin_out = res.sin_parallax, &cos_out = res.cos_parallax;
+  if constexpr (sizeof(V) == 64) {
+    // Eight lanes: two 8 x 8 transposes turn the field vectors into each result's first and
+    // second 64 bytes (24 shuffles each), stored whole; the last 16 bytes (cosine, grazing) are a
+    // 128-bit block of an unpacked pair. 24 stores per block instead of 144 scalar ones (the
+    // store port was this path's limit).
+    static_assert(sizeof(Triangulation) == 18 * sizeof(double), "Triangulation: 144 bytes");
+    // The zero-masked intrinsics with every lane selected: the plain forms' undefined
+    // pass-through operand trips GCC 12's -Wmaybe-uninitialized.
+    constexpr __mmask8 kAll = 0xFF;
+#define PTZ_M512(v) reinterpret_cast<__m512d>(v)
+    // Status in the low 32 bits of its 8-byte slot (the enum's int, then padding).
+    const __m512d code = _mm512_castsi512_pd(_mm512_maskz_cvttpd_epi64(kAll, PTZ_M512(status)));
+    const __m512d first[8] = {code,
+                              PTZ_M512(point[0]),
+                              PTZ_M512(point[1]),
+                              PTZ_M512(point[2]),
+                              PTZ_M512(cov[0]),
+                              PTZ_M512(cov[1]),
+                              PTZ_M512(cov[2]),
+                              PTZ_M512(cov[1])};
+    const __m512d second[8] = {PTZ_M512(cov[3]),    PTZ_M512(cov[4]),    PTZ_M512(cov[2]),
+                               PTZ_M512(cov[4]),    PTZ_M512(cov[5]),    PTZ_M512(range_out),
+                               PTZ_M512(sigma_out), PTZ_M512(sin_out)};
+    __m512d first_t[8], second_t[8];
+    PTZ_MID2_TRANSPOSE8(first, first_t);
+    PTZ_MID2_TRANSPOSE8(second, second_t);
+    const __m512d nan = _mm512_set1_pd(std::numeric_limits<double>::quiet_NaN());
+    const __m512d tail_even = _mm512_maskz_unpacklo_pd(kAll, PTZ_M512(cos_out), nan);  // l even
+    const __m512d tail_odd = _mm512_maskz_unpackhi_pd(kAll, PTZ_M512(cos_out), nan);   // l odd
+#undef PTZ_M512
+    __m128d tail[8];
+    constexpr __mmask8 kPair = 0x3;
+    tail[0] = _mm512_maskz_extractf64x2_pd(kPair, tail_even, 0);
+    tail[1] = _mm512_maskz_extractf64x2_pd(kPair, tail_odd, 0);
+    tail[2] = _mm512_maskz_extractf64x2_pd(kPair, tail_even, 1);
+    tail[3] = _mm512_maskz_extractf64x2_pd(kPair, tail_odd, 1);
+    tail[4] = _mm512_maskz_extractf64x2_pd(kPair, tail_even, 2);
+    tail[5] = _mm512_maskz_extractf64x2_pd(kPair, tail_odd, 2);
+    tail[6] = _mm512_maskz_extractf64x2_pd(kPair, tail_even, 3);
+    tail[7] = _mm512_maskz_extractf64x2_pd(kPair, tail_odd, 3);
+    PTZ_UNROLL
+    for (int l = 0; l < kN; ++l) {
+      double* to = reinterpret_cast<double*>(out + l);
+      _mm512_storeu_pd(to, first_t[l]);
+      _mm512_storeu_pd(to + 8, second_t[l]);
+      _mm_storeu_pd(to + 16, tail[l]);
+    }
+    return;
+  }
   // Unrolled: lane indices become constants (extracts instead of indexed loads).
 #pragma GCC unroll 8
   for (int l = 0; l < kN; ++l) {

@@ -437,6 +437,7 @@ void expect_same_result(const TriangulationT<T>& batch, const TriangulationT<T>&
   };
   EXPECT_TRUE(same(batch.sin_parallax, one.sin_parallax));
   EXPECT_TRUE(same(batch.cos_parallax, one.cos_parallax));
+  EXPECT_TRUE(std::isnan(batch.grazing_rad));  // ray-plane only
   if (!one.valid()) {
     EXPECT_EQ(batch.point.allFinite(), one.point.allFinite());
     EXPECT_TRUE(batch.covariance.isZero(0));
