@@ -43,6 +43,8 @@ using json = nlohmann::json;
 using Clock = std::chrono::steady_clock;
 constexpr double kRadToDeg = 180.0 / 3.14159265358979323846;
 constexpr std::int64_t kNsPerS = 1'000'000'000;
+// Recording stream of the zoom axis (zoom loop): after the four pan/tilt axes (docs/recording.md).
+constexpr std::uint16_t kZoomAxisStream = 4;
 // A zoom set-point within this many counts of the last one is not sent again.
 constexpr double kZoomCommandDeadbandCounts = 1.0;
 
@@ -379,6 +381,7 @@ struct RealtimeDaemon::Impl {
     bool zoom_started = false, zoom_read_ok = false;
     double zoom_last_command = std::numeric_limits<double>::quiet_NaN();
     drivers::AxisState zoom_state;
+    std::int64_t zoom_recorded_ns = 0;
     Mode last_mode = Mode::kIdle;
     std::uint64_t last_master_seen = 0;
     std::int64_t next_master_move_ns = 0;
@@ -483,7 +486,15 @@ struct RealtimeDaemon::Impl {
       const bool cameras_ok = cameras_ok_at(now_ns());
       if (zoom_axis != nullptr) {
         zoom_read_ok = zoom_axis->read(&zoom_state).is_ok();
-        if (zoom_read_ok) zoom_position.store(zoom_state.position_rad);
+        if (zoom_read_ok) {
+          zoom_position.store(zoom_state.position_rad);
+          // Each sample once (the axis is read at most at 50 Hz, the cycle runs faster).
+          auto* r = live_recorder.load(std::memory_order_acquire);
+          if (r != nullptr && zoom_state.measured_at_ns != zoom_recorded_ns) {
+            r->record_axis(kZoomAxisStream, zoom_state);  // encoder counts
+            zoom_recorded_ns = zoom_state.measured_at_ns;
+          }
+        }
       }
 
       Mode m = static_cast<Mode>(mode.load());
@@ -871,6 +882,13 @@ struct RealtimeDaemon::Impl {
                      {"cameras", cameras},
                      {"axes", json::array({"master_pan", "master_tilt", "slave_pan", "slave_tilt"})},
                      {"text_streams", {{"0", "daemon output (TRACK lines)"}}}};
+    if (zoom_loop) {
+      // The lens motor's samples (stream 4, encoder counts) and the lens model they select.
+      manifest["axes"].push_back("slave_zoom");
+      manifest["axis_units"] = json::array({"rad", "rad", "rad", "rad", "counts"});
+      manifest["slave_zoom_lens_file"] = config.slave_zoom_lens_file;
+      manifest["slave_zoom_lens"] = text(config.slave_zoom_lens_file);
+    }
     sim::recording::RecorderOptions o;
     o.dir = dir;
     o.disk_budget_bytes = options.record_budget_bytes;

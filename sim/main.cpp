@@ -448,6 +448,7 @@ int run_replay(const Args& args) {
     return kExitNoInput;
   }
   std::optional<Scenario> sc;
+  std::vector<double> axis_scale;  // per drive: model units per recorded unit (ptztrackd: zoom counts)
   canopen::CanopenRigOptions can_hub = args.can_hub;
   if (src->source() == "ptztrackd") {
     // A rig recording: its devices come from the daemon's configuration in the manifest.
@@ -455,6 +456,7 @@ int run_replay(const Args& args) {
       recording::DaemonReplayRig r =
           recording::daemon_replay_rig(src->manifest(), args.replay + "/manifest.json");
       sc = std::move(r.scenario);
+      axis_scale = std::move(r.axis_scale);
       if (r.can_hub && !args.can_hub_given) can_hub = *r.can_hub;
       for (const auto& n : r.notes) std::fprintf(stderr, "ptztrack-sim: replay: %s\n", n.c_str());
     } catch (const std::exception& e) {
@@ -517,7 +519,10 @@ int run_replay(const Args& args) {
       for (size_t i = 0; i < sc->drives.size(); ++i) {
         DriveDynamics* dd = rig.drive(sc->drives[i].name);
         recording::AxisSamplePayload p;
-        if (src->axis_sample(i, now, &p)) dd->replay_sample(p.position_rad, p.velocity_rad_s);
+        if (src->axis_sample(i, now, &p)) {
+          const double scale = i < axis_scale.size() ? axis_scale[i] : 1.0;  // zoom: counts
+          dd->replay_sample(p.position_rad * scale, p.velocity_rad_s * scale);
+        }
         // Commands are accepted and logged (at most once a second per drive), not obeyed.
         if (dd->commands() != seen[i] && t - logged_at[i] >= 1.0) {
           char line[256];

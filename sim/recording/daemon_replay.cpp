@@ -8,6 +8,8 @@
 #include <toml++/toml.h>
 
 #include "drivers/modbus/modbus_link.hpp"
+#include "drivers/modbus/register_map.hpp"
+#include "sim/modbus/modbus_rig.hpp"
 
 namespace ptz::sim::recording {
 
@@ -153,8 +155,14 @@ DaemonReplayRig daemon_replay_rig(const nlohmann::json& m, const std::string& wh
   // The recording's axis streams, in the daemon's order.
   const auto axes = m.find("axes");
   const std::vector<std::string> expected = {"master_pan", "master_tilt", "slave_pan", "slave_tilt"};
-  if (axes == m.end() || !axes->is_array() || axes->size() != expected.size()) {
-    fail(where, "axes", "expected the four axes master_pan, master_tilt, slave_pan, slave_tilt");
+  if (axes == m.end() || !axes->is_array() ||
+      (axes->size() != expected.size() && axes->size() != expected.size() + 1)) {
+    fail(where, "axes", "expected the four axes master_pan, master_tilt, slave_pan, slave_tilt "
+                        "(and slave_zoom)");
+  }
+  if (axes->size() == expected.size() + 1 &&
+      (!(*axes)[expected.size()].is_string() || (*axes)[expected.size()].get<std::string>() != "slave_zoom")) {
+    fail(where, "axes[4]", "expected \"slave_zoom\"");
   }
   for (size_t i = 0; i < expected.size(); ++i) {
     if (!(*axes)[i].is_string() || (*axes)[i].get<std::string>() != expected[i]) {
@@ -165,6 +173,54 @@ DaemonReplayRig daemon_replay_rig(const nlohmann::json& m, const std::string& wh
     for (Joint joint : {Joint::kPan, Joint::kTilt}) {
       s.drives.push_back(drive_from_config(config, role, joint, where, &out));
     }
+  }
+  out.axis_scale.assign(s.drives.size(), 1.0);
+  if (axes->size() == expected.size() + 1) {
+    // The zoom loop's lens motor ([slave.zoom], Modbus, counts): a zoom drive whose model unit is
+    // 2 pi / counts_per_rev counts, so that the simulated Modbus drive reports the recorded counts.
+    const std::string key = "config_toml: [slave.zoom]";
+    const toml::table* t = config.at_path("slave.zoom").as_table();
+    if (t == nullptr) fail(where, key, "missing (the recording has a slave_zoom axis)");
+    if ((*t)["protocol"].value_or(std::string()) != "modbus") {
+      fail(where, key + ".protocol", "expected \"modbus\" (zoom axes are Modbus lens motors)");
+    }
+    DriveSpec d;
+    d.name = "slave_zoom";
+    d.gimbal = GimbalRole::kSlave;
+    d.joint = Joint::kZoom;
+    d.protocol = DriveProtocol::kModbus;
+    d.unit_id = (*t)["unit_id"].value_or(1);
+    if (d.unit_id < 1 || d.unit_id > 247) fail(where, key + ".unit_id", "not in 1..247");
+    d.modbus_profile = (*t)["profile"].value_or(std::string());
+    const std::string address = (*t)["address"].value_or(std::string());
+    drivers::modbus::LinkOptions link;
+    if (std::string why; !drivers::modbus::parse_link_address(address, &link, &why)) {
+      fail(where, key + ".address", why + ", got \"" + address + "\"");
+    }
+    if (link.transport == drivers::modbus::Transport::kTcp) {
+      d.modbus_transport = "tcp";
+      d.modbus_port = link.port;
+    } else {
+      d.modbus_transport = "rtu";
+      out.notes.push_back("slave.zoom: recorded on serial line '" + link.device +
+                          "'; the replay serves it on a pseudo-terminal (its path is printed)");
+    }
+    drivers::modbus::RegisterMap map;
+    try {
+      map = drivers::modbus::load_register_map(
+          drivers::modbus::profile_path(modbus::scenario_profile(d.modbus_profile)));
+    } catch (const std::exception& e) {
+      fail(where, key + ".profile", e.what());
+    }
+    if (map.counts_per_rev <= 0) fail(where, key + ".profile", "no counts_per_rev");
+    const double unit_per_count = 2.0 * M_PI / static_cast<double>(map.counts_per_rev);
+    d.min_rad = (*t)["min"].value_or(0.0) * unit_per_count;
+    d.max_rad = (*t)["max"].value_or(0.0) * unit_per_count;
+    d.max_velocity_rad_s = (*t)["max_velocity_per_s"].value_or(1.0) * unit_per_count;
+    d.max_acceleration_rad_s2 = (*t)["max_acceleration_per_s2"].value_or(1.0) * unit_per_count;
+    d.following_error_window_rad = 1e6;  // never judged while replaying
+    s.drives.push_back(d);
+    out.axis_scale.push_back(unit_per_count);
   }
   return out;
 }

@@ -3,7 +3,8 @@
 // configuration (`config_toml`) and the recorded cameras. From them come the fake cameras (size,
 // pixel format, rate, exposure as recorded) and the drives (protocol, node / unit id, port, encoder
 // resolution, limits as configured), so that the same configuration, pointed at loopback, drives
-// an unmodified ptztrackd against the replay.
+// an unmodified ptztrackd against the replay. A recording of the zoom loop (axes[4] "slave_zoom")
+// also gets the slave's lens motor, from `[slave.zoom]` (Modbus), replaying its recorded counts.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -29,6 +30,9 @@ struct DaemonReplayRig {
   // What a user must know to point the daemon at the replay, e.g. "master camera: recorded from
   // device 'Basler-123', served at 127.0.0.2 (serial Basler-123)".
   std::vector<std::string> notes;
+  // Per drive (parallel to scenario.drives): drive model units per recorded unit. 1 for pan/tilt
+  // (rad); the zoom axis is recorded in encoder counts (2 pi / the profile's counts_per_rev).
+  std::vector<double> axis_scale;
 };
 
 // Throws std::runtime_error naming `where` (the manifest's path) and the key when the manifest or

@@ -13,6 +13,7 @@
 #include <map>
 
 #include "daemon/truth_compare.hpp"
+#include "sim/recording/reader.hpp"
 #include "sim/scenario.hpp"
 #include "tests/daemon/e2e_support.hpp"
 
@@ -26,24 +27,32 @@ double quantile(std::vector<double> v, double q) {
   return v[static_cast<size_t>(q * static_cast<double>(v.size() - 1))];
 }
 
+const std::string kZoomScenario = kSource + "/sim/scenarios/zoom.toml";
+
+// The simulator's true rig (and zoom lens) as calibration files, config/sim-zoom.toml pointing at them.
+void write_zoom_config(Rig* rig) {
+  ASSERT_EQ(std::system((kBin + "ptztrack-sim-calibration --scenario " + kZoomScenario + " --out " +
+                         (rig->dir / "cal").string() + " >/dev/null")
+                            .c_str()),
+            0);
+  ASSERT_TRUE(fs::exists(rig->dir / "cal" / "slave_zoom_lens.json"));
+  std::string text = read_file(fs::path(kSource) / "config" / "sim-zoom.toml");
+  replace(&text, "file = \"../build/sim/calibration.json\"",
+          "file = \"" + (rig->dir / "cal" / "calibration.json").string() + "\"");
+  replace(&text, "slave_intrinsics = \"../build/sim/slave_intrinsics.yaml\"",
+          "slave_intrinsics = \"" + (rig->dir / "cal" / "slave_intrinsics.yaml").string() + "\"");
+  replace(&text, "slave_zoom_lens = \"../build/sim/slave_zoom_lens.json\"",
+          "slave_zoom_lens = \"" + (rig->dir / "cal" / "slave_zoom_lens.json").string() + "\"");
+  rig->config = rig->dir / "ptztrackd.toml";
+  std::ofstream(rig->config) << text;
+}
+
 TEST(RealtimeRig, ZoomFollowsThePolicyAndKeepsTheSlaveCentred) {
   PTZ_RUN_IN_NETNS("RealtimeRig.ZoomFollowsThePolicyAndKeepsTheSlaveCentred");
   Rig rig;
-  const std::string scenario_path = kSource + "/sim/scenarios/zoom.toml";
-  ASSERT_EQ(std::system((kBin + "ptztrack-sim-calibration --scenario " + scenario_path + " --out " +
-                         (rig.dir / "cal").string() + " >/dev/null")
-                            .c_str()),
-            0);
-  ASSERT_TRUE(fs::exists(rig.dir / "cal" / "slave_zoom_lens.json"));
-  std::string text = read_file(fs::path(kSource) / "config" / "sim-zoom.toml");
-  replace(&text, "file = \"../build/sim/calibration.json\"",
-          "file = \"" + (rig.dir / "cal" / "calibration.json").string() + "\"");
-  replace(&text, "slave_intrinsics = \"../build/sim/slave_intrinsics.yaml\"",
-          "slave_intrinsics = \"" + (rig.dir / "cal" / "slave_intrinsics.yaml").string() + "\"");
-  replace(&text, "slave_zoom_lens = \"../build/sim/slave_zoom_lens.json\"",
-          "slave_zoom_lens = \"" + (rig.dir / "cal" / "slave_zoom_lens.json").string() + "\"");
-  rig.config = rig.dir / "ptztrackd.toml";
-  std::ofstream(rig.config) << text;
+  const std::string& scenario_path = kZoomScenario;
+  write_zoom_config(&rig);
+  if (HasFatalFailure()) return;
 
   Child sim({kBin + "ptztrack-sim", "--scenario", scenario_path, "--duration", "60", "--truth",
              rig.truth.string()},
@@ -139,6 +148,75 @@ TEST(RealtimeRig, ZoomFollowsThePolicyAndKeepsTheSlaveCentred) {
   EXPECT_LT(fraction_spread, angular_spread) << "the zoom compensates the range";
   EXPECT_LT(quantile(focal_error, 0.5), 0.01);
   EXPECT_LT(quantile(focal_error, 0.95), 0.03);
+}
+
+// The lens positions in a daemon recording and its replay: ptztrackd --record D with the zoom loop
+// records the zoom axis (stream 4, counts) and the lens model in the manifest; ptztrack-sim
+// --replay D serves the recorded counts on the replayed Modbus lens motor, so that a second
+// ptztrackd with the same configuration sees the recorded frames through the recorded zoom.
+TEST(RealtimeRig, ZoomIsRecordedAndReplayed) {
+  PTZ_RUN_IN_NETNS("RealtimeRig.ZoomIsRecordedAndReplayed");
+  Rig rig;
+  write_zoom_config(&rig);
+  if (HasFatalFailure()) return;
+  const fs::path recording = rig.dir / "daemon-rec";
+  {
+    Child sim({kBin + "ptztrack-sim", "--scenario", kZoomScenario, "--duration", "40"}, rig.dir,
+              "sim");
+    ASSERT_TRUE(sim.wait_stderr("drive slave_zoom:", 90.0)) << read_file(sim.err);
+    // The car is in view from ~12.7 s: 24 s covers acquisition and ~9 s of zoomed tracking.
+    Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "24",
+                  "--record", recording.string(), "--track-log", (rig.dir / "tracks1.jsonl").string()},
+                 rig.dir, "daemon1");
+    ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
+  }
+  // The manifest names the zoom axis and carries the lens model; stream 4 holds its samples.
+  std::vector<double> recorded_zoom;
+  {
+    ptz::sim::recording::RecordingReader reader(recording.string());
+    const json& m = reader.manifest();
+    ASSERT_EQ(m["axes"].size(), 5u) << m["axes"].dump();
+    EXPECT_EQ(m["axes"][4], "slave_zoom");
+    EXPECT_EQ(m["axis_units"][4], "counts");
+    EXPECT_NE(m.value("slave_zoom_lens", "").find("ptztrack-zoom-lens"), std::string::npos);
+    ptz::sim::recording::Record r;
+    while (reader.next(&r)) {
+      if (r.type() == ptz::sim::recording::RecordType::kAxisSample && r.header.stream == 4) {
+        recorded_zoom.push_back(r.axis()->position_rad);
+      }
+    }
+  }
+  ASSERT_GT(recorded_zoom.size(), 500u) << "zoom samples at ~50 Hz for 24 s";
+  const double rec_lo = quantile(recorded_zoom, 0.0), rec_hi = quantile(recorded_zoom, 1.0);
+  EXPECT_GT(rec_hi - rec_lo, 500.0) << "the zoom moved while recording (counts)";
+
+  // Replayed into a fresh daemon: it reads the recorded lens positions over Modbus.
+  Child replay({kBin + "ptztrack-sim", "--replay", recording.string()}, rig.dir, "replay");
+  ASSERT_TRUE(replay.wait_stderr("drive slave_zoom:", 90.0)) << read_file(replay.err);
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "20",
+                "--track-log", (rig.dir / "tracks2.jsonl").string()},
+               rig.dir, "daemon2");
+  ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
+  kill(replay.pid, SIGINT);
+  replay.wait_exit(30.0);
+  std::vector<double> replayed_zoom;
+  for (const json& t : read_tracks(rig.dir / "tracks2.jsonl")) {
+    if (t.contains("slave_zoom")) replayed_zoom.push_back(t["slave_zoom"].get<double>());
+  }
+  std::printf("zoom replay: recorded %zu zoom samples %.0f..%.0f counts; replayed TRACK lines %zu "
+              "seen at %.0f..%.0f counts\n",
+              recorded_zoom.size(), rec_lo, rec_hi, replayed_zoom.size(),
+              quantile(replayed_zoom, 0.0), quantile(replayed_zoom, 1.0));
+  ASSERT_GT(replayed_zoom.size(), 100u);
+  // Every zoom the replaying daemon saw is one the recording holds (within the encoder's
+  // interpolation between two samples), and it saw most of the recorded travel.
+  for (double z : replayed_zoom) {
+    ASSERT_GE(z, rec_lo - 1.0);
+    ASSERT_LE(z, rec_hi + 1.0);
+  }
+  EXPECT_GT(quantile(replayed_zoom, 1.0) - quantile(replayed_zoom, 0.0), 0.5 * (rec_hi - rec_lo));
+  // The replaying daemon's zoom commands reached the replayed lens motor (logged, not obeyed).
+  EXPECT_NE(read_file(replay.err).find("slave_zoom got"), std::string::npos) << read_file(replay.err);
 }
 
 }  // namespace

@@ -5,8 +5,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
+#include <sstream>
 #include <string>
 
+#include "sim/recording/daemon_replay.hpp"
 #include "sim/rig_sim.hpp"
 #include "sim/scenario.hpp"
 #include "sim/truth.hpp"
@@ -160,6 +163,59 @@ TEST(ZoomDrive, WithoutTheDriveTheLensStaysAtItsZoom) {
   rig.advance_to(1.0);
   rig.render(slave, 1.0, 0, image.data(), &truth);
   EXPECT_NEAR(rig.renderer(slave).model().pinhole().fx, 300.0 + 0.25 * 1200.0, 1e-9);
+}
+
+// A ptztrackd recording of the zoom loop (axes[4] "slave_zoom", counts) replays with the lens
+// motor of its [slave.zoom]: a Modbus zoom drive whose unit is 2 pi / counts_per_rev counts.
+TEST(ZoomDrive, DaemonRecordingWithTheZoomAxisReplaysItsLensMotor) {
+  std::ifstream in(kScenarios + "/../../config/sim-zoom.toml");
+  std::stringstream config;
+  config << in.rdbuf();
+  nlohmann::json cameras = nlohmann::json::array();
+  for (const char* name : {"master", "slave"}) {
+    cameras.push_back({{"name", name}, {"device", name == std::string("master") ? "127.0.0.2" : "127.0.0.3"},
+                       {"width", 1280}, {"height", 800}, {"pixel_format", "Mono8"}, {"fps", 30.0},
+                       {"exposure_s", 0.004}});
+  }
+  nlohmann::json m = {{"source", "ptztrackd"}, {"start_ns", 1}, {"config_file", "sim-zoom.toml"},
+                      {"config_toml", config.str()}, {"cameras", cameras},
+                      {"axes", {"master_pan", "master_tilt", "slave_pan", "slave_tilt", "slave_zoom"}}};
+  const auto r = recording::daemon_replay_rig(m, "R/manifest.json");
+  ASSERT_EQ(r.scenario.drives.size(), 5u);
+  ASSERT_EQ(r.axis_scale.size(), 5u);
+  const DriveSpec& z = r.scenario.drives[4];
+  EXPECT_EQ(z.name, "slave_zoom");
+  EXPECT_EQ(z.joint, Joint::kZoom);
+  EXPECT_EQ(z.protocol, DriveProtocol::kModbus);
+  EXPECT_EQ(z.unit_id, 3);
+  EXPECT_EQ(z.modbus_port, 1502);
+  const double unit = 2.0 * M_PI / 131072.0;  // plain_position
+  EXPECT_DOUBLE_EQ(r.axis_scale[0], 1.0);
+  EXPECT_DOUBLE_EQ(r.axis_scale[4], unit);
+  EXPECT_NEAR(z.max_rad, 20860.0 * unit, 1e-12);
+  // Without [slave.zoom] in the configuration, or a fifth axis of another name: refused by key.
+  nlohmann::json plain = m;
+  std::ifstream sim_in(kScenarios + "/../../config/sim.toml");
+  std::stringstream sim;
+  sim << sim_in.rdbuf();
+  plain["config_toml"] = sim.str();
+  try {
+    recording::daemon_replay_rig(plain, "R/manifest.json");
+    ADD_FAILURE();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("R/manifest.json: config_toml: [slave.zoom]: missing"),
+              std::string::npos)
+        << e.what();
+  }
+  nlohmann::json other = m;
+  other["axes"][4] = "slave_focus";
+  try {
+    recording::daemon_replay_rig(other, "R/manifest.json");
+    ADD_FAILURE();
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("axes[4]: expected \"slave_zoom\""), std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace
