@@ -200,6 +200,16 @@ struct RealtimeDaemon::Impl {
                                         "quick stop 5 fault)",
                                         std::string("axis=\"") + names[i] + "\"");
     }
+    if (zoom_loop) {  // only with the zoom loop: the metrics are otherwise as before
+      m_zoom_state = &metrics.gauge("ptztrack_drive_state",
+                                    "Drive state (0 unknown 1 disabled 2 enabled 3 homing 4 "
+                                    "quick stop 5 fault)",
+                                    "axis=\"slave_zoom\"");
+      m_zoom_position = &metrics.gauge("ptztrack_slave_zoom_counts",
+                                       "Slave zoom axis position (encoder counts)");
+      m_zoom_focal = &metrics.gauge("ptztrack_slave_zoom_focal_goal_pixels",
+                                    "Zoom policy's slave focal length goal");
+    }
   }
 
   void make_pipeline() {
@@ -488,6 +498,7 @@ struct RealtimeDaemon::Impl {
         zoom_read_ok = zoom_axis->read(&zoom_state).is_ok();
         if (zoom_read_ok) {
           zoom_position.store(zoom_state.position_rad);
+          zoom_drive.store(static_cast<int>(zoom_state.drive_state));
           // Each sample once (the axis is read at most at 50 Hz, the cycle runs faster).
           auto* r = live_recorder.load(std::memory_order_acquire);
           if (r != nullptr && zoom_state.measured_at_ns != zoom_recorded_ns) {
@@ -786,6 +797,14 @@ struct RealtimeDaemon::Impl {
       else clear_fault("camera master: no frames");
       if (t - last_slave_frame_ns.load() > lost_after) fault("camera slave: no frames");
       else clear_fault("camera slave: no frames");
+      if (zoom_loop) {
+        // A zoom drive out of `enabled` is no longer commanded (the pan/tilt rig keeps running).
+        const auto zs = static_cast<drivers::DriveState>(zoom_drive.load());
+        const bool zoom_faulted =
+            zs == drivers::DriveState::kFault || zs == drivers::DriveState::kQuickStop;
+        if (zoom_faulted) fault("drive slave.zoom: fault or quick stop, zoom held");
+        else clear_fault("drive slave.zoom: fault or quick stop, zoom held");
+      }
       if (fault_from_control.exchange(false, std::memory_order_acquire)) {
         // The drives that were in fault or quick stop when the control loop stopped the rig.
         const char* names[] = {"master.pan", "master.tilt", "slave.pan", "slave.tilt"};
@@ -843,6 +862,11 @@ struct RealtimeDaemon::Impl {
         m_fps_slave->set(fps_slave);
         m_drops_master->set(static_cast<double>(master_box.dropped()));
         m_drops_slave->set(static_cast<double>(slave_box.dropped()));
+        if (zoom_loop) {
+          m_zoom_state->set(static_cast<double>(zoom_drive.load()));
+          if (const double z = zoom_position.load(); std::isfinite(z)) m_zoom_position->set(z);
+          if (const double f = zoom_focal_goal.load(); std::isfinite(f)) m_zoom_focal->set(f);
+        }
         broadcast_watchers(to_line(rig_json()));
         broadcast_watchers(to_line(health_json()));
         next_health += kNsPerS;
@@ -1147,6 +1171,7 @@ struct RealtimeDaemon::Impl {
   std::atomic<double> zoom_position{std::numeric_limits<double>::quiet_NaN()};  // counts
   std::atomic<double> zoom_setpoint{std::numeric_limits<double>::quiet_NaN()};
   std::atomic<double> zoom_focal_goal{std::numeric_limits<double>::quiet_NaN()};  // px
+  std::atomic<int> zoom_drive{static_cast<int>(drivers::DriveState::kUnknown)};
   std::atomic<double> axis_state[4] = {};
   std::atomic<int> axis_drive[4] = {};
   // Drive states when a fault stopped the rig: written once by control, then read by io.
@@ -1206,6 +1231,7 @@ struct RealtimeDaemon::Impl {
   Gauge *m_drops_master = nullptr, *m_drops_slave = nullptr, *m_fps_master = nullptr,
         *m_fps_slave = nullptr, *m_pointing_error = nullptr, *m_range_sigma = nullptr;
   Gauge* m_drive_state[4] = {};
+  Gauge *m_zoom_state = nullptr, *m_zoom_position = nullptr, *m_zoom_focal = nullptr;
 };
 
 RealtimeDaemon::RealtimeDaemon(Config config, RigHardware hardware, PipelineModels models,

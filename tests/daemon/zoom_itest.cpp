@@ -63,6 +63,15 @@ TEST(RealtimeRig, ZoomFollowsThePolicyAndKeepsTheSlaveCentred) {
   Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "38",
                 "--track-log", tracks.string()},
                rig.dir, "daemon");
+  // The zoom axis in the metrics while running (enabled, its position in counts).
+  ASSERT_TRUE(daemon.wait_stderr("tracking; clients on", 30.0)) << read_file(daemon.err);
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  const fs::path metrics = rig.dir / "metrics.txt";
+  ASSERT_EQ(std::system(("curl -s -m 5 http://127.0.0.1:9948/metrics > " + metrics.string()).c_str()), 0);
+  const std::string metrics_text = read_file(metrics);
+  EXPECT_NE(metrics_text.find("ptztrack_drive_state{axis=\"slave_zoom\"} 2"), std::string::npos)
+      << metrics_text;
+  EXPECT_NE(metrics_text.find("ptztrack_slave_zoom_counts "), std::string::npos) << metrics_text;
   ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
   const json summary = json::parse(read_file(daemon.out));
   std::printf("daemon summary: %s\n", summary.dump().c_str());
