@@ -678,6 +678,22 @@ struct Mid2Columns {
 #undef PTZ_MID2_GATHER
 #undef PTZ_MID2_TRANSPOSE8
 
+// Which vector blocks this CPU runs (detected once).
+struct BatchLanes {
+  bool avx2 = false;    // four-lane blocks: AVX2 + FMA
+  bool avx512 = false;  // eight-lane blocks: AVX-512 F, VL, DQ as well
+};
+const BatchLanes& batch_lanes() {
+  static const BatchLanes lanes = [] {
+    BatchLanes l;
+    l.avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+    l.avx512 = l.avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+               __builtin_cpu_supports("avx512dq");
+    return l;
+  }();
+  return lanes;
+}
+
 // Returns the number of pairs done (whole blocks). noinline: clang's `flatten` on
 // triangulate_batch() would otherwise inline these into baseline-ISA code (SSE2 halves).
 PTZ_NOINLINE PTZ_FLATTEN __attribute__((target("avx2,fma"))) size_t mid2_batch_avx2(
@@ -723,10 +739,8 @@ PTZ_FLATTEN void triangulate_batch(std::span<const RayT<T>> a, std::span<const R
 #if defined(PTZ_TRIANGULATION_LANES)
   if constexpr (std::is_same_v<T, double>) {
     if (options.method == TriangulationMethod::kMid2) {
-      static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-      static const bool avx512 = avx2 && __builtin_cpu_supports("avx512f") &&
-                                 __builtin_cpu_supports("avx512vl") &&
-                                 __builtin_cpu_supports("avx512dq");
+      const BatchLanes& lanes = batch_lanes();
+      const bool avx2 = lanes.avx2, avx512 = lanes.avx512;
       // Eight-lane blocks, then at most one four-lane block, then single calls.
       if (avx512) done = mid2_batch_avx512(a.data(), b.data(), out.data(), n, options);
       if (avx2) {
@@ -747,10 +761,8 @@ void triangulate_batch(const RayColumnsT<T>& a, const RayColumnsT<T>& b,
 #if defined(PTZ_TRIANGULATION_LANES)
   if constexpr (std::is_same_v<T, double>) {
     if (options.method == TriangulationMethod::kMid2) {
-      static const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
-      static const bool avx512 = avx2 && __builtin_cpu_supports("avx512f") &&
-                                 __builtin_cpu_supports("avx512vl") &&
-                                 __builtin_cpu_supports("avx512dq");
+      const BatchLanes& lanes = batch_lanes();
+      const bool avx2 = lanes.avx2, avx512 = lanes.avx512;
       Mid2Columns c;
       for (int k = 0; k < 3; ++k) {
         c.a[k] = a.origin[k].data(), c.a[3 + k] = a.direction[k].data();

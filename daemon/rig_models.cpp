@@ -12,17 +12,22 @@
 
 namespace ptz::daemon {
 
-std::shared_ptr<const core::ZoomLens> load_zoom_lens(const std::string& file) {
-  nlohmann::json doc;
-  {
-    std::ifstream in(file);
-    if (!in) throw std::runtime_error(file + ": cannot open");
-    try {
-      doc = nlohmann::json::parse(in);
-    } catch (const nlohmann::json::exception& e) {
-      throw std::runtime_error(file + ": not JSON (" + e.what() + ")");
-    }
+namespace {
+
+nlohmann::json read_json_file(const std::string& file) {
+  std::ifstream in(file);
+  if (!in) throw std::runtime_error(file + ": cannot open");
+  try {
+    return nlohmann::json::parse(in);
+  } catch (const nlohmann::json::exception& e) {
+    throw std::runtime_error(file + ": not JSON (" + e.what() + ")");
   }
+}
+
+}  // namespace
+
+std::shared_ptr<const core::ZoomLens> load_zoom_lens(const std::string& file) {
+  const nlohmann::json doc = read_json_file(file);
   auto fail = [&](const std::string& key, const std::string& why) -> void {
     throw std::runtime_error(file + ": " + key + ": " + why);
   };
@@ -74,16 +79,7 @@ std::shared_ptr<const core::ZoomLens> load_zoom_lens(const std::string& file) {
 
 PipelineModels load_pipeline_models(const Config& config) {
   const std::string& file = config.calibration_file;
-  nlohmann::json doc;
-  {
-    std::ifstream in(file);
-    if (!in) throw std::runtime_error(file + ": cannot open");
-    try {
-      doc = nlohmann::json::parse(in);
-    } catch (const nlohmann::json::exception& e) {
-      throw std::runtime_error(file + ": not JSON (" + e.what() + ")");
-    }
-  }
+  const nlohmann::json doc = read_json_file(file);
   PipelineModels models;
   const calibration::LoadedPointing selected = calibration::pointing_from_json(doc, file);
   models.pointing_map = selected.map;

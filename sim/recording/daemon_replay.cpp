@@ -26,6 +26,30 @@ bool is_ipv4(const std::string& s) {
   return inet_pton(AF_INET, s.c_str(), &a) == 1;
 }
 
+// The Modbus part of a [ROLE.JOINT] section: unit id, register profile and link (a serial line is
+// served on a pseudo-terminal, with a note).
+void modbus_link_from_config(const toml::table& t, const std::string& section,
+                             const std::string& where, DriveSpec* d, DaemonReplayRig* out) {
+  const std::string key = "config_toml: [" + section + "]";
+  d->protocol = DriveProtocol::kModbus;
+  d->unit_id = t["unit_id"].value_or(1);
+  if (d->unit_id < 1 || d->unit_id > 247) fail(where, key + ".unit_id", "not in 1..247");
+  d->modbus_profile = t["profile"].value_or(std::string());
+  const std::string address = t["address"].value_or(std::string());
+  drivers::modbus::LinkOptions link;
+  if (std::string why; !drivers::modbus::parse_link_address(address, &link, &why)) {
+    fail(where, key + ".address", why + ", got \"" + address + "\"");
+  }
+  if (link.transport == drivers::modbus::Transport::kTcp) {
+    d->modbus_transport = "tcp";
+    d->modbus_port = link.port;
+  } else {
+    d->modbus_transport = "rtu";
+    out->notes.push_back(section + ": recorded on serial line '" + link.device +
+                         "'; the replay serves it on a pseudo-terminal (its path is printed)");
+  }
+}
+
 // One [master|slave].[pan|tilt] section of the daemon's configuration as a simulated drive.
 DriveSpec drive_from_config(const toml::table& config, GimbalRole role, Joint joint,
                             const std::string& where, DaemonReplayRig* out) {
@@ -58,23 +82,7 @@ DriveSpec drive_from_config(const toml::table& config, GimbalRole role, Joint jo
                            "daemon's CANopen axes with interface = \"udp:HOST:PORT\"");
     }
   } else if (protocol == "modbus") {
-    d.protocol = DriveProtocol::kModbus;
-    d.unit_id = (*t)["unit_id"].value_or(1);
-    if (d.unit_id < 1 || d.unit_id > 247) fail(where, key + ".unit_id", "not in 1..247");
-    d.modbus_profile = (*t)["profile"].value_or(std::string());
-    const std::string address = (*t)["address"].value_or(std::string());
-    drivers::modbus::LinkOptions link;
-    if (std::string why; !drivers::modbus::parse_link_address(address, &link, &why)) {
-      fail(where, key + ".address", why + ", got \"" + address + "\"");
-    }
-    if (link.transport == drivers::modbus::Transport::kTcp) {
-      d.modbus_transport = "tcp";
-      d.modbus_port = link.port;
-    } else {
-      d.modbus_transport = "rtu";
-      out->notes.push_back(section + ": recorded on serial line '" + link.device +
-                           "'; the replay serves it on a pseudo-terminal (its path is printed)");
-    }
+    modbus_link_from_config(*t, section, where, &d, out);
   } else {
     fail(where, key + ".protocol", "expected \"canopen\" or \"modbus\", got \"" + protocol + "\"");
   }
@@ -188,23 +196,7 @@ DaemonReplayRig daemon_replay_rig(const nlohmann::json& m, const std::string& wh
     d.name = "slave_zoom";
     d.gimbal = GimbalRole::kSlave;
     d.joint = Joint::kZoom;
-    d.protocol = DriveProtocol::kModbus;
-    d.unit_id = (*t)["unit_id"].value_or(1);
-    if (d.unit_id < 1 || d.unit_id > 247) fail(where, key + ".unit_id", "not in 1..247");
-    d.modbus_profile = (*t)["profile"].value_or(std::string());
-    const std::string address = (*t)["address"].value_or(std::string());
-    drivers::modbus::LinkOptions link;
-    if (std::string why; !drivers::modbus::parse_link_address(address, &link, &why)) {
-      fail(where, key + ".address", why + ", got \"" + address + "\"");
-    }
-    if (link.transport == drivers::modbus::Transport::kTcp) {
-      d.modbus_transport = "tcp";
-      d.modbus_port = link.port;
-    } else {
-      d.modbus_transport = "rtu";
-      out.notes.push_back("slave.zoom: recorded on serial line '" + link.device +
-                          "'; the replay serves it on a pseudo-terminal (its path is printed)");
-    }
+    modbus_link_from_config(*t, "slave.zoom", where, &d, &out);
     drivers::modbus::RegisterMap map;
     try {
       map = drivers::modbus::load_register_map(
