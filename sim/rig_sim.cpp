@@ -171,7 +171,11 @@ core::JointAngles RigSim::interpolate(const std::vector<JointSample>& h, double 
           a.joints.tilt_rad + w * (b.joints.tilt_rad - a.joints.tilt_rad)};
 }
 
-double RigSim::interpolate_zoom(const std::vector<JointSample>& h, double t) {
+namespace {
+
+// The zoom of a joint history (time-sorted, not empty) at t, linear between samples.
+template <typename Samples>
+double zoom_in_history(const Samples& h, double t) {
   if (t <= h.front().t_s) return h.front().zoom;
   if (t >= h.back().t_s) return h.back().zoom;
   auto it = std::lower_bound(h.begin(), h.end(), t,
@@ -180,6 +184,12 @@ double RigSim::interpolate_zoom(const std::vector<JointSample>& h, double t) {
   const JointSample& a = *(it - 1);
   const double w = (t - a.t_s) / std::max(b.t_s - a.t_s, 1e-12);
   return a.zoom + w * (b.zoom - a.zoom);
+}
+
+}  // namespace
+
+double RigSim::interpolate_zoom(const std::vector<JointSample>& h, double t) {
+  return zoom_in_history(h, t);
 }
 
 const DriveDynamics* RigSim::zoom_drive(size_t camera) const {
@@ -193,14 +203,7 @@ double RigSim::zoom_at(GimbalRole g, double t) const {
     const DriveDynamics* zoom = joint_drive_[static_cast<size_t>(gi(g))][2];
     return zoom ? zoom->true_position_rad() : initial_zoom_[static_cast<size_t>(gi(g))];
   }
-  if (t <= h.front().t_s) return h.front().zoom;
-  if (t >= h.back().t_s) return h.back().zoom;
-  auto it = std::lower_bound(h.begin(), h.end(), t,
-                             [](const JointSample& s, double v) { return s.t_s < v; });
-  const JointSample& b = *it;
-  const JointSample& a = *(it - 1);
-  const double w = (t - a.t_s) / std::max(b.t_s - a.t_s, 1e-12);
-  return a.zoom + w * (b.zoom - a.zoom);
+  return zoom_in_history(h, t);
 }
 
 Eigen::Isometry3d RigSim::world_from_camera(GimbalRole g, double t) const {
