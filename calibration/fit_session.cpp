@@ -186,6 +186,8 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
                   {"rms_slave_mrad", r.rms_slave_rad * 1e3},
                   {"iterations", r.iterations},
                   {"solver", r.solver_report},
+                  {"start", r.start},
+                  {"start_final_costs", {{"plain", r.start_costs[0]}, {"staged", r.start_costs[1]}}},
                   {"triangulated", ranges.size()}};
     if (o.scene == "auto") depth = !ranges.empty() && p90 > kDepthRatio * p10;
     scene_json = {

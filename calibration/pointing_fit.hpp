@@ -3,6 +3,7 @@
 // See docs/pointing-map.md.
 #pragma once
 
+#include <array>
 #include <Eigen/Core>
 #include <memory>
 #include <optional>
@@ -152,6 +153,9 @@ struct RigFitResult : FitResult<core::RigModel> {
   double rms_slave_rad = 0.0;
   int iterations = 0;
   std::string solver_report;     // Ceres' brief report
+  // The start the solution came from ("plain" or "staged", rig_fit.cpp) and both final costs.
+  std::string start;
+  std::array<double, 2> start_costs{};
 };
 
 RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOptions& options);

@@ -226,6 +226,186 @@ bool midpoint(const Eigen::Vector3d& o1, const Eigen::Vector3d& d1, const Eigen:
   return true;
 }
 
+// Everything the solver moves; one copy per start.
+struct FitState {
+  double intr[kIntrinsics] = {};
+  double master_off[kOffsets] = {};
+  double slave_off[kOffsets] = {};
+  double slave_q[4] = {0, 0, 0, 1};  // Eigen order x, y, z, w
+  double slave_t[3] = {};
+  double plane_w[3] = {};
+  std::vector<Eigen::Vector3d> points;
+  ceres::Solver::Summary summary;
+};
+
+// Parameters held at their current values in a solve, beyond the gauge's.
+struct HeldFixed {
+  std::vector<int> intrinsics, master, slave;
+};
+// The staged start's first solve: distortion, camera centre offsets, camera yaw and tilt-axis skew
+// of both gimbals held; focal lengths, principal point, tilt zeros, slave base and points free.
+const HeldFixed kStagedFixed{
+    {kK1, kK2, kP1, kP2},
+    {core::kCameraOffsetX, core::kCameraOffsetY, core::kCameraOffsetZ, core::kCameraYaw,
+     core::kTiltAxisSkew, core::kCameraRoll},
+    {core::kCameraOffsetX, core::kCameraOffsetY, core::kCameraOffsetZ, core::kCameraYaw,
+     core::kTiltAxisSkew}};
+
+// Shared points: every correspondence uses the point of the first one with its point_id.
+std::vector<size_t> shared_point_blocks(std::span<const Correspondence> data) {
+  std::vector<size_t> block_of(data.size());
+  std::map<int, size_t> first;
+  for (size_t k = 0; k < data.size(); ++k) {
+    block_of[k] = k;
+    if (data[k].point_id < 0) continue;
+    const auto [it, inserted] = first.emplace(data[k].point_id, k);
+    if (!inserted) block_of[k] = it->second;
+  }
+  return block_of;
+}
+
+Eigen::Vector2d slave_offset_normalised(const Correspondence& c, const RigFitOptions& o,
+                                        double fpx) {
+  return o.offset_use == OffsetUse::kFold && fpx > 0 ? Eigen::Vector2d(c.slave_offset_px / fpx)
+                                                     : Eigen::Vector2d::Zero();
+}
+
+// The data and the guess every start shares. The priors are centred on the guess, so each start
+// solves the same problem and their final costs compare.
+struct FitProblem {
+  std::span<const Correspondence> data;
+  const RigFitOptions& o;
+  std::vector<size_t> block_of;
+  double fpx;
+  const FitState& guess;
+  // Correspondences whose point starts behind a camera (a wrong triangulation) would stop Ceres at
+  // its first evaluation: left out, with their whole shared-point group.
+  std::vector<char> usable = usable_blocks();
+
+  std::vector<char> usable_blocks() const {
+    std::vector<char> u(data.size(), 1);
+    for (size_t k = 0; k < data.size(); ++k) {
+      double r[2];
+      const size_t b = block_of[k];
+      const Eigen::Vector3d& x = guess.points[b];
+      const MasterPixelCost mc{data[k].master, data[k].master_pixel, 1.0};
+      const SlaveCost sc{data[k].slave, slave_offset_normalised(data[k], o, fpx), 1.0};
+      if (!x.allFinite() || !mc(guess.intr, guess.master_off, x.data(), r) ||
+          !sc(guess.slave_q, guess.slave_t, guess.slave_off, x.data(), r)) {
+        u[b] = 0;
+      }
+    }
+    return u;
+  }
+};
+
+// One Ceres solve of the whole problem from *s, with `held` parameters fixed; *s is updated.
+void solve(const FitProblem& fp, const HeldFixed& held, FitState* s) {
+  const RigFitOptions& o = fp.o;
+  const std::vector<size_t>& block_of = fp.block_of;
+  ceres::Problem problem;
+  ceres::LossFunction* loss = new ceres::HuberLoss(o.huber_sigmas);  // owned by the problem
+  for (size_t k = 0; k < fp.data.size(); ++k) {
+    const auto& c = fp.data[k];
+    if (!fp.usable[block_of[k]]) continue;
+    const double w = std::sqrt(std::clamp(c.quality, 1e-3, 1.0));
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<MasterPixelCost, 2, kIntrinsics, kOffsets, 3>(
+            new MasterPixelCost{c.master, c.master_pixel, w / o.master_pixel_sigma_px}),
+        loss, s->intr, s->master_off, s->points[block_of[k]].data());
+    if (block_of[k] != k) continue;  // the slave measurement and plane tie are counted once
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<SlaveCost, 2, 4, 3, kOffsets, 3>(new SlaveCost{
+            c.slave, slave_offset_normalised(c, o, fp.fpx), w / o.slave_angle_sigma_rad}),
+        loss, s->slave_q, s->slave_t, s->slave_off, s->points[k].data());
+    if (o.plane_residuals) {
+      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneCost, 1, 3, 3>(
+                                   new PlaneCost{1.0 / o.plane_sigma_m}),
+                               nullptr, s->plane_w, s->points[k].data());
+    }
+  }
+  problem.SetManifold(s->slave_q, new ceres::EigenQuaternionManifold);
+  if (o.plane_distance_prior_m && o.plane_residuals) {
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneDistancePrior, 1, 3>(
+                                 new PlaneDistancePrior{*o.plane_distance_prior_m,
+                                                        1.0 / o.plane_distance_sigma_m}),
+                             nullptr, s->plane_w);
+  }
+  if (o.plane_orientation_prior && o.plane_residuals) {
+    const PlaneOrientationPrior& p = *o.plane_orientation_prior;
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<PlaneOrientationCost, 3, 3>(new PlaneOrientationCost{
+            p.axis.normalized(), p.relation == PlaneOrientationPrior::Relation::kPerpendicular,
+            1.0 / p.sigma_rad}),
+        nullptr, s->plane_w);
+  }
+
+  // Offsets: which are free (see the gauge note at the top), with priors centred on the guess.
+  auto offset_prior = [&](double* block, const double* mean, std::vector<int> fixed,
+                          const std::vector<int>& also_held) {
+    OffsetPrior* prior = new OffsetPrior;
+    std::copy(mean, mean + kOffsets, prior->mean);
+    for (int i = 0; i < kOffsets; ++i) {
+      const bool position = i == core::kCameraOffsetX || i == core::kCameraOffsetY ||
+                            i == core::kCameraOffsetZ;
+      prior->inv_sigma[i] = 1.0 / (position ? o.offset_position_sigma_m : o.offset_angle_sigma_rad);
+    }
+    for (int i : fixed) prior->inv_sigma[i] = 0.0;
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<OffsetPrior, kOffsets, kOffsets>(prior), nullptr, block);
+    for (int i : also_held) {
+      if (std::find(fixed.begin(), fixed.end(), i) == fixed.end()) fixed.push_back(i);
+    }
+    problem.SetManifold(block, new ceres::SubsetManifold(kOffsets, fixed));
+  };
+  offset_prior(s->master_off, fp.guess.master_off,
+               {core::kPanZero, core::kPanAxisTiltX, core::kPanAxisTiltY, core::kCameraPitch},
+               held.master);
+  offset_prior(s->slave_off, fp.guess.slave_off,
+               {core::kPanZero, core::kPanAxisTiltX, core::kPanAxisTiltY, core::kCameraPitch,
+                core::kCameraRoll},
+               held.slave);
+
+  // Intrinsics: chessboard prior if given, else a loose principal-point prior only.
+  {
+    IntrinsicsPriorCost* prior = new IntrinsicsPriorCost;
+    std::copy(fp.guess.intr, fp.guess.intr + kIntrinsics, prior->mean);
+    std::fill(prior->inv_sigma, prior->inv_sigma + kIntrinsics, 0.0);
+    if (o.intrinsics_prior) {
+      const auto& p = *o.intrinsics_prior;
+      prior->inv_sigma[kFx] = prior->inv_sigma[kFy] = 1.0 / p.focal_sigma_px;
+      prior->inv_sigma[kCx] = prior->inv_sigma[kCy] = 1.0 / p.principal_point_sigma_px;
+      for (int i : {kK1, kK2, kP1, kP2}) prior->inv_sigma[i] = 1.0 / p.distortion_sigma;
+    } else {
+      prior->inv_sigma[kCx] = prior->inv_sigma[kCy] = 1.0 / kPrincipalPointLooseSigmaPx;
+    }
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<IntrinsicsPriorCost, kIntrinsics, kIntrinsics>(prior),
+        nullptr, s->intr);
+    std::vector<int> fixed = held.intrinsics;
+    if (!o.fit_tangential) {
+      for (int i : {kP1, kP2}) {
+        if (std::find(fixed.begin(), fixed.end(), i) == fixed.end()) fixed.push_back(i);
+      }
+    }
+    if (!fixed.empty()) problem.SetManifold(s->intr, new ceres::SubsetManifold(kIntrinsics, fixed));
+  }
+  problem.AddResidualBlock(
+      new ceres::AutoDiffCostFunction<BaselinePrior, 4, 3>(new BaselinePrior{
+          o.slave_base_guess_m, o.baseline_m, 1.0 / o.baseline_sigma_m, 1.0 / o.slave_base_sigma_m}),
+      nullptr, s->slave_t);
+
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::DENSE_SCHUR;
+  so.max_num_iterations = o.max_iterations;
+  so.num_threads = 1;
+  so.function_tolerance = 1e-12;
+  so.gradient_tolerance = 1e-14;
+  so.parameter_tolerance = 1e-12;
+  so.logging_type = ceres::SILENT;
+  ceres::Solve(so, &problem, &s->summary);
+}
+
 }  // namespace
 
 void RigFitOptions::check() const {
@@ -358,133 +538,47 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
     }
   }
 
-  // ---- problem
-  // Shared points: every correspondence uses the point of the first one with its point_id.
-  std::vector<size_t> block_of(data.size());
-  {
-    std::map<int, size_t> first;
-    for (size_t k = 0; k < data.size(); ++k) {
-      block_of[k] = k;
-      if (data[k].point_id < 0) continue;
-      const auto [it, inserted] = first.emplace(data[k].point_id, k);
-      if (!inserted) block_of[k] = it->second;
-    }
-  }
-  // Correspondences whose point starts behind a camera (a wrong triangulation) would stop Ceres at
-  // its first evaluation: left out, with their whole shared-point group.
-  std::vector<char> usable(data.size(), 1);
-  for (size_t k = 0; k < data.size(); ++k) {
-    double r[2];
-    const size_t b = block_of[k];
-    const MasterPixelCost mc{data[k].master, data[k].master_pixel, 1.0};
-    const Eigen::Vector2d off = o.offset_use == OffsetUse::kFold && fpx > 0
-                                    ? Eigen::Vector2d(data[k].slave_offset_px / fpx)
-                                    : Eigen::Vector2d::Zero();
-    const SlaveCost sc{data[k].slave, off, 1.0};
-    if (!points[b].allFinite() || !mc(intr, master_off, points[b].data(), r) ||
-        !sc(slave_q, slave_t, slave_off, points[b].data(), r)) {
-      usable[b] = 0;
-    }
-  }
-  ceres::Problem problem;
-  ceres::LossFunction* loss = new ceres::HuberLoss(o.huber_sigmas);  // owned by the problem
-  for (size_t k = 0; k < data.size(); ++k) {
-    const auto& c = data[k];
-    if (!usable[block_of[k]]) continue;
-    const double w = std::sqrt(std::clamp(c.quality, 1e-3, 1.0));
-    problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<MasterPixelCost, 2, kIntrinsics, kOffsets, 3>(
-            new MasterPixelCost{c.master, c.master_pixel, w / o.master_pixel_sigma_px}),
-        loss, intr, master_off, points[block_of[k]].data());
-    if (block_of[k] != k) continue;  // the slave measurement and plane tie are counted once
-    const Eigen::Vector2d off = o.offset_use == OffsetUse::kFold && fpx > 0
-                                    ? Eigen::Vector2d(c.slave_offset_px / fpx)
-                                    : Eigen::Vector2d::Zero();
-    problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<SlaveCost, 2, 4, 3, kOffsets, 3>(
-            new SlaveCost{c.slave, off, w / o.slave_angle_sigma_rad}),
-        loss, slave_q, slave_t, slave_off, points[k].data());
-    if (o.plane_residuals) {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneCost, 1, 3, 3>(
-                                   new PlaneCost{1.0 / o.plane_sigma_m}),
-                               nullptr, plane_w, points[k].data());
-    }
-  }
-  problem.SetManifold(slave_q, new ceres::EigenQuaternionManifold);
-  if (o.plane_distance_prior_m && o.plane_residuals) {
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneDistancePrior, 1, 3>(
-                                 new PlaneDistancePrior{*o.plane_distance_prior_m,
-                                                        1.0 / o.plane_distance_sigma_m}),
-                             nullptr, plane_w);
-  }
-
-  if (o.plane_orientation_prior && o.plane_residuals) {
-    const PlaneOrientationPrior& p = *o.plane_orientation_prior;
-    problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<PlaneOrientationCost, 3, 3>(new PlaneOrientationCost{
-            p.axis.normalized(), p.relation == PlaneOrientationPrior::Relation::kPerpendicular,
-            1.0 / p.sigma_rad}),
-        nullptr, plane_w);
-  }
-
-  // Offsets: which are free (see the gauge note at the top), with zero-mean priors.
-  auto offset_prior = [&](double* block, std::vector<int> fixed) {
-    OffsetPrior* prior = new OffsetPrior;
-    std::copy(block, block + kOffsets, prior->mean);
-    for (int i = 0; i < kOffsets; ++i) {
-      const bool position = i == core::kCameraOffsetX || i == core::kCameraOffsetY ||
-                            i == core::kCameraOffsetZ;
-      prior->inv_sigma[i] = 1.0 / (position ? o.offset_position_sigma_m : o.offset_angle_sigma_rad);
-    }
-    for (int i : fixed) prior->inv_sigma[i] = 0.0;
-    problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<OffsetPrior, kOffsets, kOffsets>(prior), nullptr, block);
-    problem.SetManifold(block, new ceres::SubsetManifold(kOffsets, fixed));
-  };
-  offset_prior(master_off,
-               {core::kPanZero, core::kPanAxisTiltX, core::kPanAxisTiltY, core::kCameraPitch});
-  offset_prior(slave_off, {core::kPanZero, core::kPanAxisTiltX, core::kPanAxisTiltY,
-                           core::kCameraPitch, core::kCameraRoll});
-
-  // Intrinsics: chessboard prior if given, else a loose principal-point prior only.
-  {
-    IntrinsicsPriorCost* prior = new IntrinsicsPriorCost;
-    std::copy(intr, intr + kIntrinsics, prior->mean);
-    std::fill(prior->inv_sigma, prior->inv_sigma + kIntrinsics, 0.0);
-    if (o.intrinsics_prior) {
-      const auto& p = *o.intrinsics_prior;
-      prior->inv_sigma[kFx] = prior->inv_sigma[kFy] = 1.0 / p.focal_sigma_px;
-      prior->inv_sigma[kCx] = prior->inv_sigma[kCy] = 1.0 / p.principal_point_sigma_px;
-      for (int i : {kK1, kK2, kP1, kP2}) prior->inv_sigma[i] = 1.0 / p.distortion_sigma;
-    } else {
-      prior->inv_sigma[kCx] = prior->inv_sigma[kCy] = 1.0 / kPrincipalPointLooseSigmaPx;
-    }
-    problem.AddResidualBlock(
-        new ceres::AutoDiffCostFunction<IntrinsicsPriorCost, kIntrinsics, kIntrinsics>(prior),
-        nullptr, intr);
-    if (!o.fit_tangential) problem.SetManifold(intr, new ceres::SubsetManifold(kIntrinsics, {kP1, kP2}));
-  }
-  problem.AddResidualBlock(
-      new ceres::AutoDiffCostFunction<BaselinePrior, 4, 3>(new BaselinePrior{
-          o.slave_base_guess_m, o.baseline_m, 1.0 / o.baseline_sigma_m, 1.0 / o.slave_base_sigma_m}),
-      nullptr, slave_t);
-
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::DENSE_SCHUR;
-  so.max_num_iterations = o.max_iterations;
-  so.num_threads = 1;
-  so.function_tolerance = 1e-12;
-  so.gradient_tolerance = 1e-14;
-  so.parameter_tolerance = 1e-12;
-  so.logging_type = ceres::SILENT;
-  ceres::Solver::Summary summary;
-  ceres::Solve(so, &problem, &summary);
+  // ---- solve, from more than one start
+  FitState guess;
+  std::copy(intr, intr + kIntrinsics, guess.intr);
+  std::copy(master_off, master_off + kOffsets, guess.master_off);
+  std::copy(slave_off, slave_off + kOffsets, guess.slave_off);
+  std::copy(slave_q, slave_q + 4, guess.slave_q);
+  std::copy(slave_t, slave_t + 3, guess.slave_t);
+  std::copy(plane_w, plane_w + 3, guess.plane_w);
+  guess.points = points;
+  const FitProblem fp{data, o, shared_point_blocks(data), fpx, guess};
+  // Far points leave the camera centres, the camera yaw and the principal point nearly free
+  // (docs/pointing-map.md, "Two starts"); from the plain start the solver can settle with them
+  // far off (camera centres 0.3 m from the tilt axis, cost 10x the true solution's). The staged
+  // start first solves with them held at the guess, then frees them. The lower final cost wins.
+  FitState plain = guess;
+  solve(fp, {}, &plain);
+  FitState staged = guess;
+  solve(fp, kStagedFixed, &staged);
+  if (staged.summary.IsSolutionUsable()) solve(fp, {}, &staged);
+  const bool staged_wins =
+      staged.summary.IsSolutionUsable() &&
+      (!plain.summary.IsSolutionUsable() || staged.summary.final_cost < plain.summary.final_cost);
+  const FitState& best = staged_wins ? staged : plain;
+  const ceres::Solver::Summary& summary = best.summary;
   result.iterations = static_cast<int>(summary.iterations.size());
   result.solver_report = summary.BriefReport();
+  result.start = staged_wins ? "staged" : "plain";
+  result.start_costs = {plain.summary.final_cost, staged.summary.final_cost};
   if (!summary.IsSolutionUsable()) {
     result.error = "rig model: Ceres found no usable solution: " + summary.message;
     return result;
   }
+  std::copy(best.intr, best.intr + kIntrinsics, intr);
+  std::copy(best.master_off, best.master_off + kOffsets, master_off);
+  std::copy(best.slave_off, best.slave_off + kOffsets, slave_off);
+  std::copy(best.slave_q, best.slave_q + 4, slave_q);
+  std::copy(best.slave_t, best.slave_t + 3, slave_t);
+  std::copy(best.plane_w, best.plane_w + 3, plane_w);
+  points = best.points;
+  const std::vector<size_t>& block_of = fp.block_of;
+  const std::vector<char>& usable = fp.usable;
 
   // ---- build the model
   core::Pinhole ph{intr[kFx], intr[kFy], intr[kCx], intr[kCy], 0.0};

@@ -27,11 +27,12 @@ namespace {
 
 using namespace ptz::daemon::testing;
 
-// The session's master grid (encoder angles, deg) for the protocol run: 5 x 2 nodes over the
-// sector the default scenario's car crosses (pairs about 60 s of real time). Neighbouring pan
-// nodes 20 deg apart share half the image, which ties the master focal length down: with 3 x 2
-// nodes (40 deg) its error scattered from +0.01 to -0.16 % over five sessions, over the 0.2 %
-// asserted below once in CI; with 5 x 2, +0.01 / +0.04 % (docs/calibration.md).
+// The session's master grid (encoder angles, deg; START:STEP:COUNT) for the protocol run: pan
+// -40 to 120 in 40 deg steps, tilt -8 and -2 (pairs about 60 s of real time). Neighbouring pan
+// nodes share a third of the image; five of them link enough rotation-only observations to tie
+// the master focal length down: with three (-40 to 40) its error scattered from +0.01 to -0.16 %
+// over five sessions, over the 0.2 % asserted below once in CI; with five, +0.01 / +0.04 %
+// (docs/calibration.md).
 const std::string kGrid = "-40:40:5,-8:6:2";
 const std::string kCalibrationScenario = kSource + "/sim/scenarios/default.toml";
 // What the session knows of the rig before it starts (datasheet and survey; docs/calibration.md):
