@@ -1,15 +1,10 @@
 #include "calibration/pointing_file.hpp"
 
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <Eigen/Geometry>
-#include <cerrno>
-#include <cstdio>
-#include <cstring>
-#include <fstream>
 #include <sstream>
 #include <stdexcept>
+
+#include "calibration/session_common.hpp"
 
 namespace ptz::calibration {
 namespace {
@@ -290,32 +285,7 @@ json calibration_to_json(const PointingCalibration& cal) {
 }
 
 void save_pointing_calibration(const PointingCalibration& cal, const std::string& path) {
-  const std::string text = calibration_to_json(cal).dump(2) + "\n";
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
-  if (fd < 0) throw std::runtime_error(path + ": cannot create " + tmp + ": " + std::strerror(errno));
-  size_t written = 0;
-  while (written < text.size()) {
-    const ssize_t n = ::write(fd, text.data() + written, text.size() - written);
-    if (n < 0) {
-      if (errno == EINTR) continue;
-      const std::string err = std::strerror(errno);
-      ::close(fd);
-      ::unlink(tmp.c_str());
-      throw std::runtime_error(path + ": write failed: " + err);
-    }
-    written += static_cast<size_t>(n);
-  }
-  if (::fsync(fd) != 0 || ::close(fd) != 0) {
-    const std::string err = std::strerror(errno);
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(path + ": fsync/close failed: " + err);
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string err = std::strerror(errno);
-    ::unlink(tmp.c_str());
-    throw std::runtime_error(path + ": rename failed: " + err);
-  }
+  write_json_atomic(path, calibration_to_json(cal));
 }
 
 LoadedPointing pointing_from_json(const json& doc, const std::string& where) {
@@ -386,15 +356,7 @@ LoadedPointing pointing_from_json(const json& doc, const std::string& where) {
 }
 
 LoadedPointing load_pointing_calibration(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw std::runtime_error(path + ": cannot open");
-  json doc;
-  try {
-    doc = json::parse(in);
-  } catch (const json::parse_error& e) {
-    throw std::runtime_error(path + ": not valid JSON: " + e.what());
-  }
-  return pointing_from_json(doc, path);
+  return pointing_from_json(read_json_file(path), path);
 }
 
 }  // namespace ptz::calibration

@@ -7,6 +7,7 @@
 #include "calibration/intrinsics_session.hpp"
 #include "calibration/plot.hpp"
 #include "calibration/session_common.hpp"
+#include "calibration/zoom_lens_file.hpp"
 
 namespace ptz::calibration {
 namespace {
@@ -42,31 +43,6 @@ void ZoomSessionOptions::check() const {
     throw SessionError("zoom: " + std::to_string(steps.size()) +
                        " --step given, at least 2 zoom steps are needed for a zoom lens model");
   }
-}
-
-nlohmann::json zoom_lens_to_json(const core::ZoomLens& lens) {
-  nlohmann::json steps = nlohmann::json::array();
-  for (const auto& s : lens.steps()) {
-    steps.push_back({{"zoom_encoder", s.zoom_encoder},
-                     {"fx", s.pinhole.fx},
-                     {"fy", s.pinhole.fy},
-                     {"cx", s.pinhole.cx},
-                     {"cy", s.pinhole.cy},
-                     {"skew", s.pinhole.skew},
-                     {"k1", s.distortion.k1},
-                     {"k2", s.distortion.k2},
-                     {"k3", s.distortion.k3},
-                     {"p1", s.distortion.p1},
-                     {"p2", s.distortion.p2},
-                     {"focus_encoder", s.focus_encoder},
-                     {"focal_per_focus", s.focal_per_focus}});
-  }
-  return {{"format", "ptztrack-zoom-lens"},
-          {"version", 1},
-          {"width", lens.width()},
-          {"height", lens.height()},
-          {"interpolation", "PCHIP; focal lengths in log f"},
-          {"steps", steps}};
 }
 
 ZoomSessionResult run_zoom_session(const ZoomSessionOptions& o) {

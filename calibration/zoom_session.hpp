@@ -30,6 +30,4 @@ struct ZoomSessionResult {
 
 ZoomSessionResult run_zoom_session(const ZoomSessionOptions& options);
 
-nlohmann::json zoom_lens_to_json(const core::ZoomLens& lens);
-
 }  // namespace ptz::calibration

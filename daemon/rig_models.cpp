@@ -9,77 +9,14 @@
 
 #include "calibration/intrinsics_session.hpp"
 #include "calibration/pointing_file.hpp"
+#include "calibration/session_common.hpp"
+#include "calibration/zoom_lens_file.hpp"
 
 namespace ptz::daemon {
 
-namespace {
-
-nlohmann::json read_json_file(const std::string& file) {
-  std::ifstream in(file);
-  if (!in) throw std::runtime_error(file + ": cannot open");
-  try {
-    return nlohmann::json::parse(in);
-  } catch (const nlohmann::json::exception& e) {
-    throw std::runtime_error(file + ": not JSON (" + e.what() + ")");
-  }
-}
-
-}  // namespace
-
-std::shared_ptr<const core::ZoomLens> load_zoom_lens(const std::string& file) {
-  const nlohmann::json doc = read_json_file(file);
-  auto fail = [&](const std::string& key, const std::string& why) -> void {
-    throw std::runtime_error(file + ": " + key + ": " + why);
-  };
-  if (!doc.is_object() || doc.value("format", "") != "ptztrack-zoom-lens") {
-    fail("format", "expected \"ptztrack-zoom-lens\" (ptztrack-calib zoom's zoom_lens.json)");
-  }
-  if (!doc.contains("version") || !doc["version"].is_number_integer() || doc["version"] != 1) {
-    fail("version", "expected 1");
-  }
-  for (const char* k : {"width", "height"}) {
-    if (!doc.contains(k) || !doc[k].is_number_integer()) fail(k, "expected an integer");
-  }
-  if (!doc.contains("steps") || !doc["steps"].is_array()) fail("steps", "expected an array");
-  std::vector<core::ZoomStep> steps;
-  for (size_t i = 0; i < doc["steps"].size(); ++i) {
-    const nlohmann::json& j = doc["steps"][i];
-    const std::string where = "steps[" + std::to_string(i) + "]";
-    auto num = [&](const char* k, bool required) {
-      if (!j.is_object() || !j.contains(k)) {
-        if (required) fail(where + "." + k, "missing");
-        return 0.0;
-      }
-      if (!j[k].is_number()) fail(where + "." + k, "expected a number");
-      return j[k].get<double>();
-    };
-    core::ZoomStep z;
-    z.zoom_encoder = num("zoom_encoder", true);
-    z.pinhole.fx = num("fx", true);
-    z.pinhole.fy = num("fy", true);
-    z.pinhole.cx = num("cx", true);
-    z.pinhole.cy = num("cy", true);
-    z.pinhole.skew = num("skew", false);
-    z.distortion.k1 = num("k1", false);
-    z.distortion.k2 = num("k2", false);
-    z.distortion.k3 = num("k3", false);
-    z.distortion.p1 = num("p1", false);
-    z.distortion.p2 = num("p2", false);
-    z.focus_encoder = num("focus_encoder", false);
-    z.focal_per_focus = num("focal_per_focus", false);
-    steps.push_back(z);
-  }
-  try {
-    return std::make_shared<const core::ZoomLens>(doc["width"].get<int>(), doc["height"].get<int>(),
-                                                  std::move(steps));
-  } catch (const std::invalid_argument& e) {
-    throw std::runtime_error(file + ": " + e.what());
-  }
-}
-
 PipelineModels load_pipeline_models(const Config& config) {
   const std::string& file = config.calibration_file;
-  const nlohmann::json doc = read_json_file(file);
+  const nlohmann::json doc = calibration::read_json_file(file);
   PipelineModels models;
   const calibration::LoadedPointing selected = calibration::pointing_from_json(doc, file);
   models.pointing_map = selected.map;
@@ -114,7 +51,7 @@ PipelineModels load_pipeline_models(const Config& config) {
   expect_size(*models.master_camera, config.master.camera, file + ": master camera");
   expect_size(*models.slave_camera, config.slave.camera, config.slave_intrinsics_file);
   if (config.zoom_loop()) {
-    models.slave_zoom_lens = load_zoom_lens(config.slave_zoom_lens_file);
+    models.slave_zoom_lens = calibration::load_zoom_lens(config.slave_zoom_lens_file);
     const core::ZoomLens& lens = *models.slave_zoom_lens;
     if (lens.width() != config.slave.camera.width || lens.height() != config.slave.camera.height) {
       throw std::runtime_error(config.slave_zoom_lens_file + ": calibrated for " +

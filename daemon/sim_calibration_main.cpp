@@ -19,7 +19,7 @@
 
 #include "calibration/pointing_file.hpp"
 #include "calibration/intrinsics_session.hpp"
-#include "calibration/zoom_session.hpp"
+#include "calibration/zoom_lens_file.hpp"
 #include "core/zoom_lens.hpp"
 #include "drivers/modbus/register_map.hpp"
 #include "sim/modbus/modbus_rig.hpp"

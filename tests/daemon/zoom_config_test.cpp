@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "daemon/config.hpp"
+#include "calibration/zoom_lens_file.hpp"
 #include "daemon/rig_models.hpp"
 
 namespace ptz::daemon {
@@ -127,7 +128,7 @@ TEST_F(ZoomConfigTest, ZoomLensFileLoadsAndErrorsNameTheKey) {
   auto error_of = [&](const std::string& text) -> std::string {
     std::ofstream(lens) << text;
     try {
-      load_zoom_lens(lens.string());
+      calibration::load_zoom_lens(lens.string());
     } catch (const std::runtime_error& e) {
       return e.what();
     }
@@ -138,7 +139,7 @@ TEST_F(ZoomConfigTest, ZoomLensFileLoadsAndErrorsNameTheKey) {
       {"zoom_encoder": 0, "fx": 2200, "fy": 2200, "cx": 639.5, "cy": 399.5, "k1": -0.05},
       {"zoom_encoder": 20860, "fx": 9000, "fy": 9000, "cx": 650.5, "cy": 392.5, "k1": 0.02}]})";
   ASSERT_EQ(error_of(good), "");
-  const auto model = load_zoom_lens(lens.string());
+  const auto model = calibration::load_zoom_lens(lens.string());
   EXPECT_EQ(model->width(), 1280);
   EXPECT_NEAR(model->intrinsics_at(20860)->pinhole.fx, 9000.0, 1e-6);
   EXPECT_NEAR(*model->zoom_for_focal(2200.0), 0.0, 1e-3);
@@ -151,7 +152,7 @@ TEST_F(ZoomConfigTest, ZoomLensFileLoadsAndErrorsNameTheKey) {
   std::string text_fx = good;
   text_fx.replace(text_fx.find("\"fx\": 2200"), 10, "\"fx\": \"big\"");
   EXPECT_EQ(error_of(text_fx), p + "steps[0].fx: expected a number");
-  EXPECT_NE(error_of("not json").find(p + "not JSON"), std::string::npos);
+  EXPECT_NE(error_of("not json").find(p + "not valid JSON"), std::string::npos);
 }
 
 }  // namespace
