@@ -1,5 +1,7 @@
 #include "calibration/app_sim_devices.hpp"
 
+#include <Eigen/SVD>
+
 #include <cmath>
 #include <stdexcept>
 
@@ -179,6 +181,7 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
   const core::Pinhole& fp = fitted.master_camera().pinhole();
   double ray_worst = 0, ray_sum2 = 0;
   int rays = 0;
+  std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> ray_pairs;  // (fitted, true), fit frame
   for (double pan : {-0.6, 0.0, 0.6}) {
     for (double tilt : {-0.15, 0.0, 0.1}) {
       for (double u : {0.1, 0.5, 0.9}) {
@@ -194,6 +197,7 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
           ray_worst = std::max(ray_worst, err);
           ray_sum2 += err * err;
           ++rays;
+          ray_pairs.emplace_back(ra, rb);
         }
       }
     }
@@ -239,6 +243,65 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
   j["master_ray_error_mrad"] = {{"rms", rays ? std::sqrt(ray_sum2 / rays) * 1e3 : 0.0},
                                 {"max", ray_worst * 1e3},
                                 {"rays", rays}};
+
+  // The same comparison after the rotation of the fit's frame that best aligns its master rays
+  // with the true ones (Wahba, SVD). The gauge fixes the master's pan zero and pan-axis tilt,
+  // but the fit can trade them against the camera yaw and tilt zero, which differ from them only
+  // through the spread of tilts (a few degrees here): the frame the fit chose is then rotated
+  // against the gauge frame by an amount no image measures (the heading, docs/calibration.md).
+  // Aligned, the master's rays show what the fit got wrong, and the slave base is compared in the
+  // frame the fitted master actually defines. Only master rays set the rotation.
+  if (!ray_pairs.empty()) {
+    Eigen::Matrix3d b = Eigen::Matrix3d::Zero();
+    for (const auto& [fitted_ray, true_ray] : ray_pairs) b += true_ray * fitted_ray.transpose();
+    Eigen::JacobiSVD<Eigen::Matrix3d> svd(b, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    Eigen::Matrix3d fix = Eigen::Matrix3d::Identity();
+    fix(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
+    const Eigen::Matrix3d align = svd.matrixU() * fix * svd.matrixV().transpose();  // true <- fitted
+    double worst = 0, sum2 = 0;
+    for (const auto& [fitted_ray, true_ray] : ray_pairs) {
+      const Eigen::Vector3d ra = align * fitted_ray;
+      const double err = std::atan2(ra.cross(true_ray).norm(), ra.dot(true_ray));
+      worst = std::max(worst, err);
+      sum2 += err * err;
+    }
+    const Eigen::Vector3d rot_err =
+        rotation_vector((align * fit.slave.world_from_base().linear()).transpose() *
+                        f_from_slave_base.linear());
+    const Eigen::Vector3d pos_err =
+        align * fit.slave.world_from_base().translation() - f_from_slave_base.translation();
+    // The slave's boresight and camera centre over its joint range (what ranging and pointing
+    // use), fitted (aligned) against true in the fit frame.
+    double bore_worst = 0, bore_sum2 = 0, centre_worst = 0;
+    int bores = 0;
+    for (double pan = -0.8; pan <= 2.2; pan += 0.3) {
+      for (double tilt : {-0.2, -0.1, 0.0, 0.1}) {
+        const core::JointAngles js{pan, tilt};
+        const Eigen::Isometry3d fitted_cam = fit.slave.world_from_camera(js);
+        const Eigen::Isometry3d true_cam = world_from_f.inverse() * slave_te.world_from_camera(js);
+        const Eigen::Vector3d a = align * fitted_cam.linear().col(2), t = true_cam.linear().col(2);
+        const double err = std::atan2(a.cross(t).norm(), a.dot(t));
+        bore_worst = std::max(bore_worst, err);
+        bore_sum2 += err * err;
+        ++bores;
+        centre_worst = std::max(
+            centre_worst, (align * fitted_cam.translation() - true_cam.translation()).norm());
+      }
+    }
+    const Eigen::Vector3d frame = rotation_vector(align);
+    j["aligned"] = {
+        {"frame_rotation_mrad", {frame.x() * 1e3, frame.y() * 1e3, frame.z() * 1e3}},
+        {"master_ray_error_mrad",
+         {{"rms", std::sqrt(sum2 / static_cast<double>(ray_pairs.size())) * 1e3},
+          {"max", worst * 1e3}}},
+        {"slave_base_rotation_error_mrad", {rot_err.x() * 1e3, rot_err.y() * 1e3, rot_err.z() * 1e3}},
+        {"slave_pan_zero_error_mrad", rot_err.z() * 1e3},
+        {"slave_base_position_error_mm", mm(pos_err)},
+        {"slave_base_position_error_norm_mm", pos_err.norm() * 1e3},
+        {"slave_boresight_error_mrad",
+         {{"rms", std::sqrt(bore_sum2 / bores) * 1e3}, {"max", bore_worst * 1e3}, {"joints", bores}}},
+        {"slave_camera_centre_error_max_mm", centre_worst * 1e3}};
+  }
   return j;
 }
 
