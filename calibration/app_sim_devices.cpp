@@ -182,6 +182,7 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
   double ray_worst = 0, ray_sum2 = 0;
   int rays = 0;
   std::vector<std::pair<Eigen::Vector3d, Eigen::Vector3d>> ray_pairs;  // (fitted, true), fit frame
+  double world_worst = 0, world_sum2 = 0;  // fitted rays against the true ones in ENU
   for (double pan : {-0.6, 0.0, 0.6}) {
     for (double tilt : {-0.15, 0.0, 0.1}) {
       for (double u : {0.1, 0.5, 0.9}) {
@@ -198,6 +199,10 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
           ray_sum2 += err * err;
           ++rays;
           ray_pairs.emplace_back(ra, rb);
+          const Eigen::Vector3d rw = master_te.world_from_camera(j).linear() * b.dir_in_camera;
+          const double ew = std::atan2(ra.cross(rw).norm(), ra.dot(rw));
+          world_worst = std::max(world_worst, ew);
+          world_sum2 += ew * ew;
         }
       }
     }
@@ -243,6 +248,12 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
   j["master_ray_error_mrad"] = {{"rms", rays ? std::sqrt(ray_sum2 / rays) * 1e3 : 0.0},
                                 {"max", ray_worst * 1e3},
                                 {"rays", rays}};
+
+  // Taken as ENU (what the daemon's azimuths, positions and lat/lon assume): right only when the
+  // fit was given a heading (--landmark); otherwise off by the master's pan zero and level.
+  j["world_frame"] = {{"master_ray_error_mrad",
+                       {{"rms", rays ? std::sqrt(world_sum2 / rays) * 1e3 : 0.0},
+                        {"max", world_worst * 1e3}}}};
 
   // The same comparison after the rotation of the fit's frame that best aligns its master rays
   // with the true ones (Wahba, SVD). The gauge fixes the master's pan zero and pan-axis tilt,
@@ -303,6 +314,27 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
         {"slave_camera_centre_error_max_mm", centre_worst * 1e3}};
   }
   return j;
+}
+
+std::optional<Eigen::Vector2d> sight_landmark(const sim::Scenario& scenario,
+                                              const core::JointAngles& master,
+                                              const Eigen::Vector3d& enu_m) {
+  const sim::GimbalSpec& g = scenario.master;
+  Eigen::Isometry3d wb = Eigen::Isometry3d::Identity();
+  wb.translation() = g.position_m;
+  wb.linear() = Eigen::AngleAxisd(-g.base_yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  core::GimbalOffsets o = g.offsets;
+  o.camera_offset_m.setZero();  // the images are rendered from the gimbal centre
+  const Eigen::Isometry3d wc = core::GimbalKinematics(wb, o).world_from_camera(master);
+  const sim::CameraSpec* mc = scenario.camera("master");
+  if (mc == nullptr) return std::nullopt;
+  const auto cam = sim::CameraRenderer::make_model(*mc, mc->lens.zoom);
+  const Eigen::Vector3d in_camera = wc.inverse() * enu_m;
+  const std::optional<Eigen::Vector2d> px = cam->project(in_camera);
+  if (!px || px->x() < 0 || px->y() < 0 || px->x() > mc->width || px->y() > mc->height) {
+    return std::nullopt;
+  }
+  return px;
 }
 
 }  // namespace ptz::calibration

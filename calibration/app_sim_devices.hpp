@@ -4,6 +4,7 @@
 // the comparison of a fitted rig with the scenario's ground truth.
 #pragma once
 
+#include <optional>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <string>
@@ -70,6 +71,14 @@ RigNominal sim_nominal(const sim::Scenario& scenario, const SimNominalOptions& o
 // master's pan zero and pan-axis tilt removed; the slave base rotation absorbing its pan zero and
 // pan-axis tilt). The simulator renders the static scene from the gimbal centre (rotation only), so
 // the camera offsets the images carry are zero whatever the scenario says; both are reported.
+// `world_frame`: the fitted rig taken as ENU (right only with a heading, fit --landmark);
+// `aligned`: after the rotation that best maps the fitted master's rays onto the true ones.
 nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Scenario& scenario);
+
+// Where the scenario's master sees a surveyed ENU point at `master` encoder angles (the true rig
+// and lens; what an operator sighting a landmark measures); nullopt when it is outside the image.
+std::optional<Eigen::Vector2d> sight_landmark(const sim::Scenario& scenario,
+                                              const core::JointAngles& master,
+                                              const Eigen::Vector3d& enu_m);
 
 }  // namespace ptz::calibration

@@ -1,5 +1,7 @@
 #include "calibration/fit_session.hpp"
 
+#include <Eigen/Geometry>
+
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
@@ -225,6 +227,27 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   cal.created_utc = utc_now_iso8601();
   cal.source = o.pairs_file;
 
+  // Heading: the fit's frame turned into ENU by the landmarks (before anything is written).
+  nlohmann::json heading_json = {
+      {"mode", "none"},
+      {"frame", "master base (no north: azimuths are off by the master's pan zero; give --landmark)"}};
+  if (!o.landmarks.empty()) {
+    if (!cal.rig_model) {
+      throw SessionError("fit: --landmark needs a RigModel, and none was fitted; " +
+                         calibration_file + " left as it was");
+    }
+    const HeadingFit h = fit_heading(*cal.rig_model, o.landmarks);
+    cal.rig_model = rotate_world(*cal.rig_model, h.world_from_fit, rig.ground_plane);
+    const Eigen::AngleAxisd aa(h.world_from_fit);
+    const Eigen::Vector3d rv = aa.angle() * aa.axis();
+    heading_json = {{"mode", h.mode},
+                    {"frame", "ENU around the rig's surveyed point"},
+                    {"landmarks", o.landmarks.size()},
+                    {"world_from_fit_rotation_mrad", {rv.x() * 1e3, rv.y() * 1e3, rv.z() * 1e3}},
+                    {"landmark_error_before_mrad", h.before_mrad},
+                    {"landmark_error_after_mrad", h.after_mrad}};
+  }
+
   // Per-correspondence error of the selected model (with range for scenes with depth).
   const core::PointingMap& map = *cal.selected();
   std::vector<double> err_mrad, du, dv, pan_deg, tilt_deg, range_m, px, py;
@@ -262,6 +285,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
       {"calibration_file", calibration_file},
       {"scene", scene_json},
       {"depth_fit", probe_json},
+      {"heading", heading_json},
       {"outliers",
        {{"removed", outliers},
         {"limit_mrad", outlier_limit},

@@ -8,7 +8,9 @@
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
+#include <vector>
 
+#include "calibration/heading.hpp"
 #include "calibration/pairs_session.hpp"
 #include "calibration/pointing_fit.hpp"
 
@@ -27,6 +29,9 @@ struct FitSessionOptions {
   double baseline_sigma_m = 0.01;    // survey of the slave base (length)
   double slave_base_sigma_m = 0.05;  // survey per axis
   int min_correspondences = 12;
+  // Surveyed landmarks sighted by the master (calibration/heading.hpp): the fitted rig is turned
+  // into the ENU frame. None: the world frame is the master base frame (no north).
+  std::vector<LandmarkSighting> landmarks;
   void check() const;
 };
 

@@ -4,6 +4,7 @@
 //   ptztrack-calib zoom --step ENC=DIR ... [--holdout ENC=DIR ...] --board 9x6 --square S --out DIR
 //   ptztrack-calib pairs (--sim SCENARIO.toml | --config rig.toml) --out DIR [--grid ...]
 //   ptztrack-calib fit --pairs DIR/pairs.json --out DIR [--calibration FILE] [--truth-scenario S]
+//                      [--landmark E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX ...]
 //   ptztrack-calib check (--sim S.toml | --config rig.toml) --calibration FILE --out DIR
 //
 // Exit status: 0 done, 2 bad input or a failed measurement (the message names what and where),
@@ -276,6 +277,7 @@ int cmd_fit(const Args& a) {
   o.budget_mrad = a.number("budget-mrad", 0.0);
   o.folds = static_cast<int>(a.number("folds", 3));
   o.scene = a.get("scene", "auto");
+  for (const std::string& l : a.all("landmark")) o.landmarks.push_back(parse_landmark(l));
   FitSessionResult r = run_fit_session(o);
   const auto& sel = r.report["selection"];
   std::printf("fit: %d correspondences; scene %s; recommended %s (within budget %s): %s\n",

@@ -1,0 +1,122 @@
+// Heading from surveyed landmarks (calibration/heading.hpp) on a fit of recorded real-protocol
+// pairs (tests/calibration/data/false_minimum_pairs.json, default scenario): without a heading the
+// fitted frame is the master base frame, 14 mrad (the master's pan zero, 0.8 deg) and a few mrad
+// of level off ENU; with two landmarks sighted through the true master (what an operator measures
+// pointing the master at them) the fitted master's rays agree with the true ones in ENU to the
+// fit's own error. Also: the calibration file keeps the rotated rig, and bad landmarks are refused
+// without touching an existing calibration file.
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "calibration/app_sim_devices.hpp"
+#include "calibration/fit_session.hpp"
+#include "calibration/pointing_file.hpp"
+#include "calibration/session_common.hpp"
+#include "core/angles.hpp"
+
+namespace ptz::calibration {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kPairs =
+    std::string(PTZ_SOURCE_DIR) + "/tests/calibration/data/false_minimum_pairs.json";
+
+sim::Scenario scenario() {
+  return sim::load_scenario(std::string(PTZ_SIM_SCENARIO_DIR) + "/default.toml");
+}
+
+// Sights a world (scenario ENU) point with the true master: the first master pan (tilt -2 deg)
+// that puts it in the central half of the image; the landmark is given relative to the master
+// base, the fit's origin.
+LandmarkSighting sight(const sim::Scenario& s, const Eigen::Vector3d& world_m) {
+  const sim::CameraSpec* mc = s.camera("master");
+  for (double pan_deg = -80; pan_deg <= 80; pan_deg += 2) {
+    const core::JointAngles j{core::deg_to_rad(pan_deg), core::deg_to_rad(-2.0)};
+    const auto px = sight_landmark(s, j, world_m);
+    if (px && std::abs(px->x() / mc->width - 0.5) < 0.25 && std::abs(px->y() / mc->height - 0.5) < 0.25) {
+      LandmarkSighting l;
+      l.enu_m = world_m - s.master.position_m;
+      l.master = j;
+      l.pixel = *px;
+      return l;
+    }
+  }
+  ADD_FAILURE() << "landmark " << world_m.transpose() << " not seen by the master";
+  return {};
+}
+
+double world_ray_rms(const nlohmann::json& truth) {
+  return truth["world_frame"]["master_ray_error_mrad"]["rms"].get<double>();
+}
+
+std::string temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() /
+                     ("ptz_heading_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  return p.string();
+}
+
+TEST(HeadingSession, TwoLandmarksPutTheFittedRigIntoEnu) {
+  const sim::Scenario s = scenario();
+  FitSessionOptions o;
+  o.pairs_file = kPairs;
+  o.out_dir = temp_dir("none");
+  const FitSessionResult plain = run_fit_session(o);
+  ASSERT_TRUE(plain.calibration.rig_model);
+  const double without = world_ray_rms(compare_with_scenario(*plain.calibration.rig_model, s));
+  EXPECT_EQ(plain.report["heading"]["mode"], "none");
+
+  o.out_dir = temp_dir("two");
+  o.landmarks = {sight(s, {60, 380, 0}), sight(s, {-260, 300, 20})};
+  const FitSessionResult headed = run_fit_session(o);
+  ASSERT_TRUE(headed.calibration.rig_model);
+  const nlohmann::json truth = compare_with_scenario(*headed.calibration.rig_model, s);
+  const double with = world_ray_rms(truth);
+  std::printf("master rays against the truth in ENU: rms %.2f mrad without a heading, %.2f with "
+              "two landmarks; heading %s\n",
+              without, with, headed.report["heading"].dump().c_str());
+  EXPECT_GT(without, 10.0);  // the master's pan zero (14 mrad) is in it
+  EXPECT_LT(with, 3.0);      // the fit's own error (aligned: 1.3 mrad) and the sightings'
+  EXPECT_EQ(headed.report["heading"]["mode"], "rotation");
+  for (const auto& e : headed.report["heading"]["landmark_error_after_mrad"]) {
+    EXPECT_LT(e.get<double>(), 2.0);
+  }
+  // The file holds the rotated rig: loading it gives the same master rays.
+  const LoadedPointing loaded = load_pointing_calibration(o.out_dir + "/calibration.json");
+  const auto* rig = dynamic_cast<const core::RigModel*>(loaded.map.get());
+  ASSERT_NE(rig, nullptr);
+  EXPECT_NEAR(world_ray_rms(compare_with_scenario(*rig, s)), with, 1e-6);
+  fs::remove_all(temp_dir("none"));
+  fs::remove_all(o.out_dir);
+}
+
+TEST(HeadingSession, LandmarksTooCloseTogetherAreRefusedAndTheFileKept) {
+  const sim::Scenario s = scenario();
+  FitSessionOptions o;
+  o.pairs_file = kPairs;
+  o.out_dir = temp_dir("close");
+  fs::create_directories(o.out_dir);
+  const std::string file = o.out_dir + "/calibration.json";
+  std::ofstream(file) << "existing calibration\n";
+  o.landmarks = {sight(s, {60, 380, 0}), sight(s, {62, 381, 0})};
+  try {
+    run_fit_session(o);
+    ADD_FAILURE() << "two landmarks 0.3 deg apart were accepted";
+  } catch (const SessionError& e) {
+    EXPECT_NE(std::string(e.what()).find("landmarks 1 and 2 are less than 5 deg apart"),
+              std::string::npos)
+        << e.what();
+  }
+  std::ifstream in(file);
+  std::stringstream text;
+  text << in.rdbuf();
+  EXPECT_EQ(text.str(), "existing calibration\n");
+  fs::remove_all(o.out_dir);
+}
+
+}  // namespace
+}  // namespace ptz::calibration
