@@ -87,6 +87,13 @@ TimeNs realtime_ns() {
   return static_cast<TimeNs>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
+// The clock of Frame::received_ns (std::chrono::steady_clock, as the driver stamps it).
+TimeNs steady_ns() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
 double percentile(std::vector<double> v, double p) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
@@ -201,6 +208,10 @@ void fill(ArvBuffer* buffer, void* data, guint32 /*exposure_us*/, guint32 /*gain
 
 struct ConsumerResult {
   std::vector<double> latency_ms;
+  // The latency split where Aravis's stream thread completed the frame (Frame::received_ns):
+  // camera -> completed (packetisation, loopback, the stream thread's reassembly) and
+  // completed -> consumer (the driver's hand-off: wake-up and copy).
+  std::vector<double> transport_ms, handoff_ms;
   std::uint64_t complete = 0, incomplete = 0, first_id = 0, last_id = 0;
   bool any = false;
   std::string last_error;
@@ -315,6 +326,11 @@ nlohmann::json run_cameras(double seconds) {
         if (frame.status == FrameStatus::kComplete) {
           ++r.complete;
           r.latency_ms.push_back(static_cast<double>(now - frame.device_timestamp_ns) / kNsPerMs);
+          const TimeNs realtime_minus_steady = now - steady_ns();
+          const TimeNs completed = frame.received_ns + realtime_minus_steady;
+          r.transport_ms.push_back(static_cast<double>(completed - frame.device_timestamp_ns) /
+                                   kNsPerMs);
+          r.handoff_ms.push_back(static_cast<double>(now - completed) / kNsPerMs);
         } else {
           ++r.incomplete;
         }
@@ -353,6 +369,10 @@ nlohmann::json run_cameras(double seconds) {
                        {"fps", kFps},
                        {"latency_p50_ms", percentile(r.latency_ms, 0.5)},
                        {"latency_p99_ms", percentile(r.latency_ms, 0.99)},
+                       {"transport_p50_ms", percentile(r.transport_ms, 0.5)},
+                       {"transport_p99_ms", percentile(r.transport_ms, 0.99)},
+                       {"handoff_p50_ms", percentile(r.handoff_ms, 0.5)},
+                       {"handoff_p99_ms", percentile(r.handoff_ms, 0.99)},
                        {"drop_fraction", drop}});
     std::vector<double> render_ms;
     {
