@@ -3,6 +3,7 @@
 #include <Eigen/SVD>
 
 #include <cmath>
+#include <iterator>
 #include <stdexcept>
 
 #include "core/angles.hpp"
@@ -174,6 +175,24 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
   const Eigen::Vector3d slave_pos_err =
       fit.slave.world_from_base().translation() - f_from_slave_base.translation();
 
+  // The slave's pan zero as the boresight sees it: the azimuth error of the slave's boresight at
+  // true tilt 0 (fitted kinematics vs truth, both in the fit's frame), averaged over pan. The fit
+  // splits an azimuth offset between the base yaw and the camera yaw, which differ only by
+  // (1/cos(tilt) - 1) of it; this sum is what points the slave.
+  double boresight_az_err = 0.0;
+  {
+    const double pans[] = {-0.5, 0.0, 0.5};
+    for (double pan : pans) {
+      const core::JointAngles e{pan, scenario.slave.offsets.tilt_zero_rad};
+      const Eigen::Vector3d bf = fit.slave.world_from_camera(e).linear().col(2);
+      const Eigen::Vector3d bt =
+          (world_from_f.inverse() * slave_te.world_from_camera(e)).linear().col(2);
+      boresight_az_err +=
+          core::angle_diff(std::atan2(bf.x(), bf.y()), std::atan2(bt.x(), bt.y()));
+    }
+    boresight_az_err /= static_cast<double>(std::size(pans));
+  }
+
   // Boresight rays of the image centre (fitted master camera vs true lens) over the master's range.
   const sim::CameraSpec* mc = scenario.camera("master");
   const auto true_cam = sim::CameraRenderer::make_model(*mc, mc->lens.zoom);
@@ -222,6 +241,9 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
       {"master_tilt_zero_error", (mo.tilt_zero_rad - mt.tilt_zero_rad) * 1e3},
       {"slave_tilt_zero_error", (so.tilt_zero_rad - st.tilt_zero_rad) * 1e3},
       {"slave_pan_zero_error", slave_rot_err.z() * 1e3},
+      {"slave_pan_zero_boresight_error", boresight_az_err * 1e3},
+      {"slave_pan_zero_boresight_note",
+       "azimuth error of the slave boresight at tilt 0: base yaw and camera yaw together"},
       {"master_pan_zero", "gauge (defines the world frame's north)"},
       {"master_tilt_zero_fitted", mo.tilt_zero_rad * 1e3},
       {"master_tilt_zero_true", mt.tilt_zero_rad * 1e3},

@@ -23,6 +23,11 @@ constexpr int kCorrectionWindow = 40;  // pairs in the running-median model corr
 constexpr double kMaxGuessRangeM = 5000;   // ground intersections farther than this use the default
 constexpr int kPeakExclusionPx = 4;        // coarse scale: a second peak must lie farther than this
 constexpr double kAmbiguityMargin = 0.04;  // ... and be this much lower in NCC
+// A second local maximum counts as a distinct peak only if the NCC between it and the best peak
+// (along the straight segment) dips this far below it; else it is a ripple on the best peak's
+// ridge (a texture with a dominant gradient), not a repeated structure.
+constexpr double kValleyDepth = 0.02;
+constexpr int kMaxPeakCandidates = 64;  // local maxima examined for the ambiguity test
 constexpr double kRewriteIntervalS = 0.5;  // set-points sent again while an axis is not at rest
 
 std::string deg(double rad) {
@@ -43,6 +48,55 @@ cv::Point2d subpixel_peak(const cv::Mat& r, cv::Point p) {
   if (p.y > 0 && p.y < r.rows - 1)
     dy = parabola(r.at<float>(p.y - 1, p.x), r.at<float>(p.y, p.x), r.at<float>(p.y + 1, p.x));
   return {p.x + dx, p.y + dy};
+}
+
+// A second, distinct correlation peak within kAmbiguityMargin of the best one `best_p` (value
+// `best_v`) among the pixels `mask` allows: a local maximum (3x3) farther than kPeakExclusionPx
+// from the best one, separated from it by a valley of at least kValleyDepth (non-maximum
+// suppression; a ridge through the best peak is not a second peak).
+bool has_second_peak(const cv::Mat& r, const cv::Mat& mask, cv::Point best_p, double best_v) {
+  cv::Mat dilated;
+  cv::dilate(r, dilated, cv::Mat::ones(3, 3, CV_8U));
+  struct Candidate {
+    float v;
+    cv::Point p;
+  };
+  std::vector<Candidate> candidates;
+  const float floor_v = static_cast<float>(best_v - kAmbiguityMargin);
+  for (int y = 0; y < r.rows; ++y) {
+    const float* rv = r.ptr<float>(y);
+    const float* dv = dilated.ptr<float>(y);
+    const std::uint8_t* mv = mask.empty() ? nullptr : mask.ptr<std::uint8_t>(y);
+    for (int x = 0; x < r.cols; ++x) {
+      if (rv[x] <= floor_v || rv[x] < dv[x] || (mv && mv[x] == 0)) continue;
+      const int dx = x - best_p.x, dy = y - best_p.y;
+      if (dx * dx + dy * dy <= kPeakExclusionPx * kPeakExclusionPx) continue;
+      candidates.push_back({rv[x], {x, y}});
+    }
+  }
+  std::sort(candidates.begin(), candidates.end(),
+            [](const Candidate& a, const Candidate& b) { return a.v > b.v; });
+  if (candidates.size() > static_cast<size_t>(kMaxPeakCandidates))
+    candidates.resize(kMaxPeakCandidates);
+  for (const auto& c : candidates) {
+    const cv::Point d = c.p - best_p;
+    const int steps = std::max(std::abs(d.x), std::abs(d.y));
+    float lowest = c.v;
+    for (int k = 1; k < steps; ++k) {
+      const double t = static_cast<double>(k) / steps;
+      const int x = static_cast<int>(std::lround(best_p.x + t * d.x));
+      const int y = static_cast<int>(std::lround(best_p.y + t * d.y));
+      lowest = std::min(lowest, r.at<float>(y, x));
+    }
+    if (lowest < c.v - kValleyDepth) return true;
+  }
+  return false;
+}
+
+// True if the peak `p` lies on the border of the correlation surface (its position is then the
+// search window's limit, not a maximum).
+bool on_border(const cv::Mat& r, cv::Point p) {
+  return p.x == 0 || p.y == 0 || p.x == r.cols - 1 || p.y == r.rows - 1;
 }
 
 double median(std::vector<double> v) {
@@ -350,14 +404,28 @@ struct PairMeasurer::Impl {
     return true;
   }
 
-  // Master pixel of a slave pixel for the current (nominal) model: rotations only.
+  // Master pixel of a slave pixel for the current (nominal) model. `warp`: kRotation, rotations
+  // only (a far scene: the baseline is negligible); kGroundPlane, the slave ray meets the ground
+  // plane (master height below the master, survey position of the slave) and that point is seen
+  // by the master: the plane-induced map, which carries the near ground's parallax between the
+  // two gimbals (a shear of b / h across the patch: tens of per cent for a 3 m baseline on an
+  // 8 m mast).
   bool master_pixel_of(const core::JointAngles& master, const core::JointAngles& slave,
-                       const Eigen::Vector2d& slave_px, Eigen::Vector2d* out) const {
+                       const Eigen::Vector2d& slave_px, TemplateWarp warp,
+                       Eigen::Vector2d* out) const {
     const auto u = slave_model->unproject(slave_px);
     if (!u.ok()) return false;
-    const Eigen::Vector3d dir = core::nominal_base_from_camera(master).transpose() *
-                                (core::nominal_base_from_camera(slave) * u.dir_in_camera);
-    const auto p = master_model->project(dir);
+    const Eigen::Vector3d slave_dir = core::nominal_base_from_camera(slave) * u.dir_in_camera;
+    Eigen::Vector3d dir = slave_dir;  // in the master base frame
+    if (warp == TemplateWarp::kGroundPlane) {
+      const double h = n.master_height_above_ground_m;
+      const Eigen::Vector3d& c = n.slave_base_m;
+      if (!(h > 0) || !(slave_dir.z() < 0)) return false;
+      const double t = (-h - c.z()) / slave_dir.z();
+      if (!(t > 0) || t > kMaxGuessRangeM) return false;
+      dir = c + t * slave_dir;
+    }
+    const auto p = master_model->project(core::nominal_base_from_camera(master).transpose() * dir);
     if (!p) return false;
     *out = *p;
     return true;
@@ -365,30 +433,34 @@ struct PairMeasurer::Impl {
 
   // d(master px) / d(slave px) at slave pixel `at`.
   bool jacobian(const core::JointAngles& master, const core::JointAngles& slave,
-                const Eigen::Vector2d& at, Eigen::Matrix2d* j) const {
+                const Eigen::Vector2d& at, TemplateWarp warp, Eigen::Matrix2d* j) const {
     Eigen::Vector2d a, b, c, e;
     const double h = 2.0;
-    if (!master_pixel_of(master, slave, at + Eigen::Vector2d(h, 0), &a) ||
-        !master_pixel_of(master, slave, at - Eigen::Vector2d(h, 0), &b) ||
-        !master_pixel_of(master, slave, at + Eigen::Vector2d(0, h), &c) ||
-        !master_pixel_of(master, slave, at - Eigen::Vector2d(0, h), &e))
+    if (!master_pixel_of(master, slave, at + Eigen::Vector2d(h, 0), warp, &a) ||
+        !master_pixel_of(master, slave, at - Eigen::Vector2d(h, 0), warp, &b) ||
+        !master_pixel_of(master, slave, at + Eigen::Vector2d(0, h), warp, &c) ||
+        !master_pixel_of(master, slave, at - Eigen::Vector2d(0, h), warp, &e))
       return false;
     j->col(0) = (a - b) / (2 * h);
     j->col(1) = (c - e) / (2 * h);
     return true;
   }
 
-  // Finds the master patch at `pixel` in the slave image. Returns the slave pixel and the NCC.
-  // `expected`: where the feature should be in the slave image; `radius`: how far it may be (slave
-  // px). A second correlation peak nearly as high as the best (repeated texture: windows, rows of
-  // trees) makes the match ambiguous: rejected.
-  bool locate(const cv::Mat& master_grey, const Eigen::Vector2d& pixel, const Eigen::Matrix2d& j,
-              const cv::Mat& slave_grey, const Eigen::Vector2d& expected, double radius,
-              Eigen::Vector2d* found, double* ncc, double* coarse_ncc, bool* ambiguous) const {
-    *ambiguous = false;
-    cv::Mat mf, sf;
-    master_grey.convertTo(mf, CV_32F);
-    slave_grey.convertTo(sf, CV_32F);
+  struct Located {
+    bool ok = false, ambiguous = false;
+    Eigen::Vector2d found{0, 0};
+    double ncc = 0.0, coarse_ncc = 0.0;
+  };
+
+  // Finds the master patch at `pixel` (mf: the master image as float) in the slave image (sf),
+  // the template warped by `j` (slave px -> master px). `expected`: where the feature should be in
+  // the slave image; `radius`: how far it may be (slave px). A second, distinct correlation peak
+  // nearly as high as the best (repeated texture: windows, rows of trees) makes the match
+  // ambiguous: rejected. A fine peak on its search window's border is returned with ncc 0 (good
+  // enough to re-point, not to record).
+  Located locate(const cv::Mat& mf, const Eigen::Vector2d& pixel, const Eigen::Matrix2d& j,
+                 const cv::Mat& sf, const Eigen::Vector2d& expected, double radius) const {
+    Located out;
     // Coarse: slave image reduced to the master's scale, whole image.
     const double scale = std::sqrt(std::abs(j.determinant()));  // master px per slave px
     cv::Mat reduced;
@@ -407,7 +479,7 @@ struct PairMeasurer::Impl {
     lin_coarse.col(1) /= ry;
     cv::Mat t;
     make_template(lin_coarse, r, &t);
-    if (reduced.cols <= t.cols || reduced.rows <= t.rows) return false;
+    if (reduced.cols <= t.cols || reduced.rows <= t.rows) return out;
     cv::Mat res;
     cv::matchTemplate(reduced, t, res, cv::TM_CCOEFF_NORMED);
     // Search window: result index = reduced centre - r.
@@ -420,17 +492,11 @@ struct PairMeasurer::Impl {
     double max_v;
     cv::Point max_p;
     cv::minMaxLoc(res, nullptr, &max_v, nullptr, &max_p, window_mask);
-    *coarse_ncc = max_v;
-    if (max_v < o.min_coarse_ncc || window_mask.at<std::uint8_t>(max_p) == 0) return false;
-    {
-      cv::Mat second = window_mask.clone();
-      cv::circle(second, max_p, kPeakExclusionPx, cv::Scalar(0), cv::FILLED);
-      double v2 = -1;
-      cv::minMaxLoc(res, nullptr, &v2, nullptr, nullptr, second);
-      if (cv::countNonZero(second) > 0 && v2 > max_v - kAmbiguityMargin) {
-        *ambiguous = true;
-        return false;
-      }
+    out.coarse_ncc = max_v;
+    if (max_v < o.min_coarse_ncc || window_mask.at<std::uint8_t>(max_p) == 0) return out;
+    if (has_second_peak(res, window_mask, max_p, max_v)) {
+      out.ambiguous = true;
+      return out;
     }
     const cv::Point2d cp = subpixel_peak(res, max_p);
     const Eigen::Vector2d coarse((cp.x + r + 0.5) / rx - 0.5, (cp.y + r + 0.5) / ry - 0.5);
@@ -441,17 +507,17 @@ struct PairMeasurer::Impl {
     const int x0 = static_cast<int>(std::round(coarse.x())) - rf - kFineSearchPx;
     const int y0 = static_cast<int>(std::round(coarse.y())) - rf - kFineSearchPx;
     const cv::Rect roi(x0, y0, 2 * (rf + kFineSearchPx) + 1, 2 * (rf + kFineSearchPx) + 1);
+    out.ok = true;
     if ((roi & cv::Rect(0, 0, sf.cols, sf.rows)) != roi) {
-      *found = coarse;  // near the border: good enough to re-point
-      *ncc = 0.0;
-      return true;
+      out.found = coarse;  // near the border: good enough to re-point
+      return out;
     }
     cv::matchTemplate(sf(roi), tf, res, cv::TM_CCOEFF_NORMED);
     cv::minMaxLoc(res, nullptr, &max_v, nullptr, &max_p);
     const cv::Point2d fp = subpixel_peak(res, max_p);
-    *found = Eigen::Vector2d(x0 + fp.x + rf, y0 + fp.y + rf);
-    *ncc = max_v;
-    return true;
+    out.found = Eigen::Vector2d(x0 + fp.x + rf, y0 + fp.y + rf);
+    out.ncc = on_border(res, max_p) ? 0.0 : max_v;
+    return out;
   }
 
   core::JointAngles centring_joints(const core::JointAngles& slave,
@@ -518,7 +584,8 @@ std::optional<PairRecord> PairMeasurer::measure(const cv::Mat& master_grey,
   const double t0 = m.now_s();
   const Eigen::Vector2d pp(m.n.slave_pinhole.cx, m.n.slave_pinhole.cy);
   core::JointAngles target = slave_guess, measured;
-  cv::Mat slave_grey;
+  cv::Mat slave_grey, mf;
+  master_grey.convertTo(mf, CV_32F);
   PairRecord rec;
   for (int it = 1; it <= m.o.max_iterations; ++it) {
     if (!m.slew(m.d->slave_pan, m.d->slave_tilt, m.d->slave_camera, "slave", target, &slave_grey,
@@ -526,25 +593,45 @@ std::optional<PairRecord> PairMeasurer::measure(const cv::Mat& master_grey,
       *why = "slave set-point outside its soft limits";
       return std::nullopt;
     }
-    Eigen::Matrix2d j;
-    if (!m.jacobian(master, measured, pp, &j)) {
+    // Both template warps where the slave looks at the ground (the rotation-only one for the far
+    // backdrop, the ground-plane one for the near ground); the better fine match decides.
+    cv::Mat sf;
+    slave_grey.convertTo(sf, CV_32F);
+    const double radius = it == 1 ? m.o.first_search_radius_px : m.o.search_radius_px;
+    Impl::Located best;
+    TemplateWarp best_warp = TemplateWarp::kRotation;
+    bool any_map = false, any_ambiguous = false;
+    double best_coarse = 0.0;
+    for (const TemplateWarp warp : {TemplateWarp::kRotation, TemplateWarp::kGroundPlane}) {
+      Eigen::Matrix2d j;
+      if (!m.jacobian(master, measured, pp, warp, &j)) continue;
+      any_map = true;
+      const Impl::Located l = m.locate(mf, pixel, j, sf, pp, radius);
+      best_coarse = std::max(best_coarse, l.coarse_ncc);
+      any_ambiguous = any_ambiguous || l.ambiguous;
+      if (!l.ok) continue;
+      const bool better = !best.ok || l.ncc > best.ncc ||
+                          (l.ncc == best.ncc && l.coarse_ncc > best.coarse_ncc);
+      if (better) {
+        best = l;
+        best_warp = warp;
+      }
+    }
+    if (!any_map) {
       *why = "master/slave pixel map not computable (lens model)";
       return std::nullopt;
     }
-    Eigen::Vector2d found;
-    double ncc = 0, coarse = 0;
-    bool ambiguous = false;
-    const double radius = it == 1 ? m.o.first_search_radius_px : m.o.search_radius_px;
-    if (!m.locate(master_grey, pixel, j, slave_grey, pp, radius, &found, &ncc, &coarse,
-                  &ambiguous)) {
+    if (!best.ok) {
       char b[128];
       std::snprintf(
           b, sizeof b, "%s (best NCC %.2f, pointing %d)",
-          ambiguous ? "ambiguous match (repeated texture)" : "not found in the slave image", coarse,
-          it);
+          any_ambiguous ? "ambiguous match (repeated texture)" : "not found in the slave image",
+          best_coarse, it);
       *why = b;
       return std::nullopt;
     }
+    const Eigen::Vector2d found = best.found;
+    const double ncc = best.ncc;
     const Eigen::Vector2d offset = found - pp;
     if (it == 1) rec.first_offset_px = offset.norm();
     if (offset.norm() < m.o.tolerance_px && ncc > 0) {
@@ -560,6 +647,7 @@ std::optional<PairRecord> PairMeasurer::measure(const cv::Mat& master_grey,
       rec.c.slave_offset_px = offset;
       rec.c.zoom = m.n.slave_zoom;
       rec.c.quality = std::clamp(ncc, 1e-3, 1.0);
+      rec.warp = best_warp;
       rec.iterations = it;
       rec.seconds = m.now_s() - t0;
       return rec;
@@ -630,12 +718,8 @@ int PairMeasurer::link_nodes(const std::vector<NodeImage>& images, std::vector<P
       cv::Point at;
       cv::minMaxLoc(res, nullptr, &best, nullptr, &at);
       if (best < m.o.min_quality) continue;
-      cv::Mat mask(res.size(), CV_8U, cv::Scalar(255));
-      cv::circle(mask, at, kPeakExclusionPx, cv::Scalar(0), cv::FILLED);
-      double second;
-      cv::minMaxLoc(res, nullptr, &second, nullptr, nullptr, mask);
-      if (second > best - kAmbiguityMargin) continue;
-      if (at.x == 0 || at.y == 0 || at.x == res.cols - 1 || at.y == res.rows - 1) continue;
+      if (has_second_peak(res, cv::Mat(), at, best)) continue;
+      if (on_border(res, at)) continue;
       const cv::Point2d sp = subpixel_peak(res, at);
       PairRecord l = p;
       l.node = dst.node;
@@ -668,6 +752,7 @@ nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNomi
          {"quality", p.c.quality},
          {"point_id", p.c.point_id},
          {"iterations", p.iterations},
+         {"warp", p.warp == TemplateWarp::kGroundPlane ? "ground_plane" : "rotation"},
          {"first_offset_px", p.first_offset_px},
          {"seconds", p.seconds}});
   }
@@ -718,6 +803,8 @@ PairsFile read_pairs_file(const std::string& path) {
       r.c.quality = p.value("quality", 1.0);
       r.c.point_id = p.value("point_id", -1);
       r.iterations = p.value("iterations", 0);
+      r.warp = p.value("warp", std::string("rotation")) == "ground_plane" ? TemplateWarp::kGroundPlane
+                                                                          : TemplateWarp::kRotation;
       r.first_offset_px = p.value("first_offset_px", 0.0);
       r.seconds = p.value("seconds", 0.0);
       if (!r.c.master_pixel.allFinite() || !r.c.slave_offset_px.allFinite() ||
@@ -831,8 +918,10 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
 
   // ---- report and plots
   std::vector<double> iters, first, final_off, quality;
+  int ground_plane_warps = 0;
   for (size_t k = 0; k < primary; ++k) {
     const auto& p = result.pairs[k];
+    if (p.warp == TemplateWarp::kGroundPlane) ++ground_plane_warps;
     iters.push_back(p.iterations);
     first.push_back(p.first_offset_px);
     final_off.push_back(p.c.slave_offset_px.norm());
@@ -852,6 +941,7 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
       {"features_rejected", result.features_rejected},
       {"correspondences", primary},
       {"linked_observations", result.linked},
+      {"ground_plane_warps", ground_plane_warps},
       {"records", result.pairs.size()},
       {"seconds_total", result.total_seconds},
       {"seconds_per_correspondence", result.seconds_per_correspondence},

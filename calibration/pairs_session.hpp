@@ -102,8 +102,14 @@ struct PairsOptions {
   void check() const;
 };
 
+// How the master template is warped into the slave image: by the rotation between the two
+// cameras (far scenery), or by the ground plane's homography (near ground: its parallax between
+// the gimbals shears the patch). Both are tried; the better match is kept and recorded.
+enum class TemplateWarp { kRotation, kGroundPlane };
+
 struct PairRecord {
   Correspondence c;
+  TemplateWarp warp = TemplateWarp::kRotation;  // the warp of the recorded match
   int node = 0;                  // grid index
   int iterations = 0;            // slave pointings until within tolerance
   double first_offset_px = 0.0;  // |offset| after the first (model) pointing

@@ -472,6 +472,12 @@ WorldSpec read_world(std::optional<Reader> r) {
   w.sky_brightness = r->number("sky_brightness", w.sky_brightness, kUnit);
   w.ground_brightness = r->number("ground_brightness", w.ground_brightness, kUnit);
   w.texture_contrast = r->number("texture_contrast", w.texture_contrast, kUnit);
+  w.ground_texture_wavelength_m = r->number("ground_texture_wavelength_m",
+                                            w.ground_texture_wavelength_m, {0.05, 1000.0, false});
+  w.ground_texture_octaves = static_cast<int>(
+      r->integer("ground_texture_octaves", w.ground_texture_octaves, 1, 12));
+  w.ground_texture_gain =
+      r->number("ground_texture_gain", w.ground_texture_gain, {0.05, 1.0, false});
   w.distractors = read_distractors(r->table("distractors", false));
   r->done();
   return w;

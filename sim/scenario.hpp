@@ -148,6 +148,14 @@ struct WorldSpec {
   double sky_brightness = 0.75;    // 0..1 of full scale
   double ground_brightness = 0.4;
   double texture_contrast = 0.25;  // relative amplitude of the procedural textures
+  // Spectrum of the grass/field texture (fractal noise): the longest wavelength, the number of
+  // octaves (each half the wavelength of the one before) and the amplitude ratio between
+  // successive octaves. The defaults are a lawn seen from afar (dominated by its 16 m
+  // undulation); a calibration site's gravel or rough grass has more high-frequency content
+  // (a larger gain, a shorter wavelength). The rms amplitude is kept that of the defaults.
+  double ground_texture_wavelength_m = 16.0;
+  int ground_texture_octaves = 6;
+  double ground_texture_gain = 0.5;
   DistractorSpec distractors;
 };
 

@@ -46,16 +46,33 @@ double value_noise(double x, double y, std::uint64_t seed) {
 
 // Fractal noise in about [-0.5, 0.5]; octaves finer than 2x the pixel footprint are skipped
 // (a cheap stand-in for mip-mapping, keeps far ground from aliasing into sparkle).
+// `gain`: amplitude ratio of successive octaves; `first_amplitude` that of the first.
 double fbm(double x, double y, double base_wavelength, double footprint, int octaves,
-           std::uint64_t seed) {
-  double sum = 0.0, amp = 0.5, wl = base_wavelength;
+           std::uint64_t seed, double gain = 0.5, double first_amplitude = 0.5) {
+  double sum = 0.0, amp = first_amplitude, wl = base_wavelength;
   for (int o = 0; o < octaves; ++o) {
     if (wl < 2.0 * footprint) break;
     sum += amp * (value_noise(x / wl, y / wl, seed + static_cast<std::uint64_t>(o)) - 0.5);
-    amp *= 0.5;
+    amp *= gain;
     wl *= 0.5;
   }
   return sum;
+}
+
+// First-octave amplitude giving fbm(.., octaves, gain) the rms amplitude of the default ground
+// texture (6 octaves, gain 0.5, first amplitude 0.5): exactly 0.5 for the defaults.
+double ground_first_amplitude(int octaves, double gain) {
+  constexpr int kDefaultOctaves = 6;
+  constexpr double kDefaultGain = 0.5, kDefaultFirst = 0.5;
+  auto power = [](int n, double g) {
+    double sum = 0.0, a = 1.0;
+    for (int o = 0; o < n; ++o) {
+      sum += a * a;
+      a *= g;
+    }
+    return sum;
+  };
+  return kDefaultFirst * std::sqrt(power(kDefaultOctaves, kDefaultGain) / power(octaves, gain));
 }
 
 Rgb mix(const Rgb& a, const Rgb& b, double w) {
@@ -252,6 +269,7 @@ void World::render_column(const Eigen::Vector3d& o, double az, const Panorama& p
   const Rgb sky_tint{0.82, 0.9, 1.0};
   const double ground_scale = w.ground_brightness / 0.4;
   const double ground_light = lambert(Eigen::Vector3d::UnitZ());
+  const double ground_amp = ground_first_amplitude(w.ground_texture_octaves, w.ground_texture_gain);
 
   for (int row = 0; row < rows; ++row) {
     const double el = pano.el_max_rad - (row + 0.5) * pixel_rad;
@@ -300,7 +318,9 @@ void World::render_column(const Eigen::Vector3d& o, double az, const Panorama& p
       range = ground_t / std::cos(el);
       const double patch = value_noise(p.x() / 60.0, p.y() / 60.0, texture_seed_ + 1);
       Rgb base = mix(grass, field, smooth(std::clamp((patch - 0.45) * 4.0, 0.0, 1.0)));
-      double tex = 1.0 + 2.0 * contrast * fbm(p.x(), p.y(), 16.0, footprint, 6, texture_seed_ + 2);
+      double tex = 1.0 + 2.0 * contrast * fbm(p.x(), p.y(), w.ground_texture_wavelength_m,
+                                              footprint, w.ground_texture_octaves,
+                                              texture_seed_ + 2, w.ground_texture_gain, ground_amp);
       if (w.road && std::abs(p.y() - w.road_distance_m) < 0.5 * w.road_width_m) {
         base = asphalt;
         tex = 1.0 + 0.5 * contrast * fbm(p.x(), p.y(), 4.0, footprint, 3, texture_seed_ + 3);
