@@ -9,7 +9,10 @@
 
 #include <time.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <optional>
@@ -82,10 +85,19 @@ double match_radius_px(const sim::TruthTarget& t) {
 
 struct Metrics {
   double ms_per_frame = 0.0;
+  double frame_ms_p50 = 0.0, frame_ms_p99 = 0.0;  // per frame, unscaled (the sequence's size)
   std::optional<double> f_measure, centroid_err_px, fp_tracks_per_move, frames_to_resume, mota,
       idf1;
   std::optional<int> id_switches;
 };
+
+// Quantile by nearest rank (0 for an empty sample).
+double quantile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  const size_t k = std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())));
+  std::nth_element(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(k), v.end());
+  return v[k];
+}
 
 json opt(const std::optional<double>& v) { return v ? json(*v) : json(nullptr); }
 
@@ -100,6 +112,7 @@ Metrics run_sequence(const std::vector<StoredFrame>& frames, const core::CameraM
 
   double total_ms = 0.0;
   int timed = 0;
+  std::vector<double> frame_ms;
   double tp = 0, pred_px = 0, gt_px = 0;
   double centroid_sum = 0.0;
   int centroid_n = 0;
@@ -126,6 +139,7 @@ Metrics run_sequence(const std::vector<StoredFrame>& frames, const core::CameraM
     const double t1 = thread_cpu_ms();
     if (static_cast<int>(i) < warmup) continue;
     total_ms += t1 - t0;
+    frame_ms.push_back(t1 - t0);
     ++timed;
 
     // Pixel F-measure at full resolution (nearest-neighbour upsampling of the working mask).
@@ -214,6 +228,8 @@ Metrics run_sequence(const std::vector<StoredFrame>& frames, const core::CameraM
 
   Metrics m;
   m.ms_per_frame = timed > 0 ? total_ms / timed * kPixelsPerMegapixel / full.area() : 0.0;
+  m.frame_ms_p50 = quantile(frame_ms, 0.5);
+  m.frame_ms_p99 = quantile(frame_ms, 0.99);
   m.f_measure = (pred_px + gt_px) > 0 ? 2.0 * tp / (pred_px + gt_px) : 0.0;
   m.centroid_err_px = centroid_n > 0 ? std::optional<double>(centroid_sum / centroid_n)
                                      : std::nullopt;
@@ -278,6 +294,52 @@ Metrics run_sequence(const std::vector<StoredFrame>& frames, const core::CameraM
   return m;
 }
 
+// The default detector + tracker on one sequence with the stage profile on: per-stage thread CPU
+// time (ms per frame, unscaled), split into still frames and frames where the master moved
+// (ego-motion maps rebuilt), after the warm-up.
+json stage_profile(const std::vector<StoredFrame>& frames, const core::CameraModel& camera,
+                   int warmup) {
+  tracking::DetectorOptions options;
+  options.measure_stage_cpu = true;
+  tracking::Detector detector(camera, frames.front().f.image.size(), tracking::PixelFormat::kMono8,
+                              options);
+  tracking::Tracker tracker(tracking::TrackerOptions{});
+  constexpr const char* kStages[] = {"input", "maps", "warp", "model", "labels",
+                                     "cleanup", "blobs", "tracker", "total"};
+  constexpr size_t kN = std::size(kStages);
+  std::vector<std::array<double, kN>> still, moving;
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const sim::SequenceFrame& sf = frames[i].f;
+    const double t0 = thread_cpu_ms();
+    const auto& dets = detector.process(
+        {sf.image, tracking::PixelFormat::kMono8, sf.time_ns, sf.world_from_camera});
+    const double t1 = thread_cpu_ms();
+    tracking::MasterView view{&camera, sf.world_from_camera};
+    tracker.update(sf.time_ns, dets, &view);
+    const double t2 = thread_cpu_ms();
+    if (static_cast<int>(i) < warmup) continue;
+    const tracking::DetectorStageCpu& st = detector.stage_cpu();
+    const auto ms = [](std::int64_t ns) { return 1e-6 * static_cast<double>(ns); };
+    const std::array<double, kN> row = {ms(st.input_ns),  ms(st.maps_ns),   ms(st.warp_ns),
+                                        ms(st.model_ns),  ms(st.labels_ns), ms(st.cleanup_ns),
+                                        ms(st.blobs_ns),  t2 - t1,          t2 - t0};
+    (st.maps_rebuilt ? moving : still).push_back(row);
+  }
+  const auto summarise = [&](const std::vector<std::array<double, kN>>& rows) {
+    json j{{"frames", rows.size()}};
+    for (size_t k = 0; k < kN; ++k) {
+      std::vector<double> v;
+      for (const auto& r : rows) v.push_back(r[k]);
+      j[std::string(kStages[k]) + "_ms_p50"] = quantile(v, 0.5);
+      if (k + 1 == kN) j["total_ms_p99"] = quantile(v, 0.99);
+    }
+    return j;
+  };
+  std::vector<std::array<double, kN>> all = still;
+  all.insert(all.end(), moving.begin(), moving.end());
+  return {{"still", summarise(still)}, {"moving", summarise(moving)}, {"all", summarise(all)}};
+}
+
 std::vector<StoredFrame> render_all(const sim::SyntheticSequence& seq, int n) {
   std::vector<StoredFrame> out;
   out.reserve(n);
@@ -296,7 +358,8 @@ std::vector<StoredFrame> render_all(const sim::SyntheticSequence& seq, int n) {
 json config_json(const Config& c, const std::string& sequence, const Metrics& m, bool accuracy) {
   json j{{"name", c.name()},      {"scale", c.scale},
          {"ego_motion", c.ego_motion}, {"sequence", sequence},
-         {"ms_per_frame", m.ms_per_frame}};
+         {"ms_per_frame", m.ms_per_frame}, {"frame_ms_p50", m.frame_ms_p50},
+         {"frame_ms_p99", m.frame_ms_p99}};
   j["f_measure"] = accuracy ? opt(m.f_measure) : json(nullptr);
   j["centroid_err_px"] = accuracy ? opt(m.centroid_err_px) : json(nullptr);
   j["fp_tracks_per_move"] = accuracy ? opt(m.fp_tracks_per_move) : json(nullptr);
@@ -372,6 +435,11 @@ ptz::bench::SuiteResult run_tracker(const ptz::bench::SuiteArgs& args) {
     cfgs.push_back({tracking::BackgroundMethod::kOurs, s, true});
     cfgs.push_back({tracking::BackgroundMethod::kOurs, s, false});
   }
+  // PTZ_TRACKER_DEFAULT_ONLY=1: only the default configuration (ours, 1/2, ego-motion) on every
+  // sequence, for before/after comparisons of the detector's cost.
+  if (const char* only = std::getenv("PTZ_TRACKER_DEFAULT_ONLY"); only != nullptr && *only == '1') {
+    cfgs = {{tracking::BackgroundMethod::kOurs, 0.5, true}};
+  }
   const std::vector<std::string> names =
       args.quick ? std::vector<std::string>{"moving_master"} : sim::standard_sequence_names();
 
@@ -386,6 +454,10 @@ ptz::bench::SuiteResult run_tracker(const ptz::bench::SuiteArgs& args) {
       configs.push_back(config_json(c, name, m, true));
       result.points.push_back({c.series(), name + "@" + std::to_string(c.scale), m.ms_per_frame,
                                1.0 - m.f_measure.value_or(0.0)});
+    }
+    if (name == "moving_master") {
+      result.json["master_vision_profile"] = stage_profile(frames, seq.camera(), kWarmupFrames);
+      result.json["master_vision_profile"]["sequence"] = name;
     }
     if (name == "static_master" || (args.quick && name == "moving_master")) {
       int n = 0;
@@ -428,8 +500,10 @@ ptz::bench::SuiteResult run_tracker(const ptz::bench::SuiteArgs& args) {
     street_note = "skipped: " + video.string() + " not found";
   }
 
-  result.json = {{"suite", "tracker"}, {"default", kDefaultMethod}, {"configs", configs},
-                 {"slave_locator", slave}};
+  result.json["suite"] = "tracker";
+  result.json["default"] = kDefaultMethod;
+  result.json["configs"] = configs;
+  result.json["slave_locator"] = slave;
   if (!street_note.is_null()) result.json["street_video"] = street_note;
   return result;
 }

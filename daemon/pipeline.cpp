@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <opencv2/imgproc.hpp>
 #include <stdexcept>
@@ -14,6 +16,17 @@ namespace {
 constexpr double kNsPerS = 1e9;
 // Range assumed for the expected slave pixel before the first triangulation: far away.
 constexpr double kFarRangeM = 1e4;
+constexpr const char* kProfileEnv = "PTZ_MASTER_VISION_PROFILE";
+
+std::string profile_path_from_env() {
+  const char* path = std::getenv(kProfileEnv);
+  return path != nullptr ? std::string(path) : std::string();
+}
+
+tracking::DetectorOptions with_stage_profile(tracking::DetectorOptions options, bool on) {
+  options.measure_stage_cpu = options.measure_stage_cpu || on;
+  return options;
+}
 
 }  // namespace
 
@@ -82,7 +95,9 @@ TrackingPipeline::TrackingPipeline(PipelineModels models, const PipelineOptions&
       options_(options),
       master_poses_(models_.master_gimbal),
       slave_poses_(models_.slave_gimbal),
-      detector_(*models_.master_camera, master_size, master_format, options.detector),
+      profile_path_(profile_path_from_env()),
+      detector_(*models_.master_camera, master_size, master_format,
+                with_stage_profile(options.detector, !profile_path_.empty())),
       master_format_(master_format),
       locator_(options.locator),
       controller_(options.pointing),
@@ -93,9 +108,33 @@ TrackingPipeline::TrackingPipeline(PipelineModels models, const PipelineOptions&
     throw std::invalid_argument("pipeline: master camera, slave camera and pointing map are required");
   }
   options_.check();
+  if (!profile_path_.empty()) profile_.reserve(kProfileRows);
 }
 
-TrackingPipeline::~TrackingPipeline() = default;
+TrackingPipeline::~TrackingPipeline() {
+  if (!profile_path_.empty()) write_profile();
+}
+
+void TrackingPipeline::write_profile() const {
+  std::FILE* out = std::fopen(profile_path_.c_str(), "w");
+  if (out == nullptr) {
+    std::fprintf(stderr, "%s: cannot write %s\n", kProfileEnv, profile_path_.c_str());
+    return;
+  }
+  std::fprintf(out,
+               "exposure_ns,maps_rebuilt,input_us,maps_us,warp_us,model_us,labels_us,cleanup_us,"
+               "blobs_us,detect_us,snapshot_us,track_us,total_us\n");
+  const auto us = [](std::int64_t ns) { return 1e-3 * static_cast<double>(ns); };
+  for (const MasterVisionProfileRow& r : profile_) {
+    const tracking::DetectorStageCpu& st = r.stages;
+    std::fprintf(out, "%lld,%d,%.1f,%.1f,%.1f,%.1f,%.1f,%.1f,%.1f,%.1f,%.1f,%.1f,%.1f\n",
+                 static_cast<long long>(r.exposure_ns), st.maps_rebuilt ? 1 : 0, us(st.input_ns),
+                 us(st.maps_ns), us(st.warp_ns), us(st.model_ns), us(st.labels_ns),
+                 us(st.cleanup_ns), us(st.blobs_ns), us(r.detect_ns), us(r.snapshot_ns),
+                 us(r.track_ns), us(r.total_ns));
+  }
+  std::fclose(out);
+}
 
 void TrackingPipeline::on_master_joints(std::int64_t measured_at_ns, const core::JointAngles& joints) {
   std::lock_guard lock(poses_mutex_);
@@ -148,6 +187,9 @@ const tracking::Track* TrackingPipeline::selected_track() const {
 }
 
 bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposure_ns) {
+  const bool profile = !profile_path_.empty() && profile_.size() < kProfileRows;
+  MasterVisionProfileRow row;
+  const std::int64_t t_start = profile ? tracking::thread_cpu_ns() : 0;
   template_for_.reset();  // set below when the selected track is detected in this frame
   std::optional<Eigen::Matrix3d> world_from_camera;
   std::optional<core::JointAngles> joints;
@@ -164,6 +206,7 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
   frame.exposure_ns = exposure_ns;
   frame.world_from_camera = *world_from_camera;
   detections_ = &detector_.process(frame);  // the heavy part: no lock
+  const std::int64_t t_detected = profile ? tracking::thread_cpu_ns() : 0;
 
   // Grey at full resolution for the cross-view match (raw Bayer demosaiced; OpenCV names the
   // pattern by the second row), made before the lock and swapped in under it.
@@ -179,6 +222,7 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
     grey_ok = spare_snapshot_image_.type() == CV_8UC1;
   }
   const cv::Mat grey_full = grey_ok ? spare_snapshot_image_ : image;  // header: survives the swap
+  const std::int64_t t_snapshot = profile ? tracking::thread_cpu_ns() : 0;
 
   tracking::MasterView view{models_.master_camera.get(), *world_from_camera};
   {
@@ -234,6 +278,16 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
     publish_control_input();
   }
   template_source_ = grey_full;
+  if (profile) {
+    const std::int64_t t_end = tracking::thread_cpu_ns();
+    row.exposure_ns = exposure_ns;
+    row.stages = detector_.stage_cpu();
+    row.detect_ns = t_detected - t_start;
+    row.snapshot_ns = t_snapshot - t_detected;
+    row.track_ns = t_end - t_snapshot;
+    row.total_ns = t_end - t_start;
+    profile_.push_back(row);
+  }
   return true;
 }
 

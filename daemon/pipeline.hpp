@@ -22,6 +22,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include "control/pointing_controller.hpp"
@@ -230,6 +231,22 @@ class TrackingPipeline {
   core::JointAngles last_master_joints_, last_slave_joints_;
   std::array<ZoomSample, kZoomSamples> zoom_samples_{};
   size_t zoom_count_ = 0;  // samples ever pushed
+
+  // Profile of master vision (PTZ_MASTER_VISION_PROFILE=FILE: one CSV row per master frame of
+  // thread CPU times, written when the pipeline is destroyed; off when unset). Fixed capacity:
+  // the vision thread never allocates for it.
+  struct MasterVisionProfileRow {
+    std::int64_t exposure_ns = 0;
+    tracking::DetectorStageCpu stages;
+    std::int64_t detect_ns = 0;    // Detector::process
+    std::int64_t snapshot_ns = 0;  // full-resolution grey kept for the cross-view match
+    std::int64_t track_ns = 0;     // tracker, selection, master goal, control input (state lock)
+    std::int64_t total_ns = 0;     // on_master_frame
+  };
+  static constexpr size_t kProfileRows = 1 << 16;  // 36 min at 30 fps
+  std::string profile_path_;
+  std::vector<MasterVisionProfileRow> profile_;
+  void write_profile() const;
 
   // Master vision thread only.
   tracking::Detector detector_;

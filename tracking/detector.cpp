@@ -44,7 +44,10 @@ Detector::Detector(const core::CameraModel& camera, cv::Size full_size, PixelFor
   const double eff = to_working_gray(probe, format, options_.scale, &probe_out);
   working_ = std::make_unique<WorkingCamera>(camera, eff, probe_out.size());
   if (options_.method == BackgroundMethod::kOurs) {
-    background_ = std::make_unique<EgoBackground>(*working_, options_.ours);
+    auto ego = std::make_unique<EgoBackground>(*working_, options_.ours);
+    ego->set_measure_stage_cpu(options_.measure_stage_cpu);
+    ego_ = ego.get();
+    background_ = std::move(ego);
   } else {
     background_ = make_opencv_background(options_.method, options_.opencv);
   }
@@ -73,60 +76,76 @@ bool Detector::background_full(cv::Mat* out) const {
 const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
   detections_.clear();
   if (frame.image.size() != full_size_ || frame.image.type() != CV_8UC1) return detections_;
+  const bool measure = options_.measure_stage_cpu;
+  std::int64_t t_mark = measure ? thread_cpu_ns() : 0;
+  const auto lap = [&](std::int64_t* stage) {
+    if (!measure) return;
+    const std::int64_t now = thread_cpu_ns();
+    *stage = now - t_mark;
+    t_mark = now;
+  };
   to_working_gray(frame.image, format_, options_.scale, &gray_);
+  lap(&stage_cpu_.input_ns);
   background_->apply(gray_, frame.world_from_camera, &raw_labels_);
+  if (measure) {
+    const std::int64_t input_ns = stage_cpu_.input_ns;
+    std::int64_t background_ns = 0;
+    lap(&background_ns);
+    if (ego_ != nullptr) {
+      stage_cpu_ = ego_->stage_cpu();
+    } else {
+      stage_cpu_ = DetectorStageCpu{};
+      stage_cpu_.model_ns = background_ns;
+    }
+    stage_cpu_.input_ns = input_ns;
+  }
 
   cv::compare(raw_labels_, kLabelForeground, fg_, cv::CMP_EQ);
   if (!open_kernel_.empty()) cv::morphologyEx(fg_, fg_, cv::MORPH_OPEN, open_kernel_);
   if (!close_kernel_.empty()) cv::morphologyEx(fg_, fg_, cv::MORPH_CLOSE, close_kernel_);
+  lap(&stage_cpu_.cleanup_ns);
 
-  const int n = cv::connectedComponentsWithStats(fg_, cc_labels_, stats_, centroids_, 8, CV_32S);
+  components_.compute(fg_);
+  const std::vector<ComponentStats>& blobs = components_.components();
   blob_mask_.create(fg_.size(), CV_8UC1);
   blob_mask_.setTo(0);
   const double f = working_->focal_px();
   const double s = working_->scale();
-  std::vector<int> accepted;
-  for (int i = 1; i < n; ++i) {
-    const int* st = stats_.ptr<int>(i);
-    const double area = st[cv::CC_STAT_AREA];
+  accepted_.clear();
+  for (int i = 0; i < static_cast<int>(blobs.size()); ++i) {
+    const double area = blobs[static_cast<size_t>(i)].area;
     if (area < min_area_ || area > max_area_) continue;
-    accepted.push_back(i);
+    accepted_.push_back(i);
   }
-  std::sort(accepted.begin(), accepted.end(), [&](int a, int b) {
-    return stats_.ptr<int>(a)[cv::CC_STAT_AREA] > stats_.ptr<int>(b)[cv::CC_STAT_AREA];
+  // Largest first; equal areas in raster order of their first pixel.
+  std::stable_sort(accepted_.begin(), accepted_.end(), [&](int a, int b) {
+    return blobs[static_cast<size_t>(a)].area > blobs[static_cast<size_t>(b)].area;
   });
-  if (accepted.size() > static_cast<size_t>(options_.max_detections)) {
-    accepted.resize(options_.max_detections);
+  if (accepted_.size() > static_cast<size_t>(options_.max_detections)) {
+    accepted_.resize(options_.max_detections);
   }
-  for (int i : accepted) {
-    const int* st = stats_.ptr<int>(i);
-    const double* c = centroids_.ptr<double>(i);
-    const Eigen::Vector2d centroid_w(c[0], c[1]);
+  keep_.assign(blobs.size(), 0);
+  for (int i : accepted_) {
+    const ComponentStats& st = blobs[static_cast<size_t>(i)];
+    const Eigen::Vector2d centroid_w(st.centroid_x, st.centroid_y);
     const auto ray = working_->unproject(centroid_w);
     if (!ray.ok()) continue;
     Detection d;
     d.time_ns = frame.exposure_ns;
     d.centroid_px = working_->to_full(centroid_w);
-    const Eigen::Vector2d tl = working_->to_full({st[cv::CC_STAT_LEFT] - 0.5, st[cv::CC_STAT_TOP] - 0.5});
-    d.box_px = cv::Rect2d(tl.x(), tl.y(), st[cv::CC_STAT_WIDTH] / s, st[cv::CC_STAT_HEIGHT] / s);
-    d.area_px = st[cv::CC_STAT_AREA] / (s * s);
+    const Eigen::Vector2d tl = working_->to_full({st.left - 0.5, st.top - 0.5});
+    d.box_px = cv::Rect2d(tl.x(), tl.y(), st.width() / s, st.height() / s);
+    d.area_px = st.area / (s * s);
     d.dir_in_world = frame.world_from_camera * ray.dir_in_camera;
     d.az_el = core::az_el_from_direction(d.dir_in_world);
-    d.angular_width_rad = st[cv::CC_STAT_WIDTH] / f;
-    d.angular_height_rad = st[cv::CC_STAT_HEIGHT] / f;
+    d.angular_width_rad = st.width() / f;
+    d.angular_height_rad = st.height() / f;
     d.centroid_sigma_rad = kCentroidSigmaWorkingPx / f;
     detections_.push_back(d);
-    // Mark the blob's pixels (ROI-limited for speed).
-    const cv::Rect r(st[cv::CC_STAT_LEFT], st[cv::CC_STAT_TOP], st[cv::CC_STAT_WIDTH],
-                     st[cv::CC_STAT_HEIGHT]);
-    for (int y = r.y; y < r.y + r.height; ++y) {
-      const int* l = cc_labels_.ptr<int>(y);
-      uint8_t* o = blob_mask_.ptr<uint8_t>(y);
-      for (int x = r.x; x < r.x + r.width; ++x) {
-        if (l[x] == i) o[x] = 255;
-      }
-    }
+    keep_[static_cast<size_t>(i)] = 1;
   }
+  components_.paint(keep_, 255, &blob_mask_);
+  lap(&stage_cpu_.blobs_ns);
   return detections_;
 }
 

@@ -11,8 +11,10 @@
 #include "core/angles.hpp"
 #include "core/camera.hpp"
 #include "tracking/background.hpp"
+#include "tracking/cpu_time.hpp"
 #include "tracking/ego_motion.hpp"
 #include "tracking/image_input.hpp"
+#include "tracking/run_components.hpp"
 
 namespace ptz::tracking {
 
@@ -33,6 +35,9 @@ struct DetectorOptions {
   double min_fill = 0.3;       // blob area / bounding-box area of the smallest accepted blob
   int min_blob_area_px = 4;    // absolute floor (working pixels) against noise
   int max_detections = 64;     // largest blobs kept per frame
+  // Profile: thread CPU time per stage of every frame (Detector::stage_cpu(); about ten clock
+  // reads per frame). Off in service.
+  bool measure_stage_cpu = false;
   void check() const;          // throws std::invalid_argument naming the field
 };
 
@@ -55,6 +60,8 @@ struct Detection {
   double centroid_sigma_rad = 0.0;  // 1-sigma angular uncertainty of the centroid
 };
 
+class EgoBackground;
+
 class Detector {
  public:
   Detector(const core::CameraModel& camera, cv::Size full_size, PixelFormat format,
@@ -76,6 +83,8 @@ class Detector {
   const WorkingCamera& working_camera() const { return *working_; }
   const BackgroundModel& background() const { return *background_; }
   double min_blob_area_px() const { return min_area_; }
+  // Per-stage thread CPU time of the last process() (zeros unless measure_stage_cpu).
+  const DetectorStageCpu& stage_cpu() const { return stage_cpu_; }
   double max_blob_area_px() const { return max_area_; }
 
  private:
@@ -85,9 +94,14 @@ class Detector {
   std::unique_ptr<WorkingCamera> working_;
   std::unique_ptr<BackgroundModel> background_;
   double min_area_ = 0.0, max_area_ = 0.0;  // working pixels
-  cv::Mat gray_, raw_labels_, fg_, blob_mask_, cc_labels_, stats_, centroids_;
+  cv::Mat gray_, raw_labels_, fg_, blob_mask_;
+  RunComponents components_;
+  std::vector<int> accepted_;        // component indices kept this frame
+  std::vector<std::uint8_t> keep_;   // per component: painted into blob_mask_
   cv::Mat open_kernel_, close_kernel_;
   std::vector<Detection> detections_;
+  EgoBackground* ego_ = nullptr;  // background_ when it is ours (stage profile)
+  DetectorStageCpu stage_cpu_;
 };
 
 }  // namespace ptz::tracking

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
 namespace ptz::tracking {
@@ -14,6 +15,7 @@ constexpr int kMinGainSamples = 200;
 constexpr double kGainMin = 0.5, kGainMax = 2.0;
 constexpr double kGainTrimSigma = 3.0;
 constexpr uint8_t kMaxAge = 255;
+constexpr uint16_t kOutsideCoord = 0xFFFF;  // canvas coordinate image: outside the canvas
 }  // namespace
 
 EgoBackground::EgoBackground(const WorkingCamera& camera, const EgoBackgroundOptions& options)
@@ -46,6 +48,31 @@ EgoBackground::EgoBackground(const WorkingCamera& camera, const EgoBackgroundOpt
       }
     }
   }
+  if (options_.ego_motion) {
+    // Every buffer a move or a re-anchoring needs, allocated and touched now: allocated in the
+    // middle of tracking, their page faults cost milliseconds (one re-anchoring took 83 ms).
+    const cv::Rect whole_canvas(0, 0, canvas_size_.width, canvas_size_.height);
+    reserve_grid_storage(image_layout_.roi, options_.map_grid_step_px, &image_map_storage_);
+    reserve_grid_storage(whole_canvas, options_.map_grid_step_px, &canvas_to_image_storage_);
+    reserve_grid_storage(whole_canvas, options_.map_grid_step_px, &anchor_map_storage_);
+    mean_spare_ = cv::Mat::zeros(canvas_size_, CV_32FC1);
+    var_spare_ = cv::Mat::zeros(canvas_size_, CV_32FC1);
+    age_spare_ = cv::Mat::zeros(canvas_size_, CV_8UC1);
+    label_index_ = cv::Mat::zeros(img, CV_32SC1);
+    // Canvas coordinates as images (for fixed_label_index).
+    canvas_u_.create(canvas_size_, CV_16UC1);
+    canvas_v_.create(canvas_size_, CV_16UC1);
+    for (int y = 0; y < canvas_size_.height; ++y) {
+      uint16_t* u = canvas_u_.ptr<uint16_t>(y);
+      uint16_t* v = canvas_v_.ptr<uint16_t>(y);
+      for (int x = 0; x < canvas_size_.width; ++x) {
+        u[x] = static_cast<uint16_t>(x);
+        v[x] = static_cast<uint16_t>(y);
+      }
+    }
+    roi_valid_storage_ = cv::Mat::zeros(canvas_size_, CV_8UC1);
+    warped_storage_ = cv::Mat::zeros(canvas_size_, CV_8UC1);
+  }
 }
 
 Eigen::Vector2d EgoBackground::canvas_from_dir(const Eigen::Vector3d& d) const {
@@ -73,16 +100,15 @@ void EgoBackground::anchor(const Eigen::Matrix3d& world_from_keyframe) {
           if (d.z() <= 0.0) return std::nullopt;
           return canvas_from_dir(d);
         },
-        &map, &grid_);
-    cv::Mat mean, var, age;
-    cv::remap(mean_, mean, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-    cv::remap(var_, var, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-    cv::remap(age_, age, map, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
+        &map, &anchor_grid_, &anchor_map_storage_);
+    // Into the spare model buffers (kept: no allocation, no page faults), then swapped in.
+    cv::remap(mean_, mean_spare_, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+    cv::remap(var_, var_spare_, map, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
+    cv::remap(age_, age_spare_, map, cv::noArray(), cv::INTER_NEAREST, cv::BORDER_CONSTANT, 0);
     // A resampled pixel next to a never-seen one mixed in garbage: make it young again.
-    cv::erode(age, age, cv::Mat());
-    mean_ = mean;
-    var_ = var;
-    age_ = age;
+    cv::erode(age_spare_, age_, cv::Mat());
+    cv::swap(mean_, mean_spare_);
+    cv::swap(var_, var_spare_);
     ++reanchor_count_;
   }
   world_from_keyframe_ = world_from_keyframe;
@@ -121,7 +147,7 @@ void EgoBackground::update_maps(const Eigen::Matrix3d& keyframe_from_camera) {
       vmax = std::max(vmax, c.y());
     }
   }
-  interpolate_grid(grid_, image_layout_, &image_to_canvas_);
+  interpolate_grid(grid_, image_layout_, &image_map_storage_, &image_to_canvas_);
   const int x0 = static_cast<int>(std::floor(umin)) - kFootprintMarginPx;
   const int y0 = static_cast<int>(std::floor(vmin)) - kFootprintMarginPx;
   const int x1 = static_cast<int>(std::ceil(umax)) + kFootprintMarginPx;
@@ -130,7 +156,6 @@ void EgoBackground::update_maps(const Eigen::Matrix3d& keyframe_from_camera) {
   if (!footprint_inside_canvas()) return;
 
   // Canvas ROI -> image.
-  canvas_to_image_ = roi_view(&canvas_to_image_storage_, canvas_size_, roi_.size(), CV_32FC2);
   const Eigen::Matrix3d camera_from_keyframe = keyframe_from_camera.transpose();
   fill_grid_map(
       roi_, options_.map_grid_step_px,
@@ -138,7 +163,8 @@ void EgoBackground::update_maps(const Eigen::Matrix3d& keyframe_from_camera) {
         const Eigen::Vector3d d = camera_from_keyframe * dir_from_canvas(u, v);
         return camera_.project(d);
       },
-      &canvas_to_image_, &grid_);
+      &canvas_to_image_, &roi_grid_, &canvas_to_image_storage_);
+  update_label_index();
   roi_valid_ = roi_view(&roi_valid_storage_, canvas_size_, roi_.size(), CV_8UC1);
   const float wmax = static_cast<float>(camera_.size().width - 1);
   const float hmax = static_cast<float>(camera_.size().height - 1);
@@ -150,6 +176,42 @@ void EgoBackground::update_maps(const Eigen::Matrix3d& keyframe_from_camera) {
     }
   }
   fixed_maps_valid_ = false;
+}
+
+void EgoBackground::update_label_index() {
+  const cv::Size img = camera_.size();
+  label_index_.create(img, CV_32SC1);
+  const int cw = canvas_size_.width, ch = canvas_size_.height;
+  for (int y = 0; y < img.height; ++y) {
+    const cv::Vec2f* m = image_to_canvas_.ptr<cv::Vec2f>(y);
+    int* out = label_index_.ptr<int>(y);
+    for (int x = 0; x < img.width; ++x) {
+      // Rounded as cv::remap(INTER_NEAREST) rounds a float map.
+      const int u = cvRound(m[x][0]), v = cvRound(m[x][1]);
+      out[x] = (u >= 0 && u < cw && v >= 0 && v < ch) ? v * cw + u : -1;
+    }
+  }
+}
+
+void EgoBackground::fixed_label_index() {
+  // The canvas pixel that cv::remap(INTER_NEAREST) picks through the fixed-point map, found by
+  // remapping the canvas coordinates themselves: the labels of a still master go back to the
+  // image exactly as they did by that remap (which does not pick the same pixels as rounding the
+  // float map; see docs/tracking.md, "Cost per frame").
+  cv::convertMaps(image_to_canvas_, cv::noArray(), fixed_b1_, fixed_b2_, CV_16SC2);
+  cv::remap(canvas_u_, picked_u_, fixed_b1_, fixed_b2_, cv::INTER_NEAREST, cv::BORDER_CONSTANT,
+            kOutsideCoord);
+  cv::remap(canvas_v_, picked_v_, fixed_b1_, fixed_b2_, cv::INTER_NEAREST, cv::BORDER_CONSTANT,
+            kOutsideCoord);
+  const int cw = canvas_size_.width;
+  for (int y = 0; y < label_index_.rows; ++y) {
+    const uint16_t* u = picked_u_.ptr<uint16_t>(y);
+    const uint16_t* v = picked_v_.ptr<uint16_t>(y);
+    int* out = label_index_.ptr<int>(y);
+    for (int x = 0; x < label_index_.cols; ++x) {
+      out[x] = u[x] == kOutsideCoord || v[x] == kOutsideCoord ? -1 : v[x] * cw + u[x];
+    }
+  }
 }
 
 bool EgoBackground::footprint_inside_canvas() const {
@@ -205,6 +267,15 @@ bool EgoBackground::background_image(cv::Mat* out) const {
 void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from_camera_in,
                           cv::Mat* labels) {
   CV_Assert(gray.type() == CV_8UC1 && gray.size() == camera_.size());
+  std::int64_t t_mark = measure_ ? thread_cpu_ns() : 0;
+  // Adds the CPU time since the last mark to `stage` (profiling only).
+  const auto lap = [&](std::int64_t* stage) {
+    if (!measure_) return;
+    const std::int64_t now = thread_cpu_ns();
+    *stage = now - t_mark;
+    t_mark = now;
+  };
+  stage_cpu_ = DetectorStageCpu{};
   const Eigen::Matrix3d world_from_camera =
       options_.ego_motion ? world_from_camera_in : Eigen::Matrix3d::Identity();
 
@@ -230,11 +301,13 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
       last_keyframe_from_camera_ = keyframe_from_camera;
     }
     if (maps_reused_ && !fixed_maps_valid_) {
-      // The master holds still: fixed-point maps make both resamplings cheaper from now on.
+      // The master holds still: a fixed-point map makes the warp cheaper from now on.
       cv::convertMaps(canvas_to_image_, cv::noArray(), fixed_a1_, fixed_a2_, CV_16SC2);
-      cv::convertMaps(image_to_canvas_, cv::noArray(), fixed_b1_, fixed_b2_, CV_16SC2);
       fixed_maps_valid_ = true;
+      fixed_label_index();
     }
+    stage_cpu_.maps_rebuilt = !maps_reused_;
+    lap(&stage_cpu_.maps_ns);
     warped_ = roi_view(&warped_storage_, canvas_size_, roi_.size(), CV_8UC1);
     if (fixed_maps_valid_) {
       cv::remap(gray, warped_, fixed_a1_, fixed_a2_, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
@@ -243,6 +316,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
                 cv::BORDER_CONSTANT, 0);
     }
   }
+  lap(&stage_cpu_.warp_ns);
 
   gain_ = options_.compensate_gain ? estimate_gain(warped_) : 1.0;
   const float gain = static_cast<float>(gain_);
@@ -261,17 +335,87 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
   const float sh_hi = static_cast<float>(options_.shadow_ratio_max);
   const int cw = canvas_size_.width, ch = canvas_size_.height;
 
+  // The gradient of the mean is taken from the model as it was before this frame's update: the
+  // old values of the current row (with the canvas edge replicated) and of the row above are kept
+  // in two row buffers, the row below is not updated yet. So every pixel is independent of its
+  // neighbours' updates, which lets 4 pixels be classified at a time.
+  const int rw = roi_.width;
+  row_old_.resize(static_cast<size_t>(rw) + 2);
+  row_up_old_.resize(static_cast<size_t>(rw) + 2);
   for (int y = 0; y < roi_.height; ++y) {
     const int cy = roi_.y + y;
     const uint8_t* w = warped_.ptr<uint8_t>(y);
     const uint8_t* ok = roi_valid_.ptr<uint8_t>(y);
     float* m = mean_.ptr<float>(cy) + roi_.x;
-    const float* m_up = mean_.ptr<float>(std::max(cy - 1, 0)) + roi_.x;
-    const float* m_dn = mean_.ptr<float>(std::min(cy + 1, ch - 1)) + roi_.x;
     float* s2 = var_.ptr<float>(cy) + roi_.x;
     uint8_t* a = age_.ptr<uint8_t>(cy) + roi_.x;
     uint8_t* lab = canvas_labels_.ptr<uint8_t>(cy) + roi_.x;
-    for (int x = 0; x < roi_.width; ++x) {
+    // old[i + 1] = mean at roi column i before the update; old[0], old[rw + 1] the neighbours
+    // outside the roi (the pixel itself at the canvas edge).
+    float* old = row_old_.data();
+    std::copy(m, m + rw, old + 1);
+    old[0] = roi_.x > 0 ? m[-1] : m[0];
+    old[rw + 1] = roi_.x + rw < cw ? m[rw] : m[rw - 1];
+    const float* m_up = y > 0 ? row_up_old_.data() + 1
+                              : (cy > 0 ? mean_.ptr<float>(cy - 1) + roi_.x : old + 1);
+    const float* m_dn = mean_.ptr<float>(std::min(cy + 1, ch - 1)) + roi_.x;
+    int x = 0;
+#if CV_SIMD128
+    if (!shadows) {
+      const cv::v_float32x4 v_gain = cv::v_setall_f32(gain), v_alpha = cv::v_setall_f32(alpha),
+                            v_alpha_fg = cv::v_setall_f32(alpha_fg), v_k2 = cv::v_setall_f32(k2),
+                            v_min_var = cv::v_setall_f32(min_var),
+                            v_max_var = cv::v_setall_f32(max_var),
+                            v_init_var = cv::v_setall_f32(init_var),
+                            v_min_d2 = cv::v_setall_f32(min_d2), v_reg2 = cv::v_setall_f32(reg2),
+                            v_min_age = cv::v_setall_f32(static_cast<float>(min_age)),
+                            v_one = cv::v_setall_f32(1.0f), v_zero = cv::v_setzero_f32();
+      const cv::v_uint8x16 v_unknown = cv::v_setall_u8(kLabelUnknown),
+                           v_fg = cv::v_setall_u8(kLabelForeground),
+                           v_bg = cv::v_setall_u8(kLabelBackground);
+      for (; x + 16 <= rw; x += 16) {
+        cv::v_int32x4 unknown_q[4], fg_q[4];
+        for (int k = 0; k < 4; ++k) {
+          const int i = x + 4 * k;
+          const cv::v_float32x4 in = cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(w + i)));
+          const cv::v_float32x4 age = cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(a + i)));
+          const cv::v_float32x4 valid =
+              cv::v_reinterpret_as_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(ok + i)) !=
+                                       cv::v_setzero_s32());
+          const cv::v_float32x4 mean = cv::v_load(m + i), var_in = cv::v_load(s2 + i);
+          const cv::v_float32x4 young = age < v_min_age;
+          // Bootstrap (young): plain average of the first samples.
+          const cv::v_float32x4 boot_mean =
+              cv::v_select(age == v_zero, in, mean + (in - mean) / (age + v_one));
+          // Mature: classify against the model.
+          const cv::v_float32x4 gx = cv::v_load(old + i + 2) - cv::v_load(old + i);
+          const cv::v_float32x4 gy = cv::v_load(m_dn + i) - cv::v_load(m_up + i);
+          const cv::v_float32x4 d = in - v_gain * mean;
+          const cv::v_float32x4 var =
+              cv::v_min(cv::v_max(var_in, v_min_var), v_max_var) + v_reg2 * (gx * gx + gy * gy);
+          const cv::v_float32x4 d2 = d * d;
+          const cv::v_float32x4 fg = (d2 > v_k2 * var) & (d2 > v_min_d2);
+          const cv::v_float32x4 rate = cv::v_select(fg, v_alpha_fg, v_alpha);
+          const cv::v_float32x4 learnt_mean = mean + rate * (in - mean);
+          const cv::v_float32x4 learnt_var = cv::v_select(fg, var_in, var_in + v_alpha * (d2 - var_in));
+          const cv::v_float32x4 new_mean = cv::v_select(young, boot_mean, learnt_mean);
+          const cv::v_float32x4 new_var = cv::v_select(young, v_init_var, learnt_var);
+          cv::v_store(m + i, cv::v_select(valid, new_mean, mean));
+          cv::v_store(s2 + i, cv::v_select(valid, new_var, var_in));
+          unknown_q[k] = cv::v_reinterpret_as_s32(~valid | young);
+          fg_q[k] = cv::v_reinterpret_as_s32(valid & ~young & fg);
+        }
+        const cv::v_uint8x16 unknown = cv::v_reinterpret_as_u8(
+            cv::v_pack(cv::v_pack(unknown_q[0], unknown_q[1]), cv::v_pack(unknown_q[2], unknown_q[3])));
+        const cv::v_uint8x16 fg = cv::v_reinterpret_as_u8(
+            cv::v_pack(cv::v_pack(fg_q[0], fg_q[1]), cv::v_pack(fg_q[2], fg_q[3])));
+        cv::v_store(lab + x, cv::v_select(unknown, v_unknown, cv::v_select(fg, v_fg, v_bg)));
+        // Age + 1 where valid (ok is 0 / 1), saturating at 255 (kMaxAge).
+        cv::v_store(a + x, cv::v_load(a + x) + cv::v_load(ok + x));
+      }
+    }
+#endif
+    for (; x < rw; ++x) {
       if (!ok[x]) {
         lab[x] = kLabelUnknown;
         continue;
@@ -286,8 +430,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
         lab[x] = kLabelUnknown;
         continue;
       }
-      const int cx = roi_.x + x;
-      const float gx = (cx + 1 < cw ? m[x + 1] : m[x]) - (cx > 0 ? m[x - 1] : m[x]);
+      const float gx = old[x + 2] - old[x];
       const float gy = m_dn[x] - m_up[x];
       const float pred = gain * m[x];
       const float d = in - pred;
@@ -307,17 +450,24 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
       }
       if (age < kMaxAge) a[x] = static_cast<uint8_t>(age + 1);
     }
+    row_old_.swap(row_up_old_);  // this row's old values are the next row's "above"
   }
 
+  lap(&stage_cpu_.model_ns);
   if (!options_.ego_motion) {
     canvas_labels_.copyTo(*labels);
-  } else if (fixed_maps_valid_) {
-    cv::remap(canvas_labels_, *labels, fixed_b1_, fixed_b2_, cv::INTER_NEAREST,
-              cv::BORDER_CONSTANT, kLabelUnknown);
   } else {
-    cv::remap(canvas_labels_, *labels, image_to_canvas_, cv::noArray(), cv::INTER_NEAREST,
-              cv::BORDER_CONSTANT, kLabelUnknown);
+    labels->create(camera_.size(), CV_8UC1);
+    const uint8_t* canvas = canvas_labels_.ptr<uint8_t>(0);  // continuous
+    for (int y = 0; y < labels->rows; ++y) {
+      const int* index = label_index_.ptr<int>(y);
+      uint8_t* out = labels->ptr<uint8_t>(y);
+      for (int x = 0; x < labels->cols; ++x) {
+        out[x] = index[x] >= 0 ? canvas[index[x]] : kLabelUnknown;
+      }
+    }
   }
+  lap(&stage_cpu_.labels_ns);
 }
 
 }  // namespace ptz::tracking

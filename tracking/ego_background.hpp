@@ -16,8 +16,10 @@
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
+#include <vector>
 
 #include "tracking/background.hpp"
+#include "tracking/cpu_time.hpp"
 #include "tracking/ego_motion.hpp"
 
 namespace ptz::tracking {
@@ -36,6 +38,11 @@ class EgoBackground final : public BackgroundModel {
   int reanchor_count() const { return reanchor_count_; }
   double last_gain() const { return gain_; }
   const cv::Mat& canvas_mean() const { return mean_; }
+  // Per-stage thread CPU time of apply() (maps, warp, model, labels), when `on`: a few clock
+  // reads per frame.
+  void set_measure_stage_cpu(bool on) { measure_ = on; }
+  // Stages of the last apply() (only maps_ns .. labels_ns and maps_rebuilt are written).
+  const DetectorStageCpu& stage_cpu() const { return stage_cpu_; }
 
   // Canvas pixel of a direction in the keyframe camera frame, and back (unit direction).
   Eigen::Vector2d canvas_from_dir(const Eigen::Vector3d& dir_in_keyframe) const;
@@ -46,6 +53,8 @@ class EgoBackground final : public BackgroundModel {
   void update_maps(const Eigen::Matrix3d& keyframe_from_camera);
   bool footprint_inside_canvas() const;
   double estimate_gain(const cv::Mat& warped) const;
+  void update_label_index();  // from image_to_canvas_, rounded (moving master)
+  void fixed_label_index();   // as the fixed-point nearest remap picks (still master)
 
   WorkingCamera camera_;
   EgoBackgroundOptions options_;
@@ -57,6 +66,8 @@ class EgoBackground final : public BackgroundModel {
   Eigen::Matrix3d last_keyframe_from_camera_ = Eigen::Matrix3d::Zero();
   int reanchor_count_ = 0;
   double gain_ = 1.0;
+  bool measure_ = false;
+  DetectorStageCpu stage_cpu_;
 
   cv::Mat mean_, var_;  // CV_32FC1, canvas
   cv::Mat age_;         // CV_8UC1, canvas: samples seen, saturating at 255
@@ -68,11 +79,22 @@ class EgoBackground final : public BackgroundModel {
   cv::Rect roi_;                  // canvas footprint of the current view
   cv::Mat canvas_to_image_;       // CV_32FC2, roi size: working image coordinates
   cv::Mat roi_valid_;             // CV_8UC1, roi size: the canvas pixel is inside the image
-  cv::Mat fixed_a1_, fixed_a2_, fixed_b1_, fixed_b2_;  // fixed-point maps for a still master
+  cv::Mat fixed_a1_, fixed_a2_;   // fixed-point canvas -> image map for a still master
+  // CV_32SC1, working image size: element index into canvas_labels_ of each image pixel's nearest
+  // canvas pixel, -1 outside the canvas. The labels go back to the image by this gather (a
+  // nearest-neighbour remap without the per-pixel coordinate work).
+  cv::Mat label_index_;
+  cv::Mat fixed_b1_, fixed_b2_;  // fixed-point image -> canvas map (still master)
+  cv::Mat canvas_u_, canvas_v_, picked_u_, picked_v_;  // CV_16UC1 coordinates, fixed_label_index
   bool fixed_maps_valid_ = false;
   bool maps_reused_ = false;
   cv::Mat warped_;  // CV_8UC1, roi size
-  cv::Mat grid_;
+  cv::Mat grid_, roi_grid_, anchor_grid_;  // exact evaluations: image, view footprint, canvas
+  // Storage the dense maps are views into (interpolate_grid), and the spare model buffers the
+  // re-anchoring resamples into: all allocated at construction.
+  cv::Mat image_map_storage_, anchor_map_storage_;
+  cv::Mat mean_spare_, var_spare_, age_spare_;
+  std::vector<float> row_old_, row_up_old_;  // the mean before the update: this row, the one above
   // Canvas-sized buffers the roi-sized maps above are views into: a moving master changes the
   // roi every frame, and a fresh buffer each time costs page faults (milliseconds here).
   cv::Mat canvas_to_image_storage_, roi_valid_storage_, warped_storage_;

@@ -84,8 +84,13 @@ class WorkingCamera {
 
 // Dense map over a rectangle of destination pixels, filled by evaluating `fn(x, y) -> source xy`
 // exactly on a grid of `step` pixels (with one grid point beyond each side) and interpolating
-// bilinearly in between. Output: CV_32FC2, roi.size(); a grid point where fn returns nullopt
+// bilinearly in between. Output: CV_32FC2, roi.size(), a view into `storage` (kept by the caller
+// between calls: no allocation once it is large enough); a grid point where fn returns nullopt
 // becomes (-1e6, -1e6) so that remap treats the neighbourhood as outside the source.
+template <typename Fn>
+void fill_grid_map(const cv::Rect& roi, int step, Fn&& fn, cv::Mat* map, cv::Mat* grid_buffer,
+                   cv::Mat* storage);
+// The same with storage of its own (allocated per call).
 template <typename Fn>
 void fill_grid_map(const cv::Rect& roi, int step, Fn&& fn, cv::Mat* map, cv::Mat* grid_buffer);
 

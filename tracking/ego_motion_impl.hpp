@@ -1,7 +1,9 @@
 // Template part of ego_motion.hpp.
 #pragma once
 
+#include <algorithm>
 #include <opencv2/imgproc.hpp>
+#include <utility>
 
 namespace ptz::tracking {
 
@@ -21,15 +23,32 @@ struct GridLayout {
 };
 
 // Bilinear interpolation of a CV_32FC2 grid (layout above) to a dense CV_32FC2 map of roi.size().
-inline void interpolate_grid(const cv::Mat& grid, const GridLayout& layout, cv::Mat* map) {
-  thread_local cv::Mat full;  // reused: a fresh buffer per call costs page faults
-  cv::resize(grid, full, cv::Size(layout.cols() * layout.step, layout.rows() * layout.step), 0, 0,
-             cv::INTER_LINEAR);
-  full(cv::Rect(layout.step, layout.step, layout.roi.width, layout.roi.height)).copyTo(*map);
+// The grid is resized into `storage` (grown only when too small, so a caller that keeps it
+// allocates nothing per frame: a fresh megabyte-sized buffer costs page faults, milliseconds
+// here) and `map` becomes a view of its central part (no copy).
+inline void interpolate_grid(const cv::Mat& grid, const GridLayout& layout, cv::Mat* storage,
+                             cv::Mat* map) {
+  const cv::Size full(layout.cols() * layout.step, layout.rows() * layout.step);
+  if (storage->type() != CV_32FC2 || storage->cols < full.width || storage->rows < full.height) {
+    storage->create(std::max(full.height, storage->rows), std::max(full.width, storage->cols),
+                    CV_32FC2);
+  }
+  cv::Mat dst = (*storage)(cv::Rect(0, 0, full.width, full.height));
+  cv::resize(grid, dst, full, 0, 0, cv::INTER_LINEAR);  // into the view: no reallocation
+  *map = dst(cv::Rect(layout.step, layout.step, layout.roi.width, layout.roi.height));
+}
+
+// Storage for the dense map of a grid over `roi` with `step` (interpolate_grid's), allocated and
+// touched now so that later maps up to this size cost no allocation.
+inline void reserve_grid_storage(const cv::Rect& roi, int step, cv::Mat* storage) {
+  const GridLayout layout{roi, step};
+  storage->create(layout.rows() * layout.step, layout.cols() * layout.step, CV_32FC2);
+  storage->setTo(cv::Scalar::all(0));
 }
 
 template <typename Fn>
-void fill_grid_map(const cv::Rect& roi, int step, Fn&& fn, cv::Mat* map, cv::Mat* grid_buffer) {
+void fill_grid_map(const cv::Rect& roi, int step, Fn&& fn, cv::Mat* map, cv::Mat* grid_buffer,
+                   cv::Mat* storage) {
   const GridLayout layout{roi, step};
   grid_buffer->create(layout.rows(), layout.cols(), CV_32FC2);
   for (int gy = 0; gy < layout.rows(); ++gy) {
@@ -40,7 +59,13 @@ void fill_grid_map(const cv::Rect& roi, int step, Fn&& fn, cv::Mat* map, cv::Mat
                     : cv::Vec2f(kInvalidMapCoord, kInvalidMapCoord);
     }
   }
-  interpolate_grid(*grid_buffer, layout, map);
+  interpolate_grid(*grid_buffer, layout, storage, map);
+}
+
+template <typename Fn>
+void fill_grid_map(const cv::Rect& roi, int step, Fn&& fn, cv::Mat* map, cv::Mat* grid_buffer) {
+  cv::Mat storage;  // the map keeps it alive
+  fill_grid_map(roi, step, std::forward<Fn>(fn), map, grid_buffer, &storage);
 }
 
 }  // namespace ptz::tracking
