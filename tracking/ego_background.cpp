@@ -171,7 +171,24 @@ void EgoBackground::update_maps(const Eigen::Matrix3d& keyframe_from_camera) {
   for (int y = 0; y < roi_.height; ++y) {
     const cv::Vec2f* m = canvas_to_image_.ptr<cv::Vec2f>(y);
     uint8_t* ok = roi_valid_.ptr<uint8_t>(y);
-    for (int x = 0; x < roi_.width; ++x) {
+    int x = 0;
+#if CV_SIMD128
+    const cv::v_float32x4 v_wmax = cv::v_setall_f32(wmax), v_hmax = cv::v_setall_f32(hmax);
+    const cv::v_float32x4 v_zero = cv::v_setzero_f32();
+    for (; x + 16 <= roi_.width; x += 16) {
+      cv::v_int32x4 inside[4];
+      for (int k = 0; k < 4; ++k) {
+        cv::v_float32x4 mx, my;
+        cv::v_load_deinterleave(reinterpret_cast<const float*>(m + x + 4 * k), mx, my);
+        inside[k] = cv::v_reinterpret_as_s32((mx >= v_zero) & (mx <= v_wmax) & (my >= v_zero) &
+                                             (my <= v_hmax));
+      }
+      const cv::v_uint8x16 mask = cv::v_reinterpret_as_u8(
+          cv::v_pack(cv::v_pack(inside[0], inside[1]), cv::v_pack(inside[2], inside[3])));
+      cv::v_store(ok + x, mask & cv::v_setall_u8(1));  // 0 / 1
+    }
+#endif
+    for (; x < roi_.width; ++x) {
       ok[x] = m[x][0] >= 0.0f && m[x][0] <= wmax && m[x][1] >= 0.0f && m[x][1] <= hmax;
     }
   }
@@ -185,7 +202,23 @@ void EgoBackground::update_label_index() {
   for (int y = 0; y < img.height; ++y) {
     const cv::Vec2f* m = image_to_canvas_.ptr<cv::Vec2f>(y);
     int* out = label_index_.ptr<int>(y);
-    for (int x = 0; x < img.width; ++x) {
+    int x = 0;
+#if CV_SIMD128
+    // 4 pixels at a time; the index is computed in float (exact below 2^24 canvas pixels).
+    const cv::v_float32x4 v_cw = cv::v_setall_f32(static_cast<float>(cw));
+    const cv::v_float32x4 v_ch = cv::v_setall_f32(static_cast<float>(ch));
+    const cv::v_float32x4 v_zero = cv::v_setzero_f32();
+    for (; x + 4 <= img.width; x += 4) {
+      cv::v_float32x4 mu, mv;
+      cv::v_load_deinterleave(reinterpret_cast<const float*>(m + x), mu, mv);
+      const cv::v_float32x4 u = cv::v_cvt_f32(cv::v_round(mu)), v = cv::v_cvt_f32(cv::v_round(mv));
+      const cv::v_float32x4 inside = (u >= v_zero) & (u < v_cw) & (v >= v_zero) & (v < v_ch);
+      const cv::v_int32x4 index = cv::v_round(v * v_cw + u);
+      cv::v_store(out + x, cv::v_select(cv::v_reinterpret_as_s32(inside), index,
+                                        cv::v_setall_s32(-1)));
+    }
+#endif
+    for (; x < img.width; ++x) {
       // Rounded as cv::remap(INTER_NEAREST) rounds a float map.
       const int u = cvRound(m[x][0]), v = cvRound(m[x][1]);
       out[x] = (u >= 0 && u < cw && v >= 0 && v < ch) ? v * cw + u : -1;
