@@ -27,7 +27,7 @@ constexpr double kAmbiguityMargin = 0.04;  // ... and be this much lower in NCC
 // (along the straight segment) dips this far below it; else it is a ripple on the best peak's
 // ridge (a texture with a dominant gradient), not a repeated structure.
 constexpr double kValleyDepth = 0.02;
-constexpr int kMaxPeakCandidates = 64;  // local maxima examined for the ambiguity test
+constexpr int kMaxPeakCandidates = 64;     // local maxima examined for the ambiguity test
 constexpr double kRewriteIntervalS = 0.5;  // set-points sent again while an axis is not at rest
 
 std::string deg(double rad) {
@@ -610,8 +610,8 @@ std::optional<PairRecord> PairMeasurer::measure(const cv::Mat& master_grey,
       best_coarse = std::max(best_coarse, l.coarse_ncc);
       any_ambiguous = any_ambiguous || l.ambiguous;
       if (!l.ok) continue;
-      const bool better = !best.ok || l.ncc > best.ncc ||
-                          (l.ncc == best.ncc && l.coarse_ncc > best.coarse_ncc);
+      const bool better =
+          !best.ok || l.ncc > best.ncc || (l.ncc == best.ncc && l.coarse_ncc > best.coarse_ncc);
       if (better) {
         best = l;
         best_warp = warp;
@@ -803,8 +803,9 @@ PairsFile read_pairs_file(const std::string& path) {
       r.c.quality = p.value("quality", 1.0);
       r.c.point_id = p.value("point_id", -1);
       r.iterations = p.value("iterations", 0);
-      r.warp = p.value("warp", std::string("rotation")) == "ground_plane" ? TemplateWarp::kGroundPlane
-                                                                          : TemplateWarp::kRotation;
+      r.warp = p.value("warp", std::string("rotation")) == "ground_plane"
+                   ? TemplateWarp::kGroundPlane
+                   : TemplateWarp::kRotation;
       r.first_offset_px = p.value("first_offset_px", 0.0);
       r.seconds = p.value("seconds", 0.0);
       if (!r.c.master_pixel.allFinite() || !r.c.slave_offset_px.allFinite() ||

@@ -7,7 +7,8 @@
 // of a grid over the image); for each, the slave is pointed with the best current model (nominal
 // kinematics + survey + a running correction learnt from the pairs so far), then the master patch,
 // warped by the local master<-slave pixel map (the focal-length ratio, rotation and perspective of
-// the current model), is found in the slave image by normalised cross-correlation (coarse at the
+// the current model; for the ground also the ground plane's parallax: both warps are tried and the
+// better match kept), is found in the slave image by normalised cross-correlation (coarse at the
 // master's scale over the whole slave image, fine at the slave's scale); the slave is re-pointed
 // until the offset from its principal point is below tolerance. Recorded per correspondence:
 // master encoder angles, master pixel, slave encoder angles, residual offset, zoom, quality (NCC).
