@@ -3,10 +3,6 @@
 // ground truth (sim/sequence) and on the real street footage (speed only), and the slave locator on
 // synthetic slave views. One thread (cv::setNumThreads(1)); timing after >= 100 warm-up frames;
 // ms per frame normalised to 1 MP. See docs/tracking.md for every metric's definition.
-#include <opencv2/core.hpp>
-#include <opencv2/imgproc.hpp>
-#include <opencv2/videoio.hpp>
-
 #include <time.h>
 
 #include <algorithm>
@@ -15,6 +11,9 @@
 #include <cstdlib>
 #include <filesystem>
 #include <map>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
 #include <optional>
 #include <set>
 #include <string>
@@ -304,7 +303,7 @@ json stage_profile(const std::vector<StoredFrame>& frames, const core::CameraMod
   tracking::Detector detector(camera, frames.front().f.image.size(), tracking::PixelFormat::kMono8,
                               options);
   tracking::Tracker tracker(tracking::TrackerOptions{});
-  constexpr const char* kStages[] = {"input", "maps", "warp", "model", "labels",
+  constexpr const char* kStages[] = {"input",   "maps",  "warp",    "model", "labels",
                                      "cleanup", "blobs", "tracker", "total"};
   constexpr size_t kN = std::size(kStages);
   std::vector<std::array<double, kN>> still, moving;
@@ -320,9 +319,9 @@ json stage_profile(const std::vector<StoredFrame>& frames, const core::CameraMod
     if (static_cast<int>(i) < warmup) continue;
     const tracking::DetectorStageCpu& st = detector.stage_cpu();
     const auto ms = [](std::int64_t ns) { return 1e-6 * static_cast<double>(ns); };
-    const std::array<double, kN> row = {ms(st.input_ns),  ms(st.maps_ns),   ms(st.warp_ns),
-                                        ms(st.model_ns),  ms(st.labels_ns), ms(st.cleanup_ns),
-                                        ms(st.blobs_ns),  t2 - t1,          t2 - t0};
+    const std::array<double, kN> row = {ms(st.input_ns), ms(st.maps_ns),   ms(st.warp_ns),
+                                        ms(st.model_ns), ms(st.labels_ns), ms(st.cleanup_ns),
+                                        ms(st.blobs_ns), t2 - t1,          t2 - t0};
     (st.maps_rebuilt ? moving : still).push_back(row);
   }
   const auto summarise = [&](const std::vector<std::array<double, kN>>& rows) {
@@ -356,9 +355,12 @@ std::vector<StoredFrame> render_all(const sim::SyntheticSequence& seq, int n) {
 }
 
 json config_json(const Config& c, const std::string& sequence, const Metrics& m, bool accuracy) {
-  json j{{"name", c.name()},      {"scale", c.scale},
-         {"ego_motion", c.ego_motion}, {"sequence", sequence},
-         {"ms_per_frame", m.ms_per_frame}, {"frame_ms_p50", m.frame_ms_p50},
+  json j{{"name", c.name()},
+         {"scale", c.scale},
+         {"ego_motion", c.ego_motion},
+         {"sequence", sequence},
+         {"ms_per_frame", m.ms_per_frame},
+         {"frame_ms_p50", m.frame_ms_p50},
          {"frame_ms_p99", m.frame_ms_p99}};
   j["f_measure"] = accuracy ? opt(m.f_measure) : json(nullptr);
   j["centroid_err_px"] = accuracy ? opt(m.centroid_err_px) : json(nullptr);

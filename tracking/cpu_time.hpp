@@ -16,10 +16,10 @@ inline std::int64_t thread_cpu_ns() {
 
 // Thread CPU time of the stages of one master frame (ns), filled only when profiling is on.
 struct DetectorStageCpu {
-  std::int64_t input_ns = 0;    // raw frame -> working grey (resize / Bayer greens)
-  std::int64_t maps_ns = 0;     // ego-motion maps rebuilt (moving master) or converted to fixed point
-  std::int64_t warp_ns = 0;     // working grey -> canvas (remap)
-  std::int64_t model_ns = 0;    // gain estimate + per-pixel classification and learning
+  std::int64_t input_ns = 0;  // raw frame -> working grey (resize / Bayer greens)
+  std::int64_t maps_ns = 0;   // ego-motion maps rebuilt (moving master) or converted to fixed point
+  std::int64_t warp_ns = 0;   // working grey -> canvas (remap)
+  std::int64_t model_ns = 0;  // gain estimate + per-pixel classification and learning
   std::int64_t labels_ns = 0;   // canvas labels -> image (remap)
   std::int64_t cleanup_ns = 0;  // foreground compare, opening, closing
   std::int64_t blobs_ns = 0;    // connected components, size limits, detections, blob mask

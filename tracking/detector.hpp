@@ -96,8 +96,8 @@ class Detector {
   double min_area_ = 0.0, max_area_ = 0.0;  // working pixels
   cv::Mat gray_, raw_labels_, fg_, blob_mask_;
   RunComponents components_;
-  std::vector<int> accepted_;        // component indices kept this frame
-  std::vector<std::uint8_t> keep_;   // per component: painted into blob_mask_
+  std::vector<int> accepted_;       // component indices kept this frame
+  std::vector<std::uint8_t> keep_;  // per component: painted into blob_mask_
   cv::Mat open_kernel_, close_kernel_;
   std::vector<Detection> detections_;
   EgoBackground* ego_ = nullptr;  // background_ when it is ours (stage profile)

@@ -214,8 +214,8 @@ void EgoBackground::update_label_index() {
       const cv::v_float32x4 u = cv::v_cvt_f32(cv::v_round(mu)), v = cv::v_cvt_f32(cv::v_round(mv));
       const cv::v_float32x4 inside = (u >= v_zero) & (u < v_cw) & (v >= v_zero) & (v < v_ch);
       const cv::v_int32x4 index = cv::v_round(v * v_cw + u);
-      cv::v_store(out + x, cv::v_select(cv::v_reinterpret_as_s32(inside), index,
-                                        cv::v_setall_s32(-1)));
+      cv::v_store(out + x,
+                  cv::v_select(cv::v_reinterpret_as_s32(inside), index, cv::v_setall_s32(-1)));
     }
 #endif
     for (; x < img.width; ++x) {
@@ -389,8 +389,8 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
     std::copy(m, m + rw, old + 1);
     old[0] = roi_.x > 0 ? m[-1] : m[0];
     old[rw + 1] = roi_.x + rw < cw ? m[rw] : m[rw - 1];
-    const float* m_up = y > 0 ? row_up_old_.data() + 1
-                              : (cy > 0 ? mean_.ptr<float>(cy - 1) + roi_.x : old + 1);
+    const float* m_up =
+        y > 0 ? row_up_old_.data() + 1 : (cy > 0 ? mean_.ptr<float>(cy - 1) + roi_.x : old + 1);
     const float* m_dn = mean_.ptr<float>(std::min(cy + 1, ch - 1)) + roi_.x;
     int x = 0;
 #if CV_SIMD128
@@ -410,11 +410,12 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
         cv::v_int32x4 unknown_q[4], fg_q[4];
         for (int k = 0; k < 4; ++k) {
           const int i = x + 4 * k;
-          const cv::v_float32x4 in = cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(w + i)));
-          const cv::v_float32x4 age = cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(a + i)));
-          const cv::v_float32x4 valid =
-              cv::v_reinterpret_as_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(ok + i)) !=
-                                       cv::v_setzero_s32());
+          const cv::v_float32x4 in =
+              cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(w + i)));
+          const cv::v_float32x4 age =
+              cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(a + i)));
+          const cv::v_float32x4 valid = cv::v_reinterpret_as_f32(
+              cv::v_reinterpret_as_s32(cv::v_load_expand_q(ok + i)) != cv::v_setzero_s32());
           const cv::v_float32x4 mean = cv::v_load(m + i), var_in = cv::v_load(s2 + i);
           const cv::v_float32x4 young = age < v_min_age;
           // Bootstrap (young): plain average of the first samples.
@@ -430,7 +431,8 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
           const cv::v_float32x4 fg = (d2 > v_k2 * var) & (d2 > v_min_d2);
           const cv::v_float32x4 rate = cv::v_select(fg, v_alpha_fg, v_alpha);
           const cv::v_float32x4 learnt_mean = mean + rate * (in - mean);
-          const cv::v_float32x4 learnt_var = cv::v_select(fg, var_in, var_in + v_alpha * (d2 - var_in));
+          const cv::v_float32x4 learnt_var =
+              cv::v_select(fg, var_in, var_in + v_alpha * (d2 - var_in));
           const cv::v_float32x4 new_mean = cv::v_select(young, boot_mean, learnt_mean);
           const cv::v_float32x4 new_var = cv::v_select(young, v_init_var, learnt_var);
           cv::v_store(m + i, cv::v_select(valid, new_mean, mean));
@@ -438,8 +440,8 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
           unknown_q[k] = cv::v_reinterpret_as_s32(~valid | young);
           fg_q[k] = cv::v_reinterpret_as_s32(valid & ~young & fg);
         }
-        const cv::v_uint8x16 unknown = cv::v_reinterpret_as_u8(
-            cv::v_pack(cv::v_pack(unknown_q[0], unknown_q[1]), cv::v_pack(unknown_q[2], unknown_q[3])));
+        const cv::v_uint8x16 unknown = cv::v_reinterpret_as_u8(cv::v_pack(
+            cv::v_pack(unknown_q[0], unknown_q[1]), cv::v_pack(unknown_q[2], unknown_q[3])));
         const cv::v_uint8x16 fg = cv::v_reinterpret_as_u8(
             cv::v_pack(cv::v_pack(fg_q[0], fg_q[1]), cv::v_pack(fg_q[2], fg_q[3])));
         cv::v_store(lab + x, cv::v_select(unknown, v_unknown, cv::v_select(fg, v_fg, v_bg)));

@@ -102,7 +102,8 @@ void RunComponents::paint(const std::vector<std::uint8_t>& keep, std::uint8_t va
     const int c = component_[i];
     if (c >= static_cast<int>(keep.size()) || keep[c] == 0) continue;
     const Run& run = runs_[i];
-    std::memset(out->ptr<std::uint8_t>(run.y) + run.x0, value, static_cast<size_t>(run.x1 - run.x0));
+    std::memset(out->ptr<std::uint8_t>(run.y) + run.x0, value,
+                static_cast<size_t>(run.x1 - run.x0));
   }
 }
 

@@ -13,9 +13,9 @@
 namespace ptz::tracking {
 
 struct ComponentStats {
-  int area = 0;                        // pixels
-  int left = 0, top = 0;               // bounding box, inclusive
-  int right = 0, bottom = 0;           // bounding box, inclusive
+  int area = 0;                               // pixels
+  int left = 0, top = 0;                      // bounding box, inclusive
+  int right = 0, bottom = 0;                  // bounding box, inclusive
   double centroid_x = 0.0, centroid_y = 0.0;  // mean pixel position
   int width() const { return right - left + 1; }
   int height() const { return bottom - top + 1; }
