@@ -273,9 +273,74 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
 
   // Taken as ENU (what the daemon's azimuths, positions and lat/lon assume): right only when the
   // fit was given a heading (--landmark); otherwise off by the master's pan zero and level.
-  j["world_frame"] = {{"master_ray_error_mrad",
-                       {{"rms", rays ? std::sqrt(world_sum2 / rays) * 1e3 : 0.0},
-                        {"max", world_worst * 1e3}}}};
+  // Positions relative to the master's pan/tilt axis intersection (the fit's origin).
+  {
+    const Eigen::Vector3d origin = master_te.world_from_base().translation();
+    double bore_worst = 0, bore_sum2 = 0, centre_worst = 0;
+    int bores = 0;
+    for (double pan = -0.8; pan <= 2.2; pan += 0.3) {
+      for (double tilt : {-0.2, -0.1, 0.0, 0.1}) {
+        const core::JointAngles js{pan, tilt};
+        const Eigen::Isometry3d fitted_cam = fit.slave.world_from_camera(js);
+        const Eigen::Isometry3d true_cam = slave_te.world_from_camera(js);
+        const Eigen::Vector3d a = fitted_cam.linear().col(2), t = true_cam.linear().col(2);
+        const double err = std::atan2(a.cross(t).norm(), a.dot(t));
+        bore_worst = std::max(bore_worst, err);
+        bore_sum2 += err * err;
+        ++bores;
+        centre_worst = std::max(
+            centre_worst, (fitted_cam.translation() - (true_cam.translation() - origin)).norm());
+      }
+    }
+    const Eigen::Vector3d base_err = fit.slave.world_from_base().translation() -
+                                     (slave_te.world_from_base().translation() - origin);
+    // The bases' rotations against the truth's in ENU: z of the master's is its pan zero error,
+    // x and y its pan-axis tilt; z of the slave's its pan zero error (camera yaw aside).
+    const Eigen::Vector3d master_rot = rotation_vector(fit.master.world_from_base().linear().transpose() *
+                                                       world_from_f.linear());
+    const Eigen::Vector3d slave_rot = rotation_vector(
+        fit.slave.world_from_base().linear().transpose() *
+        (world_from_f.linear() * f_from_slave_base.linear()));
+    auto mrad = [](const Eigen::Vector3d& v) {
+      return std::vector<double>{v.x() * 1e3, v.y() * 1e3, v.z() * 1e3};
+    };
+    // Azimuth and elevation errors at encoder (0, 0) of the master's image-centre ray and the
+    // slave's boresight: the encoder zero and the camera yaw (pitch) together, which a few
+    // degrees of tilt spread cannot tell apart (and, for the master, the principal point).
+    auto az_el_error = [](const Eigen::Vector3d& fitted_dir, const Eigen::Vector3d& true_dir) {
+      const double az = core::wrap_pi(std::atan2(fitted_dir.x(), fitted_dir.y()) -
+                                      std::atan2(true_dir.x(), true_dir.y()));
+      const double el = std::asin(std::clamp(fitted_dir.z(), -1.0, 1.0)) -
+                        std::asin(std::clamp(true_dir.z(), -1.0, 1.0));
+      return std::vector<double>{az * 1e3, el * 1e3};
+    };
+    const core::JointAngles zero{0.0, 0.0};
+    const Eigen::Vector2d centre_px(0.5 * mc->width, 0.5 * mc->height);
+    const auto fitted_centre = fitted.master_camera().unproject(centre_px);
+    const auto true_centre = true_cam->unproject(centre_px);
+    const Eigen::Vector3d centre_fitted =
+        fitted_centre.ok() ? fitted_centre.dir_in_camera : Eigen::Vector3d::UnitZ();
+    const Eigen::Vector3d centre_true =
+        true_centre.ok() ? true_centre.dir_in_camera : Eigen::Vector3d::UnitZ();
+    j["world_frame"] = {
+        {"master_centre_ray_az_el_error_mrad",
+         az_el_error(fit.master.world_from_camera(zero).linear() * centre_fitted,
+                     master_te.world_from_camera(zero).linear() * centre_true)},
+        {"slave_boresight_az_el_error_mrad",
+         az_el_error(fit.slave.world_from_camera(zero).linear().col(2),
+                     slave_te.world_from_camera(zero).linear().col(2))},
+        {"master_base_rotation_error_mrad", mrad(master_rot)},
+        {"master_pan_zero_error_mrad", master_rot.z() * 1e3},
+        {"slave_base_rotation_error_mrad", mrad(slave_rot)},
+        {"slave_pan_zero_error_mrad", slave_rot.z() * 1e3},
+        {"master_ray_error_mrad",
+         {{"rms", rays ? std::sqrt(world_sum2 / rays) * 1e3 : 0.0}, {"max", world_worst * 1e3}}},
+        {"slave_boresight_error_mrad",
+         {{"rms", std::sqrt(bore_sum2 / bores) * 1e3}, {"max", bore_worst * 1e3}}},
+        {"slave_camera_centre_error_max_mm", centre_worst * 1e3},
+        {"slave_base_position_error_mm", mm(base_err)},
+        {"slave_base_position_error_norm_mm", base_err.norm() * 1e3}};
+  }
 
   // The same comparison after the rotation of the fit's frame that best aligns its master rays
   // with the true ones (Wahba, SVD). The gauge fixes the master's pan zero and pan-axis tilt,
@@ -338,16 +403,31 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
   return j;
 }
 
-std::optional<Eigen::Vector2d> sight_landmark(const sim::Scenario& scenario,
-                                              const core::JointAngles& master,
-                                              const Eigen::Vector3d& enu_m) {
-  const sim::GimbalSpec& g = scenario.master;
+namespace {
+// The kinematics the simulator's images show: the scenario's gimbal with its camera offset zero
+// (static scenery is rendered from the gimbal centre).
+core::GimbalKinematics rendered_kinematics(const sim::GimbalSpec& g) {
   Eigen::Isometry3d wb = Eigen::Isometry3d::Identity();
   wb.translation() = g.position_m;
   wb.linear() = Eigen::AngleAxisd(-g.base_yaw_rad, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   core::GimbalOffsets o = g.offsets;
-  o.camera_offset_m.setZero();  // the images are rendered from the gimbal centre
-  const Eigen::Isometry3d wc = core::GimbalKinematics(wb, o).world_from_camera(master);
+  o.camera_offset_m.setZero();
+  return core::GimbalKinematics(wb, o);
+}
+}  // namespace
+
+std::optional<core::JointAngles> centre_slave_on(const sim::Scenario& scenario,
+                                                 const Eigen::Vector3d& enu_m,
+                                                 const core::JointAngles& near) {
+  const core::InverseResult r = rendered_kinematics(scenario.slave).point_at(enu_m, near);
+  if (!r.ok()) return std::nullopt;
+  return r.joints;
+}
+
+std::optional<Eigen::Vector2d> sight_landmark(const sim::Scenario& scenario,
+                                              const core::JointAngles& master,
+                                              const Eigen::Vector3d& enu_m) {
+  const Eigen::Isometry3d wc = rendered_kinematics(scenario.master).world_from_camera(master);
   const sim::CameraSpec* mc = scenario.camera("master");
   if (mc == nullptr) return std::nullopt;
   const auto cam = sim::CameraRenderer::make_model(*mc, mc->lens.zoom);

@@ -80,5 +80,10 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
 std::optional<Eigen::Vector2d> sight_landmark(const sim::Scenario& scenario,
                                               const core::JointAngles& master,
                                               const Eigen::Vector3d& enu_m);
+// The scenario's slave encoder angles that centre a world (scenario ENU) point in its image (the
+// true rig; the branch nearest `near`); nullopt if the slave cannot point there.
+std::optional<core::JointAngles> centre_slave_on(const sim::Scenario& scenario,
+                                                 const Eigen::Vector3d& enu_m,
+                                                 const core::JointAngles& near);
 
 }  // namespace ptz::calibration

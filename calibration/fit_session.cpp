@@ -137,6 +137,23 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   rig.fit_tangential = true;
   rig.max_iterations = 200;
   rig.min_points = o.min_correspondences;
+  // Landmarks sighted by both gimbals go into the fit as surveyed points (all or none).
+  const bool surveyed = std::any_of(o.landmarks.begin(), o.landmarks.end(),
+                                    [](const LandmarkSighting& l) { return l.slave.has_value(); });
+  for (size_t i = 0; i < o.landmarks.size() && surveyed; ++i) {
+    const LandmarkSighting& l = o.landmarks[i];
+    if (!l.slave) {
+      throw SessionError("fit: --landmark " + std::to_string(i + 1) +
+                         " has no slave sighting: give it for every landmark or for none; " +
+                         calibration_file + " left as it was");
+    }
+    SurveyedPoint p;
+    p.sighting.master = l.master;
+    p.sighting.master_pixel = l.pixel;
+    p.sighting.slave = *l.slave;
+    p.enu_m = l.enu_m;
+    rig.surveyed_points.push_back(p);
+  }
 
   // Scene: depth or one plane, by measurement (ranges triangulated by a depth fit).
   bool depth = o.scene == "depth";
@@ -231,7 +248,17 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   nlohmann::json heading_json = {
       {"mode", "none"},
       {"frame", "master base (no north: azimuths are off by the master's pan zero; give --landmark)"}};
-  if (!o.landmarks.empty()) {
+  if (surveyed) {
+    if (!cal.rig_model) {
+      throw SessionError("fit: --landmark needs a RigModel, and none was fitted; " +
+                         calibration_file + " left as it was");
+    }
+    heading_json = {{"mode", "surveyed points in the fit"},
+                    {"frame", "ENU around the rig's surveyed point"},
+                    {"landmarks", o.landmarks.size()},
+                    {"landmark_error_after_mrad",
+                     landmark_ray_errors_mrad(*cal.rig_model, o.landmarks)}};
+  } else if (!o.landmarks.empty()) {
     if (!cal.rig_model) {
       throw SessionError("fit: --landmark needs a RigModel, and none was fitted; " +
                          calibration_file + " left as it was");

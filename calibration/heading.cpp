@@ -38,18 +38,38 @@ Eigen::Matrix3d yaw(double a) { return Eigen::AngleAxisd(a, Eigen::Vector3d::Uni
 }  // namespace
 
 LandmarkSighting parse_landmark(const std::string& text) {
-  const size_t a = text.find('@'), b = text.find('@', a == std::string::npos ? a : a + 1);
-  if (a == std::string::npos || b == std::string::npos || text.find('@', b + 1) != std::string::npos) {
-    throw SessionError("--landmark " + text + ": expected E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX");
+  std::vector<std::string> parts;
+  std::stringstream ss(text);
+  std::string part;
+  while (std::getline(ss, part, '@')) parts.push_back(part);
+  if (parts.size() != 3 && parts.size() != 4) {
+    throw SessionError("--landmark " + text +
+                       ": expected E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX[@SLAVE_PAN_DEG,SLAVE_TILT_DEG]");
   }
-  const auto enu = numbers("E,N,U", text.substr(0, a), 3, text);
-  const auto joints = numbers("PAN_DEG,TILT_DEG", text.substr(a + 1, b - a - 1), 2, text);
-  const auto px = numbers("U_PX,V_PX", text.substr(b + 1), 2, text);
+  const auto enu = numbers("E,N,U", parts[0], 3, text);
+  const auto joints = numbers("PAN_DEG,TILT_DEG", parts[1], 2, text);
+  const auto px = numbers("U_PX,V_PX", parts[2], 2, text);
   LandmarkSighting s;
   s.enu_m = {enu[0], enu[1], enu[2]};
   s.master = {core::deg_to_rad(joints[0]), core::deg_to_rad(joints[1])};
   s.pixel = {px[0], px[1]};
+  if (parts.size() == 4) {
+    const auto slave = numbers("SLAVE_PAN_DEG,SLAVE_TILT_DEG", parts[3], 2, text);
+    s.slave = core::JointAngles{core::deg_to_rad(slave[0]), core::deg_to_rad(slave[1])};
+  }
   return s;
+}
+
+std::vector<double> landmark_ray_errors_mrad(const core::RigModel& model,
+                                             std::span<const LandmarkSighting> landmarks) {
+  std::vector<double> out;
+  for (const LandmarkSighting& l : landmarks) {
+    Eigen::Vector3d origin, dir;
+    out.push_back(model.master_ray(l.master, l.pixel, &origin, &dir)
+                      ? core::angle_between(dir, l.enu_m - origin) * 1e3
+                      : std::nan(""));
+  }
+  return out;
 }
 
 HeadingFit fit_heading(const core::RigModel& fitted, std::span<const LandmarkSighting> landmarks) {

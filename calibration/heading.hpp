@@ -21,15 +21,19 @@ namespace ptz::calibration {
 // Two landmarks closer than this (seen from the master) leave the rotation about them free.
 constexpr double kMinLandmarkSeparationRad = 0.0873;  // 5 deg
 
-// A surveyed point and where the master saw it.
+// A surveyed point and where the master saw it; optionally the slave's encoder angles with the
+// point centred in its image. Sighted by both, the point goes into the rig fit
+// (RigFitOptions::surveyed_points), where it also fixes the slave; by the master only, it gives
+// the fitted rig its heading afterwards (fit_heading).
 struct LandmarkSighting {
-  Eigen::Vector3d enu_m = Eigen::Vector3d::Zero();  // ENU from the rig's surveyed point (master base)
+  Eigen::Vector3d enu_m = Eigen::Vector3d::Zero();  // ENU from the master's pan/tilt axis intersection
   core::JointAngles master;                          // master encoder angles of the sighting
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();   // landmark's master pixel
+  std::optional<core::JointAngles> slave;            // slave encoder angles, point centred
 };
 
-// Parses "E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX" (metres, degrees, pixels). Throws SessionError
-// naming the text and what is wrong.
+// Parses "E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX[@SLAVE_PAN_DEG,SLAVE_TILT_DEG]" (metres, degrees,
+// pixels). Throws SessionError naming the text and what is wrong.
 LandmarkSighting parse_landmark(const std::string& text);
 
 struct HeadingFit {
@@ -42,6 +46,11 @@ struct HeadingFit {
 // Throws SessionError (naming the landmark) when a sighting's pixel does not unproject, a landmark
 // sits at the master, or two or more landmarks are too close together for a rotation.
 HeadingFit fit_heading(const core::RigModel& fitted, std::span<const LandmarkSighting> landmarks);
+
+// Angle between each landmark's master ray through `model` and the direction from the ray's
+// origin to the landmark (mrad); NaN where the pixel does not unproject.
+std::vector<double> landmark_ray_errors_mrad(const core::RigModel& model,
+                                             std::span<const LandmarkSighting> landmarks);
 
 // `fitted` with both gimbal bases (and its plane) rotated into the world frame. `world_plane`,
 // when given, replaces the plane: a ground plane defined by the master's height is level in the

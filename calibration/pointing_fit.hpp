@@ -94,6 +94,13 @@ struct PlaneOrientationPrior {
   double sigma_rad = 0.0175;
 };
 
+// A surveyed point (ENU from the master's pan/tilt axis intersection, metres) sighted by both
+// gimbals: the master pixel at its encoder angles, and the slave centred on it.
+struct SurveyedPoint {
+  Correspondence sighting;
+  Eigen::Vector3d enu_m = Eigen::Vector3d::Zero();
+};
+
 struct RigFitOptions {
   // Nominal master camera (datasheet focal length, centred principal point, zero distortion):
   // the starting point, and the image size.
@@ -144,7 +151,15 @@ struct RigFitOptions {
   // is level. Off (nullopt) by default: the fit then leaves the orientation to the data.
   std::optional<PlaneOrientationPrior> plane_orientation_prior;
   // Plane used by the model when no range is given; default: the fitted calibration plane.
+  // With surveyed points it is taken as given in ENU (level ground), else in the fit's frame.
   std::optional<core::Plane> ground_plane;
+  // Surveyed points sighted by both gimbals: each adds its two sightings and ties its point to
+  // the survey (survey_sigma_m per axis) through a free rotation of the fit's frame into ENU.
+  // Far features leave the slave's rotation, position and camera offsets to the depths they
+  // trade with; a surveyed point has no free depth. With them the model comes out in ENU (both
+  // bases rotated by the fitted rotation); without, in the master base frame.
+  std::vector<SurveyedPoint> surveyed_points;
+  double survey_sigma_m = 0.005;
   void check() const;
 };
 
@@ -156,6 +171,10 @@ struct RigFitResult : FitResult<core::RigModel> {
   // The start the solution came from ("plain" or "staged", rig_fit.cpp) and both final costs.
   std::string start;
   std::array<double, 2> start_costs{};
+  // ENU from the fit's frame (identity without surveyed points) and each surveyed point's
+  // distance from its fitted point (m).
+  Eigen::Matrix3d world_from_fit = Eigen::Matrix3d::Identity();
+  std::vector<double> survey_residuals_m;
 };
 
 RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOptions& options);

@@ -131,6 +131,19 @@ struct PlaneOrientationCost {
   }
 };
 
+// A surveyed point: the fitted point rotated into ENU against the survey (m / sigma).
+struct SurveyTieCost {
+  Eigen::Vector3d enu;
+  double inv_sigma;
+  template <typename T>
+  bool operator()(const T* q, const T* point, T* res) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> world_from_fit(q);
+    const Vector3T<T> p = world_from_fit * Vector3T<T>(point[0], point[1], point[2]);
+    for (int i = 0; i < 3; ++i) res[i] = (p[i] - T(enu[i])) * T(inv_sigma);
+    return true;
+  }
+};
+
 // Prior on the free gimbal offsets.
 struct OffsetPrior {
   double mean[kOffsets];
@@ -234,6 +247,7 @@ struct FitState {
   double slave_q[4] = {0, 0, 0, 1};  // Eigen order x, y, z, w
   double slave_t[3] = {};
   double plane_w[3] = {};
+  double world_q[4] = {0, 0, 0, 1};  // ENU from the fit's frame (surveyed points only)
   std::vector<Eigen::Vector3d> points;
   ceres::Solver::Summary summary;
 };
@@ -273,11 +287,12 @@ Eigen::Vector2d slave_offset_normalised(const Correspondence& c, const RigFitOpt
 // The data and the guess every start shares. The priors are centred on the guess, so each start
 // solves the same problem and their final costs compare.
 struct FitProblem {
-  std::span<const Correspondence> data;
+  std::span<const Correspondence> data;  // the correspondences, then the surveyed sightings
   const RigFitOptions& o;
   std::vector<size_t> block_of;
   double fpx;
   const FitState& guess;
+  size_t first_surveyed;  // data[first_surveyed + i] is o.surveyed_points[i]'s sighting
   // Correspondences whose point starts behind a camera (a wrong triangulation) would stop Ceres at
   // its first evaluation: left out, with their whole shared-point group.
   std::vector<char> usable = usable_blocks();
@@ -325,6 +340,14 @@ void solve(const FitProblem& fp, const HeldFixed& held, FitState* s) {
     }
   }
   problem.SetManifold(s->slave_q, new ceres::EigenQuaternionManifold);
+  for (size_t i = 0; i < o.surveyed_points.size(); ++i) {
+    const size_t k = fp.first_surveyed + i;
+    if (!fp.usable[block_of[k]]) continue;
+    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<SurveyTieCost, 3, 4, 3>(
+                                 new SurveyTieCost{o.surveyed_points[i].enu_m, 1.0 / o.survey_sigma_m}),
+                             nullptr, s->world_q, s->points[k].data());
+  }
+  if (!o.surveyed_points.empty()) problem.SetManifold(s->world_q, new ceres::EigenQuaternionManifold);
   if (o.plane_distance_prior_m && o.plane_residuals) {
     problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneDistancePrior, 1, 3>(
                                  new PlaneDistancePrior{*o.plane_distance_prior_m,
@@ -449,6 +472,15 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
     result.error = err;
     return result;
   }
+  // The surveyed points' sightings join the correspondences, each a point of its own.
+  const std::span<const Correspondence> measured = data;
+  std::vector<Correspondence> with_survey(data.begin(), data.end());
+  for (const SurveyedPoint& p : o.surveyed_points) {
+    with_survey.push_back(p.sighting);
+    with_survey.back().point_id = -1;
+  }
+  const size_t first_surveyed = measured.size();
+  data = with_survey;
 
   // ---- parameters and their starting values
   double intr[kIntrinsics] = {o.master_pinhole_guess.fx, o.master_pinhole_guess.fy,
@@ -537,6 +569,10 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
       points[k] = init[k].allFinite() ? init[k] : master_d[k] * centroid.norm();
     }
   }
+  // Surveyed points start at the survey (the fit's frame starts as ENU).
+  for (size_t i = 0; i < o.surveyed_points.size(); ++i) {
+    points[first_surveyed + i] = o.surveyed_points[i].enu_m;
+  }
 
   // ---- solve, from more than one start
   FitState guess;
@@ -547,7 +583,7 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
   std::copy(slave_t, slave_t + 3, guess.slave_t);
   std::copy(plane_w, plane_w + 3, guess.plane_w);
   guess.points = points;
-  const FitProblem fp{data, o, shared_point_blocks(data), fpx, guess};
+  const FitProblem fp{data, o, shared_point_blocks(data), fpx, guess, first_surveyed};
   // Far points leave the camera centres, the camera yaw and the principal point nearly free
   // (docs/pointing-map.md, "Two starts"); from the plain start the solver can settle with them
   // far off (camera centres 0.3 m from the tilt axis, cost 10x the true solution's). The staged
@@ -576,6 +612,11 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
   std::copy(best.slave_q, best.slave_q + 4, slave_q);
   std::copy(best.slave_t, best.slave_t + 3, slave_t);
   std::copy(best.plane_w, best.plane_w + 3, plane_w);
+  const Eigen::Matrix3d world_from_fit =
+      Eigen::Quaterniond(best.world_q[3], best.world_q[0], best.world_q[1], best.world_q[2])
+          .normalized()
+          .toRotationMatrix();
+  result.world_from_fit = world_from_fit;
   points = best.points;
   const std::vector<size_t>& block_of = fp.block_of;
   const std::vector<char>& usable = fp.usable;
@@ -601,18 +642,26 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
     g.camera_yaw_rad = a[core::kCameraYaw];
     return g;
   };
+  // In ENU when surveyed points gave the rotation (identity otherwise).
+  Eigen::Isometry3d world_from_fit_pose = Eigen::Isometry3d::Identity();
+  world_from_fit_pose.linear() = world_from_fit;
   core::Rig rig;
-  rig.master = core::GimbalKinematics(Eigen::Isometry3d::Identity(), to_offsets(master_off));
+  rig.master = core::GimbalKinematics(world_from_fit_pose, to_offsets(master_off));
   Eigen::Isometry3d world_from_slave_base = Eigen::Isometry3d::Identity();
   world_from_slave_base.linear() =
       Eigen::Quaterniond(slave_q[3], slave_q[0], slave_q[1], slave_q[2]).normalized().toRotationMatrix();
   world_from_slave_base.translation() = Eigen::Vector3d(slave_t[0], slave_t[1], slave_t[2]);
-  rig.slave = core::GimbalKinematics(world_from_slave_base, to_offsets(slave_off));
+  rig.slave = core::GimbalKinematics(world_from_fit_pose * world_from_slave_base,
+                                     to_offsets(slave_off));
   core::Plane plane;
   const Eigen::Vector3d w(plane_w[0], plane_w[1], plane_w[2]);
-  plane.normal = w.normalized();
+  plane.normal = world_from_fit * w.normalized();
   plane.offset_m = 1.0 / w.norm();
   if (o.ground_plane) plane = *o.ground_plane;
+  for (size_t i = 0; i < o.surveyed_points.size(); ++i) {
+    result.survey_residuals_m.push_back(
+        (world_from_fit * points[first_surveyed + i] - o.surveyed_points[i].enu_m).norm());
+  }
 
   // Residual RMS at the solution (unweighted units).
   double sm = 0, ss = 0;
@@ -634,7 +683,7 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
 
   core::RigModel model(rig, camera, plane);
   core::RigErrorModel em;
-  em.on_plane_rms_rad = evaluate_on_correspondences(model, data, fpx, o.offset_use).rms_rad;
+  em.on_plane_rms_rad = evaluate_on_correspondences(model, measured, fpx, o.offset_use).rms_rad;
   em.off_plane_rms_rad = em.on_plane_rms_rad;
   result.map = std::make_shared<core::RigModel>(rig, camera, plane, em);
   result.fit_ms =

@@ -3,12 +3,14 @@
 // fitted frame is the master base frame, 14 mrad (the master's pan zero, 0.8 deg) and a few mrad
 // of level off ENU; with two landmarks sighted through the true master (what an operator measures
 // pointing the master at them) the fitted master's rays agree with the true ones in ENU to the
-// fit's own error. Also: the calibration file keeps the rotated rig, and bad landmarks are refused
-// without touching an existing calibration file.
+// fit's own error. Landmarks sighted by both gimbals go into the fit as surveyed points and fix
+// the slave as well. Also: the calibration file keeps the rotated rig, and bad landmarks are
+// refused without touching an existing calibration file.
 #include <gtest/gtest.h>
 
 #include <filesystem>
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include "calibration/app_sim_devices.hpp"
@@ -34,7 +36,7 @@ sim::Scenario scenario() {
 // base, the fit's origin.
 LandmarkSighting sight(const sim::Scenario& s, const Eigen::Vector3d& world_m) {
   const sim::CameraSpec* mc = s.camera("master");
-  for (double pan_deg = -80; pan_deg <= 80; pan_deg += 2) {
+  for (double pan_deg = -178; pan_deg <= 180; pan_deg += 2) {
     const core::JointAngles j{core::deg_to_rad(pan_deg), core::deg_to_rad(-2.0)};
     const auto px = sight_landmark(s, j, world_m);
     if (px && std::abs(px->x() / mc->width - 0.5) < 0.25 && std::abs(px->y() / mc->height - 0.5) < 0.25) {
@@ -91,6 +93,58 @@ TEST(HeadingSession, TwoLandmarksPutTheFittedRigIntoEnu) {
   ASSERT_NE(rig, nullptr);
   EXPECT_NEAR(world_ray_rms(compare_with_scenario(*rig, s)), with, 1e-6);
   fs::remove_all(temp_dir("none"));
+  fs::remove_all(o.out_dir);
+}
+
+// Surveyed points sighted by both gimbals, with the errors a real survey and sighting have: the
+// survey 5 mm per axis, the master pixel 0.3 px, the slave centred to 0.05 mrad.
+std::vector<LandmarkSighting> surveyed(const sim::Scenario& s,
+                                       const std::vector<Eigen::Vector3d>& world_points) {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> survey(0.0, 0.005), pixel(0.0, 0.3), centring(0.0, 5e-5);
+  std::vector<LandmarkSighting> out;
+  for (const Eigen::Vector3d& w : world_points) {
+    LandmarkSighting l = sight(s, w);
+    const auto slave = centre_slave_on(s, w, l.master);
+    EXPECT_TRUE(slave.has_value()) << w.transpose();
+    if (!slave) continue;
+    l.slave = core::JointAngles{slave->pan_rad + centring(rng), slave->tilt_rad + centring(rng)};
+    l.pixel += Eigen::Vector2d(pixel(rng), pixel(rng));
+    l.enu_m += Eigen::Vector3d(survey(rng), survey(rng), survey(rng));
+    out.push_back(l);
+  }
+  return out;
+}
+
+TEST(HeadingSession, SurveyedPointsSightedByBothGimbalsFixTheSlave) {
+  const sim::Scenario s = scenario();
+  FitSessionOptions o;
+  o.pairs_file = kPairs;
+  o.out_dir = temp_dir("surveyed_none");
+  const FitSessionResult plain = run_fit_session(o);
+  const nlohmann::json before = compare_with_scenario(*plain.calibration.rig_model, s);
+  o.out_dir = temp_dir("surveyed");
+  o.landmarks = surveyed(s, {{20, 35, 2}, {-60, 90, 5}, {150, 150, 10}, {300, -50, 20}});
+  ASSERT_EQ(o.landmarks.size(), 4u);
+  const FitSessionResult r = run_fit_session(o);
+  const nlohmann::json after = compare_with_scenario(*r.calibration.rig_model, s);
+  std::printf("without surveyed points: %s\nwith: %s\nheading %s\n",
+              before["world_frame"].dump().c_str(), after["world_frame"].dump().c_str(),
+              r.report["heading"].dump().c_str());
+  const nlohmann::json& w0 = before["world_frame"];
+  const nlohmann::json& w = after["world_frame"];
+  // Without them the frame is off ENU by the master's pan zero (14 mrad) and the slave's far
+  // features leave it mrad off; with them both gimbals' pointing comes out in ENU.
+  EXPECT_GT(std::abs(w0["master_centre_ray_az_el_error_mrad"][0].get<double>()), 5.0);
+  EXPECT_GT(w0["slave_boresight_error_mrad"]["rms"].get<double>(), 5.0);
+  for (const char* k : {"master_centre_ray_az_el_error_mrad", "slave_boresight_az_el_error_mrad"}) {
+    for (int i = 0; i < 2; ++i) EXPECT_LT(std::abs(w[k][i].get<double>()), 0.3) << k << " " << i;
+  }
+  EXPECT_LT(w["master_ray_error_mrad"]["rms"].get<double>(), 1.0);
+  EXPECT_LT(w["slave_boresight_error_mrad"]["rms"].get<double>(), 0.3);
+  EXPECT_LT(w["slave_base_position_error_norm_mm"].get<double>(), 10.0);
+  EXPECT_EQ(r.report["heading"]["mode"], "surveyed points in the fit");
+  fs::remove_all(temp_dir("surveyed_none"));
   fs::remove_all(o.out_dir);
 }
 

@@ -36,7 +36,7 @@ LandmarkSighting sight(const core::RigModel& truth, const core::JointAngles& joi
   const Eigen::Isometry3d wc = truth.rig().master.world_from_camera(joints);
   const auto px = truth.master_camera().project(wc.inverse() * enu);
   EXPECT_TRUE(px.has_value());
-  return {enu, joints, px.value_or(Eigen::Vector2d::Zero())};
+  return {enu, joints, px.value_or(Eigen::Vector2d::Zero()), std::nullopt};
 }
 
 double angle_of(const Eigen::Matrix3d& r) { return Eigen::AngleAxisd(r).angle(); }
@@ -95,10 +95,16 @@ TEST(Heading, BadInputNamesWhatIsWrong) {
   EXPECT_NE(message("60,380,x@10.5,-2@640,400").find("'x'"), std::string::npos);
   EXPECT_NE(message("60,380,-8").find("expected E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX"),
             std::string::npos);
-  EXPECT_NE(message("1,2,3@4,5@6,7@8").find("expected"), std::string::npos);
+  EXPECT_NE(message("1,2,3@4,5@6,7@8,9@10").find("expected"), std::string::npos);
+  EXPECT_NE(message("1,2,3@4,5@6,7@8").find("SLAVE_PAN_DEG,SLAVE_TILT_DEG needs 2"),
+            std::string::npos);
+  EXPECT_FALSE(ok.slave.has_value());
+  const LandmarkSighting both = parse_landmark("60,380,-8@10.5,-2@640,400@9.5,-1.5");
+  ASSERT_TRUE(both.slave.has_value());
+  EXPECT_NEAR(both.slave->tilt_rad, core::deg_to_rad(-1.5), 1e-12);
 
   const core::RigModel fitted = rig_with_world(Eigen::Matrix3d::Identity());
-  const LandmarkSighting at_master[] = {{Eigen::Vector3d(0.02, 0.05, 0.3), {0, 0}, {640, 400}}};
+  const LandmarkSighting at_master[] = {{Eigen::Vector3d(0.02, 0.05, 0.3), {0, 0}, {640, 400}, std::nullopt}};
   EXPECT_THROW(fit_heading(fitted, at_master), SessionError);
   EXPECT_THROW(fit_heading(fitted, std::span<const LandmarkSighting>()), SessionError);
 }
