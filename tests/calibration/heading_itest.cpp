@@ -10,7 +10,6 @@
 
 #include <filesystem>
 #include <fstream>
-#include <random>
 #include <sstream>
 
 #include "calibration/app_sim_devices.hpp"
@@ -18,37 +17,20 @@
 #include "calibration/pointing_file.hpp"
 #include "calibration/session_common.hpp"
 #include "core/angles.hpp"
+#include "tests/calibration/landmark_sightings.hpp"
 
 namespace ptz::calibration {
 namespace {
 
 namespace fs = std::filesystem;
+using test_landmarks::sight;
+using test_landmarks::surveyed;
 
 const std::string kPairs =
     std::string(PTZ_SOURCE_DIR) + "/tests/calibration/data/false_minimum_pairs.json";
 
 sim::Scenario scenario() {
   return sim::load_scenario(std::string(PTZ_SIM_SCENARIO_DIR) + "/default.toml");
-}
-
-// Sights a world (scenario ENU) point with the true master: the first master pan (tilt -2 deg)
-// that puts it in the central half of the image; the landmark is given relative to the master
-// base, the fit's origin.
-LandmarkSighting sight(const sim::Scenario& s, const Eigen::Vector3d& world_m) {
-  const sim::CameraSpec* mc = s.camera("master");
-  for (double pan_deg = -178; pan_deg <= 180; pan_deg += 2) {
-    const core::JointAngles j{core::deg_to_rad(pan_deg), core::deg_to_rad(-2.0)};
-    const auto px = sight_landmark(s, j, world_m);
-    if (px && std::abs(px->x() / mc->width - 0.5) < 0.25 && std::abs(px->y() / mc->height - 0.5) < 0.25) {
-      LandmarkSighting l;
-      l.enu_m = world_m - s.master.position_m;
-      l.master = j;
-      l.pixel = *px;
-      return l;
-    }
-  }
-  ADD_FAILURE() << "landmark " << world_m.transpose() << " not seen by the master";
-  return {};
 }
 
 double world_ray_rms(const nlohmann::json& truth) {
@@ -96,26 +78,6 @@ TEST(HeadingSession, TwoLandmarksPutTheFittedRigIntoEnu) {
   fs::remove_all(o.out_dir);
 }
 
-// Surveyed points sighted by both gimbals, with the errors a real survey and sighting have: the
-// survey 5 mm per axis, the master pixel 0.3 px, the slave centred to 0.05 mrad.
-std::vector<LandmarkSighting> surveyed(const sim::Scenario& s,
-                                       const std::vector<Eigen::Vector3d>& world_points) {
-  std::mt19937 rng(7);
-  std::normal_distribution<double> survey(0.0, 0.005), pixel(0.0, 0.3), centring(0.0, 5e-5);
-  std::vector<LandmarkSighting> out;
-  for (const Eigen::Vector3d& w : world_points) {
-    LandmarkSighting l = sight(s, w);
-    const auto slave = centre_slave_on(s, w, l.master);
-    EXPECT_TRUE(slave.has_value()) << w.transpose();
-    if (!slave) continue;
-    l.slave = core::JointAngles{slave->pan_rad + centring(rng), slave->tilt_rad + centring(rng)};
-    l.pixel += Eigen::Vector2d(pixel(rng), pixel(rng));
-    l.enu_m += Eigen::Vector3d(survey(rng), survey(rng), survey(rng));
-    out.push_back(l);
-  }
-  return out;
-}
-
 TEST(HeadingSession, SurveyedPointsSightedByBothGimbalsFixTheSlave) {
   const sim::Scenario s = scenario();
   FitSessionOptions o;
@@ -124,7 +86,7 @@ TEST(HeadingSession, SurveyedPointsSightedByBothGimbalsFixTheSlave) {
   const FitSessionResult plain = run_fit_session(o);
   const nlohmann::json before = compare_with_scenario(*plain.calibration.rig_model, s);
   o.out_dir = temp_dir("surveyed");
-  o.landmarks = surveyed(s, {{20, 35, 2}, {-60, 90, 5}, {150, 150, 10}, {300, -50, 20}});
+  o.landmarks = surveyed(s, test_landmarks::kDefaultScenarioLandmarks);
   ASSERT_EQ(o.landmarks.size(), 4u);
   const FitSessionResult r = run_fit_session(o);
   const nlohmann::json after = compare_with_scenario(*r.calibration.rig_model, s);

@@ -21,6 +21,8 @@
 #include <vector>
 
 #include "daemon/truth_compare.hpp"
+#include "sim/scenario.hpp"
+#include "tests/calibration/landmark_sightings.hpp"
 #include "tests/daemon/e2e_support.hpp"
 
 namespace {
@@ -132,9 +134,20 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
   std::printf("pairs report: %s\n", pairs_report.dump().c_str());
   EXPECT_GE(pairs_report["correspondences"].get<int>(), 12);
   const fs::path fitted = dir / "fit" / "calibration.json";
+  // Four surveyed landmarks sighted by both gimbals (computed through the simulator's true rig
+  // with survey and sighting errors: tests/calibration/landmark_sightings.hpp) give the fit its
+  // frame and the slave its absolute rays (docs/calibration.md, "Heading").
+  std::string landmarks;
+  {
+    const ptz::sim::Scenario scenario = ptz::sim::load_scenario(kCalibrationScenario);
+    for (const auto& l : ptz::calibration::test_landmarks::surveyed(
+             scenario, ptz::calibration::test_landmarks::kDefaultScenarioLandmarks)) {
+      landmarks += " --landmark " + ptz::calibration::test_landmarks::landmark_arg(l);
+    }
+  }
   ASSERT_EQ(run(kBin + "ptztrack-calib fit --pairs " + (dir / "pairs" / "pairs.json").string() +
                 " --out " + (dir / "fit").string() + " --calibration " + fitted.string() +
-                " --truth-scenario " + kCalibrationScenario),
+                " --truth-scenario " + kCalibrationScenario + landmarks),
             0);
   const json fit = json::parse(read_file(dir / "fit" / "report.json"));
   const json& sel = fit["selection"];
@@ -173,14 +186,16 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
       100 * on_fit.score.range_fraction(), 100 * on_truth.score.range_fraction(),
       on_fit.score.time_to_acquire_s(), on_truth.score.time_to_acquire_s());
   // The daemon runs on the fitted file (it holds the RigModel ranging needs) and keeps its
-  // set-points inside the limits. The scored figures are printed, not asserted: the fit's world
-  // frame has no north (the master pan zero is its gauge, 14 mrad in this scenario), so TRACK
-  // directions miss the scorer's 10 mrad truth gate, and on a loaded 2-core machine the truth
-  // calibration's own figures vary run to run (docs/calibration.md, "Daemon on a fitted
+  // set-points inside the limits. With the surveyed landmarks the fitted file is in ENU and its
+  // slave side right, so it ranges: without them 0-24 % of the ranges were within 2 sigma (the
+  // slave pan zero mrad off). The bounds leave room for a loaded 2-core machine, on which the
+  // truth calibration's own figures vary run to run (docs/calibration.md, "Daemon on a fitted
   // calibration").
   EXPECT_EQ(on_fit.summary.value("setpoints_outside_limits", -1), 0);
   EXPECT_EQ(on_fit.summary.value("faults", std::string("?")), "");
   EXPECT_GT(on_fit.summary.value("slave_frames", 0), 0);
+  EXPECT_GE(on_fit.score.range_fraction(), 0.75);
+  EXPECT_GE(on_fit.score.central_fraction(), 0.85);
   if (!::testing::Test::HasFailure()) fs::remove_all(dir);
 }
 
