@@ -137,6 +137,36 @@ core::GimbalOffsets gauge_offsets(core::GimbalOffsets o, bool slave) {
 
 }  // namespace
 
+namespace {
+// The slave's boresight (rms, max) and camera centre (max) errors over its joint range (pan
+// -0.8...2.2 rad, tilt -0.2...0.1 rad), the fitted camera mapped by `fitted_to_ref` and the true
+// one by `true_to_ref` into one frame.
+struct SlaveSweep {
+  double rms_rad = 0, max_rad = 0, centre_max_m = 0;
+  int joints = 0;
+};
+SlaveSweep slave_sweep(const core::GimbalKinematics& fitted, const core::GimbalKinematics& truth,
+                       const Eigen::Isometry3d& fitted_to_ref, const Eigen::Isometry3d& true_to_ref) {
+  SlaveSweep out;
+  double sum2 = 0;
+  for (double pan = -0.8; pan <= 2.2; pan += 0.3) {
+    for (double tilt : {-0.2, -0.1, 0.0, 0.1}) {
+      const core::JointAngles js{pan, tilt};
+      const Eigen::Isometry3d f = fitted_to_ref * fitted.world_from_camera(js);
+      const Eigen::Isometry3d t = true_to_ref * truth.world_from_camera(js);
+      const Eigen::Vector3d a = f.linear().col(2), b = t.linear().col(2);
+      const double err = std::atan2(a.cross(b).norm(), a.dot(b));
+      out.max_rad = std::max(out.max_rad, err);
+      sum2 += err * err;
+      ++out.joints;
+      out.centre_max_m = std::max(out.centre_max_m, (f.translation() - t.translation()).norm());
+    }
+  }
+  out.rms_rad = std::sqrt(sum2 / out.joints);
+  return out;
+}
+}  // namespace
+
 nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Scenario& scenario) {
   auto truth_kin = [&](const sim::GimbalSpec& g) {
     Eigen::Isometry3d wb = Eigen::Isometry3d::Identity();
@@ -276,22 +306,8 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
   // Positions relative to the master's pan/tilt axis intersection (the fit's origin).
   {
     const Eigen::Vector3d origin = master_te.world_from_base().translation();
-    double bore_worst = 0, bore_sum2 = 0, centre_worst = 0;
-    int bores = 0;
-    for (double pan = -0.8; pan <= 2.2; pan += 0.3) {
-      for (double tilt : {-0.2, -0.1, 0.0, 0.1}) {
-        const core::JointAngles js{pan, tilt};
-        const Eigen::Isometry3d fitted_cam = fit.slave.world_from_camera(js);
-        const Eigen::Isometry3d true_cam = slave_te.world_from_camera(js);
-        const Eigen::Vector3d a = fitted_cam.linear().col(2), t = true_cam.linear().col(2);
-        const double err = std::atan2(a.cross(t).norm(), a.dot(t));
-        bore_worst = std::max(bore_worst, err);
-        bore_sum2 += err * err;
-        ++bores;
-        centre_worst = std::max(
-            centre_worst, (fitted_cam.translation() - (true_cam.translation() - origin)).norm());
-      }
-    }
+    const SlaveSweep sweep = slave_sweep(fit.slave, slave_te, Eigen::Isometry3d::Identity(),
+                                         Eigen::Isometry3d(Eigen::Translation3d(-origin)));
     const Eigen::Vector3d base_err = fit.slave.world_from_base().translation() -
                                      (slave_te.world_from_base().translation() - origin);
     // The bases' rotations against the truth's in ENU: z of the master's is its pan zero error,
@@ -335,9 +351,8 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
         {"slave_pan_zero_error_mrad", slave_rot.z() * 1e3},
         {"master_ray_error_mrad",
          {{"rms", rays ? std::sqrt(world_sum2 / rays) * 1e3 : 0.0}, {"max", world_worst * 1e3}}},
-        {"slave_boresight_error_mrad",
-         {{"rms", std::sqrt(bore_sum2 / bores) * 1e3}, {"max", bore_worst * 1e3}}},
-        {"slave_camera_centre_error_max_mm", centre_worst * 1e3},
+        {"slave_boresight_error_mrad", {{"rms", sweep.rms_rad * 1e3}, {"max", sweep.max_rad * 1e3}}},
+        {"slave_camera_centre_error_max_mm", sweep.centre_max_m * 1e3},
         {"slave_base_position_error_mm", mm(base_err)},
         {"slave_base_position_error_norm_mm", base_err.norm() * 1e3}};
   }
@@ -370,22 +385,9 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
         align * fit.slave.world_from_base().translation() - f_from_slave_base.translation();
     // The slave's boresight and camera centre over its joint range (what ranging and pointing
     // use), fitted (aligned) against true in the fit frame.
-    double bore_worst = 0, bore_sum2 = 0, centre_worst = 0;
-    int bores = 0;
-    for (double pan = -0.8; pan <= 2.2; pan += 0.3) {
-      for (double tilt : {-0.2, -0.1, 0.0, 0.1}) {
-        const core::JointAngles js{pan, tilt};
-        const Eigen::Isometry3d fitted_cam = fit.slave.world_from_camera(js);
-        const Eigen::Isometry3d true_cam = world_from_f.inverse() * slave_te.world_from_camera(js);
-        const Eigen::Vector3d a = align * fitted_cam.linear().col(2), t = true_cam.linear().col(2);
-        const double err = std::atan2(a.cross(t).norm(), a.dot(t));
-        bore_worst = std::max(bore_worst, err);
-        bore_sum2 += err * err;
-        ++bores;
-        centre_worst = std::max(
-            centre_worst, (align * fitted_cam.translation() - true_cam.translation()).norm());
-      }
-    }
+    Eigen::Isometry3d align_pose = Eigen::Isometry3d::Identity();
+    align_pose.linear() = align;
+    const SlaveSweep sweep = slave_sweep(fit.slave, slave_te, align_pose, world_from_f.inverse());
     const Eigen::Vector3d frame = rotation_vector(align);
     j["aligned"] = {
         {"frame_rotation_mrad", {frame.x() * 1e3, frame.y() * 1e3, frame.z() * 1e3}},
@@ -397,8 +399,8 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
         {"slave_base_position_error_mm", mm(pos_err)},
         {"slave_base_position_error_norm_mm", pos_err.norm() * 1e3},
         {"slave_boresight_error_mrad",
-         {{"rms", std::sqrt(bore_sum2 / bores) * 1e3}, {"max", bore_worst * 1e3}, {"joints", bores}}},
-        {"slave_camera_centre_error_max_mm", centre_worst * 1e3}};
+         {{"rms", sweep.rms_rad * 1e3}, {"max", sweep.max_rad * 1e3}, {"joints", sweep.joints}}},
+        {"slave_camera_centre_error_max_mm", sweep.centre_max_m * 1e3}};
   }
   return j;
 }

@@ -14,19 +14,14 @@
 #include "calibration/pointing_file.hpp"
 #include "calibration/session_common.hpp"
 #include "calibration/synthetic_rig.hpp"
+#include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string temp_dir(const std::string& name) {
-  const fs::path p =
-      fs::temp_directory_path() / ("ptz_fit_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p.string();
-}
+std::string temp_dir(const std::string& name) { return fresh_temp_dir("ptz_fit_test_", name); }
 
 std::string slurp(const std::string& path) {
   std::ifstream in(path);

@@ -18,6 +18,7 @@
 #include "calibration/session_common.hpp"
 #include "core/angles.hpp"
 #include "tests/calibration/landmark_sightings.hpp"
+#include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {
 namespace {
@@ -37,12 +38,7 @@ double world_ray_rms(const nlohmann::json& truth) {
   return truth["world_frame"]["master_ray_error_mrad"]["rms"].get<double>();
 }
 
-std::string temp_dir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() /
-                     ("ptz_heading_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  return p.string();
-}
+std::string temp_dir(const std::string& name) { return fresh_temp_dir("ptz_heading_", name); }
 
 TEST(HeadingSession, TwoLandmarksPutTheFittedRigIntoEnu) {
   const sim::Scenario s = scenario();

@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "calibration/session_common.hpp"
+#include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {
 namespace {
@@ -18,13 +19,7 @@ namespace fs = std::filesystem;
 
 std::string chessboard_dir() { return std::string(PTZ_SHARED_DATA_DIR) + "/opencv-chessboard"; }
 
-std::string temp_dir(const std::string& name) {
-  const fs::path p =
-      fs::temp_directory_path() / ("ptz_calib_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p.string();
-}
+std::string temp_dir(const std::string& name) { return fresh_temp_dir("ptz_calib_test_", name); }
 
 TEST(IntrinsicsSession, MatchesPlainOpenCvOnTheRealChessboardViews) {
   if (!fs::is_directory(chessboard_dir())) GTEST_SKIP() << chessboard_dir() << " absent";

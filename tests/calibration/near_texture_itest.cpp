@@ -14,19 +14,14 @@
 #include "calibration/fit_session.hpp"
 #include "calibration/pairs_session.hpp"
 #include "core/angles.hpp"
+#include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string temp_dir(const std::string& name) {
-  const fs::path p =
-      fs::temp_directory_path() / ("ptz_near_calib_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p.string();
-}
+std::string temp_dir(const std::string& name) { return fresh_temp_dir("ptz_near_calib_", name); }
 
 // A bound the far-only default scene does not meet (docs/calibration.md: slave base 50-180 mm in
 // every session measured there; the same near scene without the ground-plane warp, the

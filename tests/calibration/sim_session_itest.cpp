@@ -15,19 +15,14 @@
 #include "calibration/pairs_session.hpp"
 #include "calibration/session_common.hpp"
 #include "core/angles.hpp"
+#include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string temp_dir(const std::string& name) {
-  const fs::path p =
-      fs::temp_directory_path() / ("ptz_sim_calib_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p.string();
-}
+std::string temp_dir(const std::string& name) { return fresh_temp_dir("ptz_sim_calib_", name); }
 
 sim::Scenario default_scenario() {
   return sim::load_scenario(std::string(PTZ_SIM_SCENARIO_DIR) + "/default.toml");

@@ -13,6 +13,7 @@
 #include "calibration/session_common.hpp"
 #include "calibration/zoom_session.hpp"
 #include "core/camera.hpp"
+#include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {
 namespace {
@@ -21,13 +22,7 @@ namespace fs = std::filesystem;
 constexpr int kW = 640, kH = 480;
 constexpr double kSquare = 0.03;
 
-std::string temp_dir(const std::string& name) {
-  const fs::path p =
-      fs::temp_directory_path() / ("ptz_zoom_test_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p.string();
-}
+std::string temp_dir(const std::string& name) { return fresh_temp_dir("ptz_zoom_test_", name); }
 
 core::BrownConradyCamera true_lens(double z) {
   const double f = 600.0 * std::pow(3.0, z / 1000.0);
