@@ -22,6 +22,7 @@
 #include "bench/bench.hpp"
 #include "core/angles.hpp"
 #include "core/camera.hpp"
+#include "tracking/cpu_time.hpp"
 #include "tracking/detector.hpp"
 #include "tracking/hungarian.hpp"
 #include "tracking/slave_locator.hpp"
@@ -48,11 +49,7 @@ constexpr int kSlaveViewStride = 6;
 constexpr const char* kDefaultMethod = "ours";
 
 // CPU time of the calling thread (ms): on a shared machine wall time measures the neighbours.
-double thread_cpu_ms() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
+double thread_cpu_ms() { return 1e-6 * static_cast<double>(tracking::thread_cpu_ns()); }
 
 struct Config {
   tracking::BackgroundMethod method;

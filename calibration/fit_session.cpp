@@ -248,21 +248,17 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   nlohmann::json heading_json = {
       {"mode", "none"},
       {"frame", "master base (no north: azimuths are off by the master's pan zero; give --landmark)"}};
+  if (!o.landmarks.empty() && !cal.rig_model) {
+    throw SessionError("fit: --landmark needs a RigModel, and none was fitted; " +
+                       calibration_file + " left as it was");
+  }
   if (surveyed) {
-    if (!cal.rig_model) {
-      throw SessionError("fit: --landmark needs a RigModel, and none was fitted; " +
-                         calibration_file + " left as it was");
-    }
     heading_json = {{"mode", "surveyed points in the fit"},
                     {"frame", "ENU around the rig's surveyed point"},
                     {"landmarks", o.landmarks.size()},
                     {"landmark_error_after_mrad",
                      landmark_ray_errors_mrad(*cal.rig_model, o.landmarks)}};
   } else if (!o.landmarks.empty()) {
-    if (!cal.rig_model) {
-      throw SessionError("fit: --landmark needs a RigModel, and none was fitted; " +
-                         calibration_file + " left as it was");
-    }
     const HeadingFit h = fit_heading(*cal.rig_model, o.landmarks);
     cal.rig_model = rotate_world(*cal.rig_model, h.world_from_fit, rig.ground_plane);
     const Eigen::AngleAxisd aa(h.world_from_fit);

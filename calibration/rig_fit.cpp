@@ -582,7 +582,7 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
   std::copy(slave_q, slave_q + 4, guess.slave_q);
   std::copy(slave_t, slave_t + 3, guess.slave_t);
   std::copy(plane_w, plane_w + 3, guess.plane_w);
-  guess.points = points;
+  guess.points = std::move(points);
   const FitProblem fp{data, o, shared_point_blocks(data), fpx, guess, first_surveyed};
   // Far points leave the camera centres, the camera yaw and the principal point nearly free
   // (docs/pointing-map.md, "Two starts"); from the plain start the solver can settle with them
@@ -606,28 +606,21 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
     result.error = "rig model: Ceres found no usable solution: " + summary.message;
     return result;
   }
-  std::copy(best.intr, best.intr + kIntrinsics, intr);
-  std::copy(best.master_off, best.master_off + kOffsets, master_off);
-  std::copy(best.slave_off, best.slave_off + kOffsets, slave_off);
-  std::copy(best.slave_q, best.slave_q + 4, slave_q);
-  std::copy(best.slave_t, best.slave_t + 3, slave_t);
-  std::copy(best.plane_w, best.plane_w + 3, plane_w);
   const Eigen::Matrix3d world_from_fit =
       Eigen::Quaterniond(best.world_q[3], best.world_q[0], best.world_q[1], best.world_q[2])
           .normalized()
           .toRotationMatrix();
   result.world_from_fit = world_from_fit;
-  points = best.points;
   const std::vector<size_t>& block_of = fp.block_of;
   const std::vector<char>& usable = fp.usable;
 
   // ---- build the model
-  core::Pinhole ph{intr[kFx], intr[kFy], intr[kCx], intr[kCy], 0.0};
+  core::Pinhole ph{best.intr[kFx], best.intr[kFy], best.intr[kCx], best.intr[kCy], 0.0};
   core::BrownConrady bc;
-  bc.k1 = intr[kK1];
-  bc.k2 = intr[kK2];
-  bc.p1 = intr[kP1];
-  bc.p2 = intr[kP2];
+  bc.k1 = best.intr[kK1];
+  bc.k2 = best.intr[kK2];
+  bc.p1 = best.intr[kP1];
+  bc.p2 = best.intr[kP2];
   auto camera = std::make_shared<core::BrownConradyCamera>(o.master_width, o.master_height, ph, bc);
   auto to_offsets = [](const double* a) {
     core::GimbalOffsets g;
@@ -646,21 +639,24 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
   Eigen::Isometry3d world_from_fit_pose = Eigen::Isometry3d::Identity();
   world_from_fit_pose.linear() = world_from_fit;
   core::Rig rig;
-  rig.master = core::GimbalKinematics(world_from_fit_pose, to_offsets(master_off));
+  rig.master = core::GimbalKinematics(world_from_fit_pose, to_offsets(best.master_off));
   Eigen::Isometry3d world_from_slave_base = Eigen::Isometry3d::Identity();
   world_from_slave_base.linear() =
-      Eigen::Quaterniond(slave_q[3], slave_q[0], slave_q[1], slave_q[2]).normalized().toRotationMatrix();
-  world_from_slave_base.translation() = Eigen::Vector3d(slave_t[0], slave_t[1], slave_t[2]);
+      Eigen::Quaterniond(best.slave_q[3], best.slave_q[0], best.slave_q[1], best.slave_q[2])
+          .normalized()
+          .toRotationMatrix();
+  world_from_slave_base.translation() =
+      Eigen::Vector3d(best.slave_t[0], best.slave_t[1], best.slave_t[2]);
   rig.slave = core::GimbalKinematics(world_from_fit_pose * world_from_slave_base,
-                                     to_offsets(slave_off));
+                                     to_offsets(best.slave_off));
   core::Plane plane;
-  const Eigen::Vector3d w(plane_w[0], plane_w[1], plane_w[2]);
+  const Eigen::Vector3d w(best.plane_w[0], best.plane_w[1], best.plane_w[2]);
   plane.normal = world_from_fit * w.normalized();
   plane.offset_m = 1.0 / w.norm();
   if (o.ground_plane) plane = *o.ground_plane;
   for (size_t i = 0; i < o.surveyed_points.size(); ++i) {
     result.survey_residuals_m.push_back(
-        (world_from_fit * points[first_surveyed + i] - o.surveyed_points[i].enu_m).norm());
+        (world_from_fit * best.points[first_surveyed + i] - o.surveyed_points[i].enu_m).norm());
   }
 
   // Residual RMS at the solution (unweighted units).
@@ -669,13 +665,10 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
     double r[2];
     MasterPixelCost mc{data[k].master, data[k].master_pixel, 1.0};
     if (!usable[block_of[k]]) continue;
-    mc(intr, master_off, points[block_of[k]].data(), r);
+    mc(best.intr, best.master_off, best.points[block_of[k]].data(), r);
     sm += r[0] * r[0] + r[1] * r[1];
-    const Eigen::Vector2d off = o.offset_use == OffsetUse::kFold && fpx > 0
-                                    ? Eigen::Vector2d(data[k].slave_offset_px / fpx)
-                                    : Eigen::Vector2d::Zero();
-    SlaveCost sc{data[k].slave, off, 1.0};
-    sc(slave_q, slave_t, slave_off, points[block_of[k]].data(), r);
+    SlaveCost sc{data[k].slave, slave_offset_normalised(data[k], o, fpx), 1.0};
+    sc(best.slave_q, best.slave_t, best.slave_off, best.points[block_of[k]].data(), r);
     ss += r[0] * r[0] + r[1] * r[1];
   }
   result.rms_master_px = std::sqrt(sm / (2.0 * data.size()));

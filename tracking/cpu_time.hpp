@@ -14,6 +14,23 @@ inline std::int64_t thread_cpu_ns() {
   return static_cast<std::int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
 }
 
+// Splits the calling thread's CPU time into consecutive stages: lap(&stage) stores the time since
+// the previous lap (or construction). Does nothing when off (no clock reads).
+class CpuLaps {
+ public:
+  explicit CpuLaps(bool on) : on_(on), mark_(on ? thread_cpu_ns() : 0) {}
+  void lap(std::int64_t* stage) {
+    if (!on_) return;
+    const std::int64_t now = thread_cpu_ns();
+    *stage = now - mark_;
+    mark_ = now;
+  }
+
+ private:
+  bool on_;
+  std::int64_t mark_;
+};
+
 // Thread CPU time of the stages of one master frame (ns), filled only when profiling is on.
 struct DetectorStageCpu {
   std::int64_t input_ns = 0;  // raw frame -> working grey (resize / Bayer greens)

@@ -77,20 +77,14 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
   detections_.clear();
   if (frame.image.size() != full_size_ || frame.image.type() != CV_8UC1) return detections_;
   const bool measure = options_.measure_stage_cpu;
-  std::int64_t t_mark = measure ? thread_cpu_ns() : 0;
-  const auto lap = [&](std::int64_t* stage) {
-    if (!measure) return;
-    const std::int64_t now = thread_cpu_ns();
-    *stage = now - t_mark;
-    t_mark = now;
-  };
+  CpuLaps laps(measure);
   to_working_gray(frame.image, format_, options_.scale, &gray_);
-  lap(&stage_cpu_.input_ns);
+  laps.lap(&stage_cpu_.input_ns);
   background_->apply(gray_, frame.world_from_camera, &raw_labels_);
   if (measure) {
     const std::int64_t input_ns = stage_cpu_.input_ns;
     std::int64_t background_ns = 0;
-    lap(&background_ns);
+    laps.lap(&background_ns);
     if (ego_ != nullptr) {
       stage_cpu_ = ego_->stage_cpu();
     } else {
@@ -103,7 +97,7 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
   cv::compare(raw_labels_, kLabelForeground, fg_, cv::CMP_EQ);
   if (!open_kernel_.empty()) cv::morphologyEx(fg_, fg_, cv::MORPH_OPEN, open_kernel_);
   if (!close_kernel_.empty()) cv::morphologyEx(fg_, fg_, cv::MORPH_CLOSE, close_kernel_);
-  lap(&stage_cpu_.cleanup_ns);
+  laps.lap(&stage_cpu_.cleanup_ns);
 
   components_.compute(fg_);
   const std::vector<ComponentStats>& blobs = components_.components();
@@ -145,7 +139,7 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
     keep_[static_cast<size_t>(i)] = 1;
   }
   components_.paint(keep_, 255, &blob_mask_);
-  lap(&stage_cpu_.blobs_ns);
+  laps.lap(&stage_cpu_.blobs_ns);
   return detections_;
 }
 

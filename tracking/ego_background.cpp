@@ -300,14 +300,7 @@ bool EgoBackground::background_image(cv::Mat* out) const {
 void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from_camera_in,
                           cv::Mat* labels) {
   CV_Assert(gray.type() == CV_8UC1 && gray.size() == camera_.size());
-  std::int64_t t_mark = measure_ ? thread_cpu_ns() : 0;
-  // Adds the CPU time since the last mark to `stage` (profiling only).
-  const auto lap = [&](std::int64_t* stage) {
-    if (!measure_) return;
-    const std::int64_t now = thread_cpu_ns();
-    *stage = now - t_mark;
-    t_mark = now;
-  };
+  CpuLaps laps(measure_);  // stage CPU times (profiling only)
   stage_cpu_ = DetectorStageCpu{};
   const Eigen::Matrix3d world_from_camera =
       options_.ego_motion ? world_from_camera_in : Eigen::Matrix3d::Identity();
@@ -340,7 +333,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
       fixed_label_index();
     }
     stage_cpu_.maps_rebuilt = !maps_reused_;
-    lap(&stage_cpu_.maps_ns);
+    laps.lap(&stage_cpu_.maps_ns);
     warped_ = roi_view(&warped_storage_, canvas_size_, roi_.size(), CV_8UC1);
     if (fixed_maps_valid_) {
       cv::remap(gray, warped_, fixed_a1_, fixed_a2_, cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
@@ -349,7 +342,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
                 cv::BORDER_CONSTANT, 0);
     }
   }
-  lap(&stage_cpu_.warp_ns);
+  laps.lap(&stage_cpu_.warp_ns);
 
   gain_ = options_.compensate_gain ? estimate_gain(warped_) : 1.0;
   const float gain = static_cast<float>(gain_);
@@ -488,7 +481,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
     row_old_.swap(row_up_old_);  // this row's old values are the next row's "above"
   }
 
-  lap(&stage_cpu_.model_ns);
+  laps.lap(&stage_cpu_.model_ns);
   if (!options_.ego_motion) {
     canvas_labels_.copyTo(*labels);
   } else {
@@ -502,7 +495,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
       }
     }
   }
-  lap(&stage_cpu_.labels_ns);
+  laps.lap(&stage_cpu_.labels_ns);
 }
 
 }  // namespace ptz::tracking

@@ -40,16 +40,28 @@ double world_ray_rms(const nlohmann::json& truth) {
 
 std::string temp_dir(const std::string& name) { return fresh_temp_dir("ptz_heading_", name); }
 
+// The fixture's fit without landmarks, which the tests compare with.
+const FitSessionResult& fit_without_landmarks() {
+  static const FitSessionResult result = [] {
+    FitSessionOptions o;
+    o.pairs_file = kPairs;
+    o.out_dir = temp_dir("none");
+    FitSessionResult r = run_fit_session(o);
+    fs::remove_all(o.out_dir);
+    return r;
+  }();
+  return result;
+}
+
 TEST(HeadingSession, TwoLandmarksPutTheFittedRigIntoEnu) {
   const sim::Scenario s = scenario();
-  FitSessionOptions o;
-  o.pairs_file = kPairs;
-  o.out_dir = temp_dir("none");
-  const FitSessionResult plain = run_fit_session(o);
+  const FitSessionResult& plain = fit_without_landmarks();
   ASSERT_TRUE(plain.calibration.rig_model);
   const double without = world_ray_rms(compare_with_scenario(*plain.calibration.rig_model, s));
   EXPECT_EQ(plain.report["heading"]["mode"], "none");
 
+  FitSessionOptions o;
+  o.pairs_file = kPairs;
   o.out_dir = temp_dir("two");
   o.landmarks = {sight(s, {60, 380, 0}), sight(s, {-260, 300, 20})};
   const FitSessionResult headed = run_fit_session(o);
@@ -70,17 +82,16 @@ TEST(HeadingSession, TwoLandmarksPutTheFittedRigIntoEnu) {
   const auto* rig = dynamic_cast<const core::RigModel*>(loaded.map.get());
   ASSERT_NE(rig, nullptr);
   EXPECT_NEAR(world_ray_rms(compare_with_scenario(*rig, s)), with, 1e-6);
-  fs::remove_all(temp_dir("none"));
   fs::remove_all(o.out_dir);
 }
 
 TEST(HeadingSession, SurveyedPointsSightedByBothGimbalsFixTheSlave) {
   const sim::Scenario s = scenario();
+  const FitSessionResult& plain = fit_without_landmarks();
+  ASSERT_TRUE(plain.calibration.rig_model);
+  const nlohmann::json before = compare_with_scenario(*plain.calibration.rig_model, s);
   FitSessionOptions o;
   o.pairs_file = kPairs;
-  o.out_dir = temp_dir("surveyed_none");
-  const FitSessionResult plain = run_fit_session(o);
-  const nlohmann::json before = compare_with_scenario(*plain.calibration.rig_model, s);
   o.out_dir = temp_dir("surveyed");
   o.landmarks = surveyed(s, test_landmarks::kDefaultScenarioLandmarks);
   ASSERT_EQ(o.landmarks.size(), 4u);
@@ -102,7 +113,6 @@ TEST(HeadingSession, SurveyedPointsSightedByBothGimbalsFixTheSlave) {
   EXPECT_LT(w["slave_boresight_error_mrad"]["rms"].get<double>(), 0.3);
   EXPECT_LT(w["slave_base_position_error_norm_mm"].get<double>(), 10.0);
   EXPECT_EQ(r.report["heading"]["mode"], "surveyed points in the fit");
-  fs::remove_all(temp_dir("surveyed_none"));
   fs::remove_all(o.out_dir);
 }
 
