@@ -19,6 +19,8 @@
 #include <string>
 #include <vector>
 
+#include <glog/logging.h>
+
 #include "calibration/check_session.hpp"
 #include "calibration/fit_session.hpp"
 #include "calibration/intrinsics_session.hpp"
@@ -339,6 +341,11 @@ int main(int argc, char** argv) {
     return 2;
   }
   const std::string cmd = argv[1];
+  // Ceres logs a warning each time Levenberg-Marquardt rejects a step whose damped normal
+  // equations are not positive definite (a far point's depth, the gauge before damping grows);
+  // it then retries with a smaller trust region. Such steps are routine, not a fit failure: the
+  // fit's report states convergence and residuals. Errors still print.
+  FLAGS_minloglevel = google::GLOG_ERROR;
   try {
     const Args a = parse(argc, argv, 2);
     if (cmd == "intrinsics") return cmd_intrinsics(a);
