@@ -88,6 +88,10 @@ void FitSessionOptions::check() const {
   if (scene != "auto" && scene != "plane" && scene != "depth")
     throw SessionError("fit: --scene must be auto, plane or depth (got " + scene + ")");
   if (budget_mrad < 0) throw SessionError("fit: --budget-mrad must be >= 0");
+  if (!(camera_offset_sigma_m > 0))
+    throw SessionError("fit: --camera-offset-sigma-mm must be > 0");
+  if (!master_camera_offset_m.allFinite() || !slave_camera_offset_m.allFinite())
+    throw SessionError("fit: camera offsets must be finite");
 }
 
 FitSessionResult run_fit_session(const FitSessionOptions& o) {
@@ -136,6 +140,9 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   rig.slave_focal_px = fpx;
   rig.fit_tangential = true;
   rig.max_iterations = 200;
+  rig.offset_position_sigma_m = o.camera_offset_sigma_m;
+  rig.master_camera_offset_guess_m = o.master_camera_offset_m;
+  rig.slave_camera_offset_guess_m = o.slave_camera_offset_m;
   rig.min_points = o.min_correspondences;
   // Landmarks sighted by both gimbals go into the fit as surveyed points (all or none).
   const bool surveyed = std::any_of(o.landmarks.begin(), o.landmarks.end(),
@@ -309,6 +316,12 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
       {"scene", scene_json},
       {"depth_fit", probe_json},
       {"heading", heading_json},
+      {"camera_offset_prior_mm",
+       {{"master", {1e3 * o.master_camera_offset_m.x(), 1e3 * o.master_camera_offset_m.y(),
+                    1e3 * o.master_camera_offset_m.z()}},
+        {"slave", {1e3 * o.slave_camera_offset_m.x(), 1e3 * o.slave_camera_offset_m.y(),
+                   1e3 * o.slave_camera_offset_m.z()}},
+        {"sigma", 1e3 * o.camera_offset_sigma_m}}},
       {"outliers",
        {{"removed", outliers},
         {"limit_mrad", outlier_limit},

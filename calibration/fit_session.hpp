@@ -5,6 +5,7 @@
 // An existing calibration file is replaced only by a successful fit. docs/calibration.md.
 #pragma once
 
+#include <Eigen/Core>
 #include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
@@ -29,6 +30,13 @@ struct FitSessionOptions {
   double baseline_sigma_m = 0.01;    // survey of the slave base (length)
   double slave_base_sigma_m = 0.05;  // survey per axis
   int min_correspondences = 12;
+  // Each camera's centre from its gimbal's axes (camera frame, m): the mount drawing's values and
+  // their 1-sigma. Tens of metres away and beyond, the pairs see an offset only as offset / range
+  // (< 1 mrad for 5 cm at 60 m), less than their own noise, so a looser prior lets the offset
+  // wander and trade against the slave's pan zero (docs/calibration.md, "Camera offsets").
+  Eigen::Vector3d master_camera_offset_m{0, 0, 0};
+  Eigen::Vector3d slave_camera_offset_m{0, 0, 0};
+  double camera_offset_sigma_m = 0.02;
   // Surveyed landmarks sighted by the master (calibration/heading.hpp): the fitted rig is turned
   // into the ENU frame. None: the world frame is the master base frame (no north).
   std::vector<LandmarkSighting> landmarks;

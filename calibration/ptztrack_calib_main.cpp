@@ -5,6 +5,8 @@
 //   ptztrack-calib pairs (--sim SCENARIO.toml | --config rig.toml) --out DIR [--grid ...]
 //   ptztrack-calib fit --pairs DIR/pairs.json --out DIR [--calibration FILE] [--truth-scenario S]
 //                      [--landmark E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX ...]
+//                      [--master-camera-offset-mm X,Y,Z] [--slave-camera-offset-mm X,Y,Z]
+//                      [--camera-offset-sigma-mm S]
 //   ptztrack-calib check (--sim S.toml | --config rig.toml) --calibration FILE --out DIR
 //
 // Exit status: 0 done, 2 bad input or a failed measurement (the message names what and where),
@@ -270,6 +272,17 @@ int cmd_pairs(const Args& a) {
   });
 }
 
+// --KEY X,Y,Z in millimetres, returned in metres.
+Eigen::Vector3d vector_mm(const Args& a, const std::string& key) {
+  Eigen::Vector3d v;
+  char rest = 0;
+  if (std::sscanf(a.get(key).c_str(), "%lf,%lf,%lf%c", &v.x(), &v.y(), &v.z(), &rest) != 3 ||
+      !v.allFinite()) {
+    throw SessionError("--" + key + " " + a.get(key) + ": expected X,Y,Z in mm");
+  }
+  return v / 1e3;
+}
+
 int cmd_fit(const Args& a) {
   FitSessionOptions o;
   o.pairs_file = a.get("pairs");
@@ -280,6 +293,13 @@ int cmd_fit(const Args& a) {
   o.folds = static_cast<int>(a.number("folds", 3));
   o.scene = a.get("scene", "auto");
   for (const std::string& l : a.all("landmark")) o.landmarks.push_back(parse_landmark(l));
+  o.camera_offset_sigma_m = a.number("camera-offset-sigma-mm", 1e3 * o.camera_offset_sigma_m) / 1e3;
+  if (a.has("master-camera-offset-mm")) {
+    o.master_camera_offset_m = vector_mm(a, "master-camera-offset-mm");
+  }
+  if (a.has("slave-camera-offset-mm")) {
+    o.slave_camera_offset_m = vector_mm(a, "slave-camera-offset-mm");
+  }
   FitSessionResult r = run_fit_session(o);
   const auto& sel = r.report["selection"];
   std::printf("fit: %d correspondences; scene %s; recommended %s (within budget %s): %s\n",
