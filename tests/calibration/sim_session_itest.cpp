@@ -193,6 +193,15 @@ TEST(CalibCli, BadInputExitsNonZeroWithAMessage) {
   std::string out;
   EXPECT_EQ(run("fit --pairs /nonexistent/pairs.json --out " + temp_dir("cli_fit"), &out), 2);
   EXPECT_NE(out.find("/nonexistent/pairs.json: cannot open"), std::string::npos) << out;
+  EXPECT_EQ(run("fit --pairs p.json --out " + temp_dir("cli_fit") + " --slave-camera-offset-mm 1,2",
+                &out),
+            2);
+  EXPECT_NE(out.find("--slave-camera-offset-mm 1,2: expected X,Y,Z in mm"), std::string::npos)
+      << out;
+  EXPECT_EQ(run("fit --pairs p.json --out " + temp_dir("cli_fit") + " --camera-offset-sigma-mm 0",
+                &out),
+            2);
+  EXPECT_NE(out.find("--camera-offset-sigma-mm must be > 0"), std::string::npos) << out;
   EXPECT_EQ(run("intrinsics --images /nonexistent --out " + temp_dir("cli_i"), &out), 2);
   EXPECT_NE(out.find("--images /nonexistent: not a folder"), std::string::npos) << out;
   EXPECT_EQ(run("zoom --step 0=/x --out " + temp_dir("cli_z"), &out), 2);
