@@ -140,10 +140,10 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   rig.slave_focal_px = fpx;
   rig.fit_tangential = true;
   rig.max_iterations = 200;
-  // Huber at 1 sigma, not the library's 3: a few features sit 1 mrad (~10 sigma) off in every
-  // session (a depth edge the slave sees differently) and at 3 sigma they pulled the slave's pan
-  // zero and camera offset (six protocol sessions: slave boresight 0.07-0.11 mrad rms at 1 sigma,
-  // 0.03-0.62 at 3; docs/calibration.md, "Robust loss").
+  // Huber at 1 sigma, not the library's 3: the same few features sit 1 mrad (~10 sigma) off in
+  // every session, and at 3 sigma they pulled the slave's pan zero and camera offset (refits of
+  // six sessions: slave boresight 0.07-0.11 mrad rms at 1 sigma, 0.03-0.62 at 3;
+  // docs/calibration.md, "Robust loss").
   rig.huber_sigmas = 1.0;
   rig.offset_position_sigma_m = o.camera_offset_sigma_m;
   rig.master_camera_offset_guess_m = o.master_camera_offset_m;
