@@ -88,6 +88,7 @@ void FitSessionOptions::check() const {
   if (scene != "auto" && scene != "plane" && scene != "depth")
     throw SessionError("fit: --scene must be auto, plane or depth (got " + scene + ")");
   if (budget_mrad < 0) throw SessionError("fit: --budget-mrad must be >= 0");
+  if (!(huber_sigmas > 0)) throw SessionError("fit: huber_sigmas must be > 0");
   if (!(camera_offset_sigma_m > 0))
     throw SessionError("fit: --camera-offset-sigma-mm must be > 0");
   if (!master_camera_offset_m.allFinite() || !slave_camera_offset_m.allFinite())
@@ -140,11 +141,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   rig.slave_focal_px = fpx;
   rig.fit_tangential = true;
   rig.max_iterations = 200;
-  // Huber at 1 sigma, not the library's 3: the same few features sit 1 mrad (~10 sigma) off in
-  // every session, and at 3 sigma they pulled the slave's pan zero and camera offset (refits of
-  // six sessions: slave boresight 0.07-0.11 mrad rms at 1 sigma, 0.03-0.62 at 3;
-  // docs/calibration.md, "Robust loss").
-  rig.huber_sigmas = 1.0;
+  rig.huber_sigmas = o.huber_sigmas;
   rig.offset_position_sigma_m = o.camera_offset_sigma_m;
   rig.master_camera_offset_guess_m = o.master_camera_offset_m;
   rig.slave_camera_offset_guess_m = o.slave_camera_offset_m;

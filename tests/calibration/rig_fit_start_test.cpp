@@ -1,8 +1,10 @@
 // The RigModel fit's two starts (calibration/rig_fit.cpp) on recorded pairs that sent the plain
 // start into a false minimum: a CI session of 2026-12-13 (default scenario, real protocols, 5 x 2
-// master grid). From the plain start alone the fit settled with both camera centres 0.3-0.4 m off
-// their tilt axes and the slave base 0.76 m off its survey: final cost 243, held-out RMS 11.0 mrad
-// (budget 7.1). The staged start reaches cost 38 and 0.43 mrad, and the lower cost is kept.
+// master grid). With the fit's earlier settings (Huber loss at 3 sigma, camera offsets free within
+// 50 mm) the plain start alone settled with both camera centres 0.3-0.4 m off their tilt axes and
+// the slave base 0.76 m off its survey: final cost 243, held-out RMS 11.0 mrad (budget 7.1). The
+// staged start reaches cost 38 and 0.43 mrad, and the lower cost is kept. With the session's
+// defaults (1 sigma, 20 mm) the plain start is no longer trapped on these pairs.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -25,24 +27,18 @@ const nlohmann::json& candidate(const nlohmann::json& report, const std::string&
   throw std::runtime_error("no candidate " + model + " in the report");
 }
 
-TEST(RigFitStart, TheLowerCostStartWinsOnPairsThatTrapThePlainStart) {
-  const fs::path out = fs::temp_directory_path() / ("ptz_rig_fit_start_" + std::to_string(::getpid()));
+FitSessionResult fit(double huber_sigmas, double camera_offset_sigma_m, const fs::path& out) {
   fs::remove_all(out);
   FitSessionOptions o;
   o.pairs_file = kPairs;
   o.out_dir = out.string();
-  const FitSessionResult r = run_fit_session(o);
-  ASSERT_TRUE(r.scene_has_depth);
+  o.huber_sigmas = huber_sigmas;
+  o.camera_offset_sigma_m = camera_offset_sigma_m;
+  return run_fit_session(o);
+}
 
-  // The probe fit (all pairs, no plane) reports both starts; the staged one must have won here.
-  const nlohmann::json& probe = r.report["depth_fit"];
-  ASSERT_TRUE(probe["ok"].get<bool>()) << probe.dump();
-  EXPECT_EQ(probe["start"], "staged") << probe.dump();
-  const double plain = probe["start_final_costs"]["plain"].get<double>();
-  const double staged = probe["start_final_costs"]["staged"].get<double>();
-  EXPECT_LT(staged, 0.5 * plain) << probe.dump();
-
-  // The model's own numbers: in budget on held-out pairs, camera centres near their tilt axes.
+// The model's own numbers: in budget on held-out pairs, camera centres near their tilt axes.
+void expect_a_good_rig_model(const FitSessionResult& r) {
   const nlohmann::json& rig = candidate(r.report, "RigModel");
   EXPECT_TRUE(rig["within_budget"].get<bool>()) << rig.dump();
   EXPECT_LT(rig["held_out"]["rms_mrad"].get<double>(), 1.0) << rig.dump();
@@ -53,6 +49,36 @@ TEST(RigFitStart, TheLowerCostStartWinsOnPairsThatTrapThePlainStart) {
       EXPECT_LT(std::abs(offset[i].get<double>()), 100.0) << gimbal << " camera offset " << i;
     }
   }
+}
+
+TEST(RigFitStart, TheLowerCostStartWinsOnPairsThatTrapThePlainStart) {
+  const fs::path out = fs::temp_directory_path() / ("ptz_rig_fit_start_" + std::to_string(::getpid()));
+  const FitSessionResult r = fit(3.0, 0.05, out);
+  ASSERT_TRUE(r.scene_has_depth);
+
+  // The probe fit (all pairs, no plane) reports both starts; the staged one must have won here.
+  const nlohmann::json& probe = r.report["depth_fit"];
+  ASSERT_TRUE(probe["ok"].get<bool>()) << probe.dump();
+  EXPECT_EQ(probe["start"], "staged") << probe.dump();
+  const double plain = probe["start_final_costs"]["plain"].get<double>();
+  const double staged = probe["start_final_costs"]["staged"].get<double>();
+  EXPECT_LT(staged, 0.5 * plain) << probe.dump();
+  expect_a_good_rig_model(r);
+  fs::remove_all(out);
+}
+
+TEST(RigFitStart, WithTheSessionDefaultsThePlainStartIsNotTrapped) {
+  const fs::path out = fs::temp_directory_path() / ("ptz_rig_fit_plain_" + std::to_string(::getpid()));
+  const FitSessionOptions defaults;
+  const FitSessionResult r = fit(defaults.huber_sigmas, defaults.camera_offset_sigma_m, out);
+  ASSERT_TRUE(r.scene_has_depth);
+  const nlohmann::json& probe = r.report["depth_fit"];
+  ASSERT_TRUE(probe["ok"].get<bool>()) << probe.dump();
+  // The winner is the start with the lower final cost (here the plain one: 31.9 against 48.9).
+  const double plain = probe["start_final_costs"]["plain"].get<double>();
+  const double staged = probe["start_final_costs"]["staged"].get<double>();
+  EXPECT_EQ(probe["start"], plain <= staged ? "plain" : "staged") << probe.dump();
+  expect_a_good_rig_model(r);
   fs::remove_all(out);
 }
 
