@@ -88,7 +88,8 @@ void FitSessionOptions::check() const {
   if (scene != "auto" && scene != "plane" && scene != "depth")
     throw SessionError("fit: --scene must be auto, plane or depth (got " + scene + ")");
   if (budget_mrad < 0) throw SessionError("fit: --budget-mrad must be >= 0");
-  if (!(huber_sigmas > 0)) throw SessionError("fit: huber_sigmas must be > 0");
+  if (!(huber_sigmas > 0) || !(probe_huber_sigmas > 0))
+    throw SessionError("fit: huber_sigmas and probe_huber_sigmas must be > 0");
   if (!(camera_offset_sigma_m > 0))
     throw SessionError("fit: --camera-offset-sigma-mm must be > 0");
   if (!master_camera_offset_m.allFinite() || !slave_camera_offset_m.allFinite())
@@ -173,6 +174,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   {
     RigFitOptions probe = rig;
     probe.plane_residuals = false;
+    probe.huber_sigmas = o.probe_huber_sigmas;
     const RigFitResult r = fit_rig_model(data, probe);
     if (r.ok()) {
       for (const auto& c : data) {
@@ -324,6 +326,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
         {"slave", {1e3 * o.slave_camera_offset_m.x(), 1e3 * o.slave_camera_offset_m.y(),
                    1e3 * o.slave_camera_offset_m.z()}},
         {"sigma", 1e3 * o.camera_offset_sigma_m}}},
+      {"huber_sigmas", {{"probe", o.probe_huber_sigmas}, {"models", o.huber_sigmas}}},
       {"outliers",
        {{"removed", outliers},
         {"limit_mrad", outlier_limit},

@@ -37,10 +37,12 @@ struct FitSessionOptions {
   Eigen::Vector3d master_camera_offset_m{0, 0, 0};
   Eigen::Vector3d slave_camera_offset_m{0, 0, 0};
   double camera_offset_sigma_m = 0.02;
-  // Huber loss scale of the rig fit, in sigmas; 1, not the library's 3: the same few features sit
-  // 1 mrad (~10 sigma) off in every session, and at 3 sigma they pulled the slave's pan zero and
-  // camera offset (refits of six sessions: slave boresight 0.07-0.11 mrad rms at 1 sigma,
-  // 0.03-0.62 at 3; docs/calibration.md, "Robust loss").
+  // Huber loss scales of the rig fits, in sigmas. The probe fit (all pairs, no plane) measures the
+  // scene's depth and screens outliers at the library's 3; the fits that make the models use 1:
+  // the same few features sit 1 mrad (~10 sigma) off in every session, and at 3 sigma they pulled
+  // the slave's pan zero and camera offset, while a 1-sigma probe missed outliers that then
+  // dominated the held-out figures (refits of six sessions; docs/calibration.md, "Robust loss").
+  double probe_huber_sigmas = 3.0;
   double huber_sigmas = 1.0;
   // Surveyed landmarks sighted by the master (calibration/heading.hpp): the fitted rig is turned
   // into the ENU frame. None: the world frame is the master base frame (no north).

@@ -4,7 +4,8 @@
 // 50 mm) the plain start alone settled with both camera centres 0.3-0.4 m off their tilt axes and
 // the slave base 0.76 m off its survey: final cost 243, held-out RMS 11.0 mrad (budget 7.1). The
 // staged start reaches cost 38 and 0.43 mrad, and the lower cost is kept. With the session's
-// defaults (1 sigma, 20 mm) the plain start is no longer trapped on these pairs.
+// defaults (probe at 3 sigma, models at 1 sigma, offsets within 20 mm) the probe's plain start is
+// still trapped (cost 425 against 71).
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -27,13 +28,10 @@ const nlohmann::json& candidate(const nlohmann::json& report, const std::string&
   throw std::runtime_error("no candidate " + model + " in the report");
 }
 
-FitSessionResult fit(double huber_sigmas, double camera_offset_sigma_m, const fs::path& out) {
+FitSessionResult fit(FitSessionOptions o, const fs::path& out) {
   fs::remove_all(out);
-  FitSessionOptions o;
   o.pairs_file = kPairs;
   o.out_dir = out.string();
-  o.huber_sigmas = huber_sigmas;
-  o.camera_offset_sigma_m = camera_offset_sigma_m;
   return run_fit_session(o);
 }
 
@@ -53,7 +51,10 @@ void expect_a_good_rig_model(const FitSessionResult& r) {
 
 TEST(RigFitStart, TheLowerCostStartWinsOnPairsThatTrapThePlainStart) {
   const fs::path out = fs::temp_directory_path() / ("ptz_rig_fit_start_" + std::to_string(::getpid()));
-  const FitSessionResult r = fit(3.0, 0.05, out);
+  FitSessionOptions earlier;
+  earlier.huber_sigmas = earlier.probe_huber_sigmas = 3.0;
+  earlier.camera_offset_sigma_m = 0.05;
+  const FitSessionResult r = fit(earlier, out);
   ASSERT_TRUE(r.scene_has_depth);
 
   // The probe fit (all pairs, no plane) reports both starts; the staged one must have won here.
@@ -67,14 +68,13 @@ TEST(RigFitStart, TheLowerCostStartWinsOnPairsThatTrapThePlainStart) {
   fs::remove_all(out);
 }
 
-TEST(RigFitStart, WithTheSessionDefaultsThePlainStartIsNotTrapped) {
+TEST(RigFitStart, WithTheSessionDefaultsTheLowerCostStartWinsAndTheModelIsGood) {
   const fs::path out = fs::temp_directory_path() / ("ptz_rig_fit_plain_" + std::to_string(::getpid()));
-  const FitSessionOptions defaults;
-  const FitSessionResult r = fit(defaults.huber_sigmas, defaults.camera_offset_sigma_m, out);
+  const FitSessionResult r = fit(FitSessionOptions{}, out);
   ASSERT_TRUE(r.scene_has_depth);
   const nlohmann::json& probe = r.report["depth_fit"];
   ASSERT_TRUE(probe["ok"].get<bool>()) << probe.dump();
-  // The winner is the start with the lower final cost (here the plain one: 31.9 against 48.9).
+  // The winner is the start with the lower final cost (here the staged one: 71 against 425).
   const double plain = probe["start_final_costs"]["plain"].get<double>();
   const double staged = probe["start_final_costs"]["staged"].get<double>();
   EXPECT_EQ(probe["start"], plain <= staged ? "plain" : "staged") << probe.dump();
