@@ -168,7 +168,7 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
   EXPECT_LE(selected_held_out, budget);
   EXPECT_GE(rig_held_out, 0.0);
   EXPECT_LE(rig_held_out, budget);
-  // Master focal length: the 0.2 % (+0.05 to +0.12 % in loaded runs; docs/calibration.md).
+  // Master focal length: the 0.2 % (+0.05 to +0.14 % in loaded runs; docs/calibration.md).
   EXPECT_LE(std::abs(truth["master_focal_px"]["error_fraction_fx"].get<double>()), 0.002);
   EXPECT_LE(std::abs(truth["master_focal_px"]["error_fraction_fy"].get<double>()), 0.002);
 
@@ -189,7 +189,7 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
   // set-points inside the limits. With the surveyed landmarks the fitted file is in ENU and its
   // slave side right, so it ranges: without them 0-24 % of the ranges were within 2 sigma (the
   // slave pan zero mrad off). The bounds leave room for a loaded 2-core machine, on which the
-  // truth calibration's own figures vary run to run (loaded runs: 88.6-94.3 % of the ranges within
+  // truth calibration's own figures vary run to run (loaded runs: 88.6-95.5 % of the ranges within
   // 2 sigma; docs/calibration.md, "Daemon on a fitted calibration").
   EXPECT_EQ(on_fit.summary.value("setpoints_outside_limits", -1), 0);
   EXPECT_EQ(on_fit.summary.value("faults", std::string("?")), "");
