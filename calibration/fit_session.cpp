@@ -20,6 +20,11 @@ constexpr double kDepthRatio = 1.5;  // p90/p10 of the ranges above this: the sc
 constexpr double kOutlierFloorMrad = 3.0;
 constexpr double kOutlierFactor = 5.0;
 
+// A position in metres as a JSON [x, y, z] in millimetres.
+nlohmann::json millimetres(const Eigen::Vector3d& m) {
+  return {m.x() * 1e3, m.y() * 1e3, m.z() * 1e3};
+}
+
 nlohmann::json gimbal_json(const core::GimbalKinematics& g) {
   const auto& o = g.offsets();
   const Eigen::Quaterniond q(g.world_from_base().linear());
@@ -31,8 +36,7 @@ nlohmann::json gimbal_json(const core::GimbalKinematics& g) {
           {"tilt_zero_mrad", o.tilt_zero_rad * 1e3},
           {"pan_axis_tilt_mrad", {o.pan_axis_tilt_x_rad * 1e3, o.pan_axis_tilt_y_rad * 1e3}},
           {"tilt_axis_skew_mrad", o.tilt_axis_skew_rad * 1e3},
-          {"camera_offset_mm",
-           {o.camera_offset_m.x() * 1e3, o.camera_offset_m.y() * 1e3, o.camera_offset_m.z() * 1e3}},
+          {"camera_offset_mm", millimetres(o.camera_offset_m)},
           {"camera_yaw_pitch_roll_mrad",
            {o.camera_yaw_rad * 1e3, o.camera_pitch_rad * 1e3, o.camera_roll_rad * 1e3}}};
 }
@@ -321,10 +325,8 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
       {"depth_fit", probe_json},
       {"heading", heading_json},
       {"camera_offset_prior_mm",
-       {{"master", {1e3 * o.master_camera_offset_m.x(), 1e3 * o.master_camera_offset_m.y(),
-                    1e3 * o.master_camera_offset_m.z()}},
-        {"slave", {1e3 * o.slave_camera_offset_m.x(), 1e3 * o.slave_camera_offset_m.y(),
-                   1e3 * o.slave_camera_offset_m.z()}},
+       {{"master", millimetres(o.master_camera_offset_m)},
+        {"slave", millimetres(o.slave_camera_offset_m)},
         {"sigma", 1e3 * o.camera_offset_sigma_m}}},
       {"huber_sigmas", {{"probe", o.probe_huber_sigmas}, {"models", o.huber_sigmas}}},
       {"outliers",
