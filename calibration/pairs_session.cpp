@@ -753,6 +753,7 @@ nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNomi
          {"point_id", p.c.point_id},
          {"iterations", p.iterations},
          {"warp", p.warp == TemplateWarp::kGroundPlane ? "ground_plane" : "rotation"},
+         {"picked", p.operator_added ? "operator" : "detector"},
          {"first_offset_px", p.first_offset_px},
          {"seconds", p.seconds}});
   }
@@ -806,6 +807,7 @@ PairsFile read_pairs_file(const std::string& path) {
       r.warp = p.value("warp", std::string("rotation")) == "ground_plane"
                    ? TemplateWarp::kGroundPlane
                    : TemplateWarp::kRotation;
+      r.operator_added = p.value("picked", std::string("detector")) == "operator";
       r.first_offset_px = p.value("first_offset_px", 0.0);
       r.seconds = p.value("seconds", 0.0);
       if (!r.c.master_pixel.allFinite() || !r.c.slave_offset_px.allFinite() ||
@@ -821,8 +823,8 @@ PairsFile read_pairs_file(const std::string& path) {
 
 // ---- the session -------------------------------------------------------------------------------
 
-PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
-                              const PairsOptions& o) {
+PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, const PairsOptions& o,
+                              FeatureReviewer* reviewer) {
   o.check();
   PairMeasurer measurer(devices, nominal, o);
   ensure_directory(o.out_dir);
@@ -832,6 +834,8 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
   std::vector<double> corr_pan, corr_tilt;  // running model correction (measured - nominal)
   std::vector<NodeImage> node_images;
   int nodes_done = 0;
+  int reviewed = 0, review_dropped = 0, review_added = 0, review_skipped = 0;
+  std::string review_stop;  // why the operator's review ended the grid, if it did
   std::vector<int> order;
   for (int j = 0; j < o.grid.tilt_count; ++j) {
     for (int i = 0; i < o.grid.pan_count; ++i) {
@@ -848,18 +852,34 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
     core::JointAngles master;
     measurer.master_to(target, &grey, &master);
     node_images.push_back({node, master, grey});
-    std::vector<Eigen::Vector2d> features = pick_features(grey, o);
+    FeatureReviewRequest request;
+    request.node = node;
+    request.master = master;
+    request.grey = grey;
+    request.candidates = pick_features(grey, o);
+    request.template_radius_px = o.template_radius_px;
+    request.min_texture_stddev = o.min_texture_stddev;
     if (nodes_done == 1) {
-      cv::Mat shown;
-      cv::cvtColor(grey, shown, cv::COLOR_GRAY2BGR);
-      for (const auto& f : features) {
-        cv::rectangle(shown,
-                      cv::Rect(static_cast<int>(f.x()) - o.template_radius_px,
-                               static_cast<int>(f.y()) - o.template_radius_px,
-                               2 * o.template_radius_px + 1, 2 * o.template_radius_px + 1),
-                      cv::Scalar(0, 0, 255), 1);
+      cv::imwrite(o.out_dir + "/first_node_features.png", draw_candidates(request));
+    }
+    std::vector<ReviewedFeature> features;
+    for (const auto& c : request.candidates) features.push_back({c, false});
+    if (reviewer != nullptr) {
+      const FeatureReview review = reviewer->review(request);
+      ++reviewed;
+      review_dropped += review.dropped;
+      if (review.stop) {
+        review_stop = review.note + " at node " + std::to_string(node);
+        result.warnings.push_back("manual: " + review_stop + "; nodes after it not visited");
+        break;
       }
-      cv::imwrite(o.out_dir + "/first_node_features.png", shown);
+      if (review.skip_node) {
+        ++review_skipped;
+        result.warnings.push_back("node " + std::to_string(node) + ": skipped by the operator");
+        continue;
+      }
+      features = review.features;
+      for (const auto& f : features) review_added += f.operator_added ? 1 : 0;
     }
     if (static_cast<int>(features.size()) < o.features_per_node) {
       result.warnings.push_back("node " + std::to_string(node) + " (pan " + deg(target.pan_rad) +
@@ -867,13 +887,15 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
                                 std::to_string(features.size()) + " textured features");
     }
     // Visit in rows, serpentine, to keep slave slews short.
-    std::sort(features.begin(), features.end(), [&](const auto& a, const auto& b) {
+    std::sort(features.begin(), features.end(), [&](const auto& fa, const auto& fb) {
+      const Eigen::Vector2d &a = fa.pixel, &b = fb.pixel;
       const int ra = static_cast<int>(a.y() / (grey.rows / o.cells_y));
       const int rb = static_cast<int>(b.y() / (grey.rows / o.cells_y));
       if (ra != rb) return ra < rb;
       return (ra % 2 == 0) ? a.x() < b.x() : a.x() > b.x();
     });
-    for (const auto& f : features) {
+    for (const auto& reviewed_feature : features) {
+      const Eigen::Vector2d& f = reviewed_feature.pixel;
       ++result.features_tried;
       core::JointAngles guess = measurer.predict_nominal(master, f);
       const core::JointAngles nominal_guess = guess;
@@ -889,6 +911,7 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
         continue;
       }
       rec->node = node;
+      rec->operator_added = reviewed_feature.operator_added;
       const core::JointAngles centred =
           centred_slave_joints(rec->c, nominal.slave_pinhole.fx, OffsetUse::kFold);
       corr_pan.push_back(core::angle_diff(centred.pan_rad, nominal_guess.pan_rad));
@@ -906,7 +929,7 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
   if (o.link_nodes) result.linked = measurer.link_nodes(node_images, &result.pairs);
   result.compute_seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall0).count();
-  if (result.pairs.empty() && result.features_tried == 0) {
+  if (result.pairs.empty() && result.features_tried == 0 && reviewed == 0) {
     throw SessionError("pairs: no textured features found in any master image (" +
                        std::to_string(nodes_done) + " nodes)");
   }
@@ -959,6 +982,14 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
       {"outputs",
        {"pairs.json", "report.json", "master_pixels.png", "offsets.png",
         "first_node_features.png"}}};
+  if (reviewer != nullptr) {
+    result.report["manual"] = {
+        {"nodes_reviewed", reviewed},
+        {"candidates_dropped", review_dropped},
+        {"pixels_added", review_added},
+        {"nodes_skipped", review_skipped},
+        {"ended", review_stop.empty() ? nlohmann::json(nullptr) : nlohmann::json(review_stop)}};
+  }
   {
     Plot p = master_image_plot(
         "Correspondences over the master image",

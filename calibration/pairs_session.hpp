@@ -24,6 +24,7 @@
 #include <vector>
 
 #include "calibration/correspondence.hpp"
+#include "calibration/feature_review.hpp"
 #include "core/camera.hpp"
 #include "core/pointing_map.hpp"
 #include "drivers/axis.hpp"
@@ -111,10 +112,11 @@ enum class TemplateWarp { kRotation, kGroundPlane };
 struct PairRecord {
   Correspondence c;
   TemplateWarp warp = TemplateWarp::kRotation;  // the warp of the recorded match
-  int node = 0;                  // grid index
-  int iterations = 0;            // slave pointings until within tolerance
-  double first_offset_px = 0.0;  // |offset| after the first (model) pointing
-  double seconds = 0.0;          // clock time spent on it (slews, settling, frames)
+  int node = 0;                                 // grid index
+  bool operator_added = false;                  // manual mode: picked by the operator
+  int iterations = 0;                           // slave pointings until within tolerance
+  double first_offset_px = 0.0;                 // |offset| after the first (model) pointing
+  double seconds = 0.0;                         // clock time spent on it (slews, settling, frames)
 };
 
 struct PairsResult {
@@ -130,10 +132,12 @@ struct PairsResult {
 };
 
 // Runs the session and writes pairs.json, report.json and plots into options.out_dir.
+// With a reviewer (manual mode) each node's features are confirmed, dropped or added to by it
+// before they are measured, and it may end the grid early (the pairs so far are kept).
 // Throws SessionError: device missing or not answering (names it and the timeout), no features at
 // all, or fewer than 4 correspondences in total.
 PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal,
-                              const PairsOptions& options);
+                              const PairsOptions& options, FeatureReviewer* reviewer = nullptr);
 
 // ---- pieces shared with `check` ----------------------------------------------------------------
 

@@ -3,6 +3,7 @@
 //   ptztrack-calib intrinsics --images DIR --board 9x6 --square S --out DIR [--charuco ...]
 //   ptztrack-calib zoom --step ENC=DIR ... [--holdout ENC=DIR ...] --board 9x6 --square S --out DIR
 //   ptztrack-calib pairs (--sim SCENARIO.toml | --config rig.toml) --out DIR [--grid ...]
+//                        [--manual]
 //   ptztrack-calib fit --pairs DIR/pairs.json --out DIR [--calibration FILE] [--truth-scenario S]
 //                      [--landmark E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX ...]
 //                      [--master-camera-offset-mm X,Y,Z] [--slave-camera-offset-mm X,Y,Z]
@@ -11,17 +12,18 @@
 //
 // Exit status: 0 done, 2 bad input or a failed measurement (the message names what and where),
 // 1 anything else. An existing calibration file is only replaced by a successful `fit`.
+#include <glog/logging.h>
+
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <functional>
 #include <iostream>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
-
-#include <glog/logging.h>
 
 #include "calibration/check_session.hpp"
 #include "calibration/fit_session.hpp"
@@ -67,7 +69,7 @@ struct Args {
   }
 };
 
-const std::vector<std::string> kFlags = {"charuco", "help"};
+const std::vector<std::string> kFlags = {"charuco", "help", "manual"};
 
 Args parse(int argc, char** argv, int first) {
   Args a;
@@ -267,7 +269,13 @@ int on_rig(const Args& a, const std::string& session,
 int cmd_pairs(const Args& a) {
   const PairsOptions o = pairs_options(a);
   return on_rig(a, "pairs", [&](RigDevices& d, const RigNominal& n) {
-    print_pairs(run_pairs_session(d, n, o), o.out_dir);
+    // --manual: the operator reviews each node's features on the terminal (docs/calibration.md).
+    std::unique_ptr<StreamFeatureReviewer> operator_review;
+    if (a.has("manual")) {
+      operator_review =
+          std::make_unique<StreamFeatureReviewer>(std::cin, std::cerr, o.out_dir + "/review");
+    }
+    print_pairs(run_pairs_session(d, n, o, operator_review.get()), o.out_dir);
     return 0;
   });
 }

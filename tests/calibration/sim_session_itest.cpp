@@ -177,6 +177,75 @@ TEST(SimCalibration, AnAxisThatStopsAnsweringEndsTheSessionNamingIt) {
   }
 }
 
+// Manual mode through the session: the "operator" (a script of review lines) drops the first
+// candidate of the first node and adds a pixel of its own, then ends the grid at the second node.
+class ScriptedReviewer final : public FeatureReviewer {
+ public:
+  explicit ScriptedReviewer(std::vector<std::string> lines) : lines_(std::move(lines)) {}
+  FeatureReview review(const FeatureReviewRequest& r) override {
+    requests.push_back(r);
+    std::string line = lines_.at(requests.size() - 1);
+    if (line == "drop 1 add near 1") {
+      // The operator's pick: 3 px right of candidate 1, on the same textured corner.
+      char b[64];
+      std::snprintf(b, sizeof b, "drop 1 add %.0f,%.0f", r.candidates.at(0).x() + 3,
+                    r.candidates.at(0).y());
+      line = b;
+    }
+    FeatureReview rv;
+    std::string error;
+    if (!apply_review_line(line, r, &rv, &error)) ADD_FAILURE() << line << ": " << error;
+    return rv;
+  }
+  std::vector<FeatureReviewRequest> requests;
+
+ private:
+  std::vector<std::string> lines_;
+};
+
+TEST(SimCalibration, ManualModeMeasuresTheOperatorsFeaturesAndStopsWhenTold) {
+  const sim::Scenario scenario = default_scenario();
+  SimRigDevices sim(scenario);
+  RigDevices devices = sim.devices();
+  PairsOptions po;
+  po.grid = session_grid();
+  po.grid.tilt_min_rad = core::deg_to_rad(-8);  // eight textured cells in the first image
+  po.link_nodes = false;
+  po.out_dir = temp_dir("manual");
+  ScriptedReviewer operator_script({"drop 1 add near 1", "quit"});
+  const PairsResult pr = run_pairs_session(devices, sim_nominal(scenario), po, &operator_script);
+  ASSERT_EQ(operator_script.requests.size(), 2u);
+  const FeatureReviewRequest& first = operator_script.requests[0];
+  ASSERT_GE(first.candidates.size(), 6u);
+  const Eigen::Vector2d dropped = first.candidates[0];
+  const Eigen::Vector2d added = dropped + Eigen::Vector2d(3, 0);
+  int at_added = 0;
+  for (const auto& p : pr.pairs) {
+    EXPECT_EQ(p.node, first.node);  // the second node was not measured
+    EXPECT_NE(p.c.master_pixel, dropped);
+    if (p.c.master_pixel == added) {
+      ++at_added;
+      EXPECT_TRUE(p.operator_added);
+    } else {
+      EXPECT_FALSE(p.operator_added);
+    }
+  }
+  EXPECT_EQ(at_added, 1);
+  EXPECT_EQ(pr.features_tried, static_cast<int>(first.candidates.size()));
+  EXPECT_EQ(pr.pairs.size(), static_cast<size_t>(pr.features_tried - pr.features_rejected));
+  const nlohmann::json& m = pr.report.at("manual");
+  EXPECT_EQ(m.at("nodes_reviewed"), 2);
+  EXPECT_EQ(m.at("pixels_added"), 1);
+  EXPECT_EQ(m.at("nodes_skipped"), 0);
+  EXPECT_EQ(m.at("ended"), "the operator ended the grid at node " +
+                               std::to_string(operator_script.requests[1].node));
+  // The operator's pick survives the pairs file.
+  const PairsFile file = read_pairs_file(po.out_dir + "/pairs.json");
+  int added_in_file = 0;
+  for (const auto& p : file.pairs) added_in_file += p.operator_added ? 1 : 0;
+  EXPECT_EQ(added_in_file, 1);
+}
+
 int run(const std::string& args, std::string* output) {
   const std::string out = temp_dir("cli") + "/out.txt";
   const std::string cmd =
@@ -198,9 +267,9 @@ TEST(CalibCli, BadInputExitsNonZeroWithAMessage) {
             2);
   EXPECT_NE(out.find("--slave-camera-offset-mm 1,2: expected X,Y,Z in mm"), std::string::npos)
       << out;
-  EXPECT_EQ(run("fit --pairs p.json --out " + temp_dir("cli_fit") + " --camera-offset-sigma-mm 0",
-                &out),
-            2);
+  EXPECT_EQ(
+      run("fit --pairs p.json --out " + temp_dir("cli_fit") + " --camera-offset-sigma-mm 0", &out),
+      2);
   EXPECT_NE(out.find("--camera-offset-sigma-mm must be > 0"), std::string::npos) << out;
   EXPECT_EQ(run("intrinsics --images /nonexistent --out " + temp_dir("cli_i"), &out), 2);
   EXPECT_NE(out.find("--images /nonexistent: not a folder"), std::string::npos) << out;
@@ -209,6 +278,31 @@ TEST(CalibCli, BadInputExitsNonZeroWithAMessage) {
   EXPECT_EQ(run("pairs --sim /nonexistent.toml --out " + temp_dir("cli_p"), &out), 2);
   EXPECT_NE(out.find("/nonexistent.toml"), std::string::npos) << out;
   EXPECT_EQ(run("frobnicate", &out), 2);
+}
+
+// `pairs --manual` on the terminal: a refused line is named and asked again; the operator's
+// drop is applied; end of input after the first node ends the grid with the pairs kept.
+TEST(CalibCli, ManualPairsReadTheOperatorsLinesFromStandardInput) {
+  const std::string dir = temp_dir("cli_manual");
+  {
+    std::ofstream in(dir + "/operator.txt");
+    in << "drop 1 frob\ndrop 1\n";
+  }
+  std::string out;
+  const int status = run("pairs --sim " + std::string(PTZ_SIM_SCENARIO_DIR) +
+                             "/default.toml --max-nodes 3 --manual --out " + dir + "/out < " + dir +
+                             "/operator.txt",
+                         &out);
+  EXPECT_EQ(status, 0) << out;
+  EXPECT_NE(out.find("node 0: 'drop frob': no candidate frob (1..8); nothing applied, try again"),
+            std::string::npos)
+      << out;
+  EXPECT_NE(out.find("candidates in " + dir + "/out/review/node_00.png"), std::string::npos) << out;
+  EXPECT_TRUE(fs::exists(dir + "/out/review/node_00.png"));
+  const nlohmann::json report = read_json_file(dir + "/out/report.json");
+  EXPECT_EQ(report.at("manual").at("nodes_reviewed"), 2) << report.dump(1);
+  EXPECT_EQ(report.at("manual").at("candidates_dropped"), 1) << report.dump(1);
+  EXPECT_EQ(report.at("manual").at("ended"), "operator input ended at node 1") << report.dump(1);
 }
 
 }  // namespace

@@ -1,0 +1,188 @@
+#include "calibration/feature_review.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <istream>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <ostream>
+#include <set>
+#include <sstream>
+
+#include "calibration/session_common.hpp"
+#include "core/angles.hpp"
+
+namespace ptz::calibration {
+
+namespace {
+
+// 1-based candidate number; false if `word` is not one of 1..n.
+bool candidate_number(const std::string& word, size_t n, size_t* index) {
+  if (word.empty() || word.find_first_not_of("0123456789") != std::string::npos) return false;
+  if (word.size() > 6) return false;
+  const size_t k = std::stoul(word);
+  if (k < 1 || k > n) return false;
+  *index = k - 1;
+  return true;
+}
+
+// "U,V" as a measurable master pixel (template inside the image, enough texture); else an error.
+bool added_pixel(const std::string& word, const FeatureReviewRequest& r, Eigen::Vector2d* pixel,
+                 std::string* error) {
+  double u = 0, v = 0;
+  char tail = 0;
+  if (std::sscanf(word.c_str(), "%lf,%lf%c", &u, &v, &tail) != 2 || !std::isfinite(u) ||
+      !std::isfinite(v)) {
+    *error = "'" + word + "': expected a pixel U,V";
+    return false;
+  }
+  const int rad = r.template_radius_px;
+  const cv::Rect patch(static_cast<int>(std::lround(u)) - rad,
+                       static_cast<int>(std::lround(v)) - rad, 2 * rad + 1, 2 * rad + 1);
+  if ((patch & cv::Rect(0, 0, r.grey.cols, r.grey.rows)) != patch) {
+    char b[160];
+    std::snprintf(b, sizeof b, "'%s': its %dx%d template leaves the %dx%d image", word.c_str(),
+                  patch.width, patch.height, r.grey.cols, r.grey.rows);
+    *error = b;
+    return false;
+  }
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(r.grey(patch), mean, stddev);
+  if (stddev[0] < r.min_texture_stddev) {
+    char b[160];
+    std::snprintf(b, sizeof b, "'%s': too flat to match (texture %.1f grey levels, %.1f needed)",
+                  word.c_str(), stddev[0], r.min_texture_stddev);
+    *error = b;
+    return false;
+  }
+  *pixel = {std::round(u), std::round(v)};
+  return true;
+}
+
+}  // namespace
+
+bool apply_review_line(const std::string& line, const FeatureReviewRequest& request,
+                       FeatureReview* review, std::string* error) {
+  std::istringstream words(line);
+  std::vector<std::string> w;
+  for (std::string s; words >> s;) w.push_back(s);
+  const size_t n = request.candidates.size();
+  FeatureReview out;
+  if (w.empty() || (w.size() == 1 && w[0] == "ok")) {
+    for (const auto& c : request.candidates) out.features.push_back({c, false});
+    *review = out;
+    return true;
+  }
+  if (w.size() == 1 && (w[0] == "skip" || w[0] == "quit")) {
+    out.skip_node = w[0] == "skip";
+    out.stop = w[0] == "quit";
+    if (out.stop) out.note = "the operator ended the grid";
+    if (out.skip_node) out.dropped = static_cast<int>(n);
+    *review = out;
+    return true;
+  }
+  // keep/drop/add lists; the verb before a number or pixel says what it is.
+  std::set<size_t> keep, drop;
+  std::vector<Eigen::Vector2d> added;
+  std::string verb;
+  for (const std::string& word : w) {
+    if (word == "keep" || word == "drop" || word == "add") {
+      verb = word;
+      continue;
+    }
+    if (word == "ok" || word == "skip" || word == "quit") {
+      *error = "'" + word + "' stands alone on its line";
+      return false;
+    }
+    if (verb.empty()) {
+      *error = "'" + word + "': expected keep, drop, add, skip, quit or an empty line";
+      return false;
+    }
+    if (verb == "add") {
+      Eigen::Vector2d p;
+      if (!added_pixel(word, request, &p, error)) return false;
+      added.push_back(p);
+      continue;
+    }
+    size_t k = 0;
+    if (!candidate_number(word, n, &k)) {
+      *error =
+          "'" + verb + " " + word + "': no candidate " + word + " (1.." + std::to_string(n) + ")";
+      return false;
+    }
+    (verb == "keep" ? keep : drop).insert(k);
+  }
+  if (!keep.empty() && !drop.empty()) {
+    *error = "keep and drop on one line: give one of them";
+    return false;
+  }
+  for (size_t k = 0; k < n; ++k) {
+    const bool kept = keep.empty() ? drop.count(k) == 0 : keep.count(k) > 0;
+    if (kept) {
+      out.features.push_back({request.candidates[k], false});
+    } else {
+      ++out.dropped;
+    }
+  }
+  for (const auto& p : added) out.features.push_back({p, true});
+  *review = out;
+  return true;
+}
+
+cv::Mat draw_candidates(const FeatureReviewRequest& r) {
+  cv::Mat shown;
+  if (r.grey.channels() == 1) {
+    cv::cvtColor(r.grey, shown, cv::COLOR_GRAY2BGR);
+  } else {
+    shown = r.grey.clone();
+  }
+  const int rad = r.template_radius_px;
+  for (size_t k = 0; k < r.candidates.size(); ++k) {
+    const cv::Point c(static_cast<int>(r.candidates[k].x()), static_cast<int>(r.candidates[k].y()));
+    cv::rectangle(shown, cv::Rect(c.x - rad, c.y - rad, 2 * rad + 1, 2 * rad + 1),
+                  cv::Scalar(0, 0, 255), 1);
+    cv::putText(shown, std::to_string(k + 1), cv::Point(c.x + rad + 2, c.y - rad + 10),
+                cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 255, 255), 1, cv::LINE_AA);
+  }
+  return shown;
+}
+
+StreamFeatureReviewer::StreamFeatureReviewer(std::istream& in, std::ostream& out,
+                                             std::string image_dir)
+    : in_(in), out_(out), image_dir_(std::move(image_dir)) {
+  ensure_directory(image_dir_);
+}
+
+FeatureReview StreamFeatureReviewer::review(const FeatureReviewRequest& r) {
+  char name[32];
+  std::snprintf(name, sizeof name, "/node_%02d.png", r.node);
+  const std::string image = image_dir_ + name;
+  cv::imwrite(image, draw_candidates(r));
+  char head[200];
+  std::snprintf(head, sizeof head, "node %d (master pan %.3f deg, tilt %.3f deg): %zu candidates",
+                r.node, core::rad_to_deg(r.master.pan_rad), core::rad_to_deg(r.master.tilt_rad),
+                r.candidates.size());
+  out_ << head << " in " << image << "\n";
+  for (size_t k = 0; k < r.candidates.size(); ++k) {
+    out_ << "  " << (k + 1) << " (" << r.candidates[k].x() << ", " << r.candidates[k].y() << ")\n";
+  }
+  out_ << "  [Enter] measure them | keep N.. | drop N.. | add U,V.. | skip | quit\n";
+  for (;;) {
+    out_ << "node " << r.node << "> " << std::flush;
+    std::string line;
+    if (!std::getline(in_, line)) {
+      out_ << "\n";
+      FeatureReview stop;
+      stop.stop = true;
+      stop.note = "operator input ended";
+      return stop;
+    }
+    FeatureReview review;
+    std::string error;
+    if (apply_review_line(line, r, &review, &error)) return review;
+    out_ << "node " << r.node << ": " << error << "; nothing applied, try again\n";
+  }
+}
+
+}  // namespace ptz::calibration
