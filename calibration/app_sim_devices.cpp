@@ -1,7 +1,6 @@
 #include "calibration/app_sim_devices.hpp"
 
 #include <Eigen/SVD>
-
 #include <cmath>
 #include <iterator>
 #include <stdexcept>
@@ -146,7 +145,8 @@ struct SlaveSweep {
   int joints = 0;
 };
 SlaveSweep slave_sweep(const core::GimbalKinematics& fitted, const core::GimbalKinematics& truth,
-                       const Eigen::Isometry3d& fitted_to_ref, const Eigen::Isometry3d& true_to_ref) {
+                       const Eigen::Isometry3d& fitted_to_ref,
+                       const Eigen::Isometry3d& true_to_ref) {
   SlaveSweep out;
   double sum2 = 0;
   for (double pan = -0.8; pan <= 2.2; pan += 0.3) {
@@ -217,8 +217,7 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
       const Eigen::Vector3d bf = fit.slave.world_from_camera(e).linear().col(2);
       const Eigen::Vector3d bt =
           (world_from_f.inverse() * slave_te.world_from_camera(e)).linear().col(2);
-      boresight_az_err +=
-          core::angle_diff(std::atan2(bf.x(), bf.y()), std::atan2(bt.x(), bt.y()));
+      boresight_az_err += core::angle_diff(std::atan2(bf.x(), bf.y()), std::atan2(bt.x(), bt.y()));
     }
     boresight_az_err /= static_cast<double>(std::size(pans));
   }
@@ -312,11 +311,11 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
                                      (slave_te.world_from_base().translation() - origin);
     // The bases' rotations against the truth's in ENU: z of the master's is its pan zero error,
     // x and y its pan-axis tilt; z of the slave's its pan zero error (camera yaw aside).
-    const Eigen::Vector3d master_rot = rotation_vector(fit.master.world_from_base().linear().transpose() *
-                                                       world_from_f.linear());
-    const Eigen::Vector3d slave_rot = rotation_vector(
-        fit.slave.world_from_base().linear().transpose() *
-        (world_from_f.linear() * f_from_slave_base.linear()));
+    const Eigen::Vector3d master_rot =
+        rotation_vector(fit.master.world_from_base().linear().transpose() * world_from_f.linear());
+    const Eigen::Vector3d slave_rot =
+        rotation_vector(fit.slave.world_from_base().linear().transpose() *
+                        (world_from_f.linear() * f_from_slave_base.linear()));
     auto mrad = [](const Eigen::Vector3d& v) {
       return std::vector<double>{v.x() * 1e3, v.y() * 1e3, v.z() * 1e3};
     };
@@ -351,7 +350,8 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
         {"slave_pan_zero_error_mrad", slave_rot.z() * 1e3},
         {"master_ray_error_mrad",
          {{"rms", rays ? std::sqrt(world_sum2 / rays) * 1e3 : 0.0}, {"max", world_worst * 1e3}}},
-        {"slave_boresight_error_mrad", {{"rms", sweep.rms_rad * 1e3}, {"max", sweep.max_rad * 1e3}}},
+        {"slave_boresight_error_mrad",
+         {{"rms", sweep.rms_rad * 1e3}, {"max", sweep.max_rad * 1e3}}},
         {"slave_camera_centre_error_max_mm", sweep.centre_max_m * 1e3},
         {"slave_base_position_error_mm", mm(base_err)},
         {"slave_base_position_error_norm_mm", base_err.norm() * 1e3}};
@@ -370,7 +370,8 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
     Eigen::JacobiSVD<Eigen::Matrix3d> svd(b, Eigen::ComputeFullU | Eigen::ComputeFullV);
     Eigen::Matrix3d fix = Eigen::Matrix3d::Identity();
     fix(2, 2) = (svd.matrixU() * svd.matrixV().transpose()).determinant() < 0 ? -1.0 : 1.0;
-    const Eigen::Matrix3d align = svd.matrixU() * fix * svd.matrixV().transpose();  // true <- fitted
+    const Eigen::Matrix3d align =
+        svd.matrixU() * fix * svd.matrixV().transpose();  // true <- fitted
     double worst = 0, sum2 = 0;
     for (const auto& [fitted_ray, true_ray] : ray_pairs) {
       const Eigen::Vector3d ra = align * fitted_ray;
@@ -378,9 +379,8 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
       worst = std::max(worst, err);
       sum2 += err * err;
     }
-    const Eigen::Vector3d rot_err =
-        rotation_vector((align * fit.slave.world_from_base().linear()).transpose() *
-                        f_from_slave_base.linear());
+    const Eigen::Vector3d rot_err = rotation_vector(
+        (align * fit.slave.world_from_base().linear()).transpose() * f_from_slave_base.linear());
     const Eigen::Vector3d pos_err =
         align * fit.slave.world_from_base().translation() - f_from_slave_base.translation();
     // The slave's boresight and camera centre over its joint range (what ranging and pointing
@@ -394,7 +394,8 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
         {"master_ray_error_mrad",
          {{"rms", std::sqrt(sum2 / static_cast<double>(ray_pairs.size())) * 1e3},
           {"max", worst * 1e3}}},
-        {"slave_base_rotation_error_mrad", {rot_err.x() * 1e3, rot_err.y() * 1e3, rot_err.z() * 1e3}},
+        {"slave_base_rotation_error_mrad",
+         {rot_err.x() * 1e3, rot_err.y() * 1e3, rot_err.z() * 1e3}},
         {"slave_pan_zero_error_mrad", rot_err.z() * 1e3},
         {"slave_base_position_error_mm", mm(pos_err)},
         {"slave_base_position_error_norm_mm", pos_err.norm() * 1e3},
@@ -426,11 +427,15 @@ std::optional<core::JointAngles> centre_slave_on(const sim::Scenario& scenario,
   return r.joints;
 }
 
-std::optional<Eigen::Vector2d> sight_landmark(const sim::Scenario& scenario,
-                                              const core::JointAngles& master,
-                                              const Eigen::Vector3d& enu_m) {
-  const Eigen::Isometry3d wc = rendered_kinematics(scenario.master).world_from_camera(master);
-  const sim::CameraSpec* mc = scenario.camera("master");
+namespace {
+
+// Where a gimbal's camera (true rig and lens at its scenario zoom) sees a world point.
+std::optional<Eigen::Vector2d> sight_point(const sim::Scenario& scenario,
+                                           const sim::GimbalSpec& gimbal, const char* camera,
+                                           const core::JointAngles& joints,
+                                           const Eigen::Vector3d& enu_m) {
+  const Eigen::Isometry3d wc = rendered_kinematics(gimbal).world_from_camera(joints);
+  const sim::CameraSpec* mc = scenario.camera(camera);
   if (mc == nullptr) return std::nullopt;
   const auto cam = sim::CameraRenderer::make_model(*mc, mc->lens.zoom);
   const Eigen::Vector3d in_camera = wc.inverse() * enu_m;
@@ -439,6 +444,20 @@ std::optional<Eigen::Vector2d> sight_landmark(const sim::Scenario& scenario,
     return std::nullopt;
   }
   return px;
+}
+
+}  // namespace
+
+std::optional<Eigen::Vector2d> sight_landmark(const sim::Scenario& scenario,
+                                              const core::JointAngles& master,
+                                              const Eigen::Vector3d& enu_m) {
+  return sight_point(scenario, scenario.master, "master", master, enu_m);
+}
+
+std::optional<Eigen::Vector2d> sight_in_slave(const sim::Scenario& scenario,
+                                              const core::JointAngles& slave,
+                                              const Eigen::Vector3d& enu_m) {
+  return sight_point(scenario, scenario.slave, "slave", slave, enu_m);
 }
 
 }  // namespace ptz::calibration

@@ -4,9 +4,9 @@
 // the comparison of a fitted rig with the scenario's ground truth.
 #pragma once
 
-#include <optional>
 #include <memory>
 #include <nlohmann/json.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -79,6 +79,10 @@ nlohmann::json compare_with_scenario(const core::RigModel& fitted, const sim::Sc
 // and lens; what an operator sighting a landmark measures); nullopt when it is outside the image.
 std::optional<Eigen::Vector2d> sight_landmark(const sim::Scenario& scenario,
                                               const core::JointAngles& master,
+                                              const Eigen::Vector3d& enu_m);
+// The same for the slave's camera at `slave` encoder angles (at the scenario's slave zoom).
+std::optional<Eigen::Vector2d> sight_in_slave(const sim::Scenario& scenario,
+                                              const core::JointAngles& slave,
                                               const Eigen::Vector3d& enu_m);
 // The scenario's slave encoder angles that centre a world (scenario ENU) point in its image (the
 // true rig; the branch nearest `near`); nullopt if the slave cannot point there.

@@ -28,8 +28,8 @@ bool candidate_number(const std::string& word, size_t n, size_t* index) {
 }
 
 // "U,V" as a measurable master pixel (template inside the image, enough texture); else an error.
-bool added_pixel(const std::string& word, const FeatureReviewRequest& r, Eigen::Vector2d* pixel,
-                 std::string* error) {
+bool added_pixel(const std::string& word, const cv::Mat& grey, int rad, double min_texture,
+                 Eigen::Vector2d* pixel, std::string* error) {
   double u = 0, v = 0;
   char tail = 0;
   if (std::sscanf(word.c_str(), "%lf,%lf%c", &u, &v, &tail) != 2 || !std::isfinite(u) ||
@@ -37,26 +37,33 @@ bool added_pixel(const std::string& word, const FeatureReviewRequest& r, Eigen::
     *error = "'" + word + "': expected a pixel U,V";
     return false;
   }
-  const int rad = r.template_radius_px;
-  const cv::Rect patch(static_cast<int>(std::lround(u)) - rad,
-                       static_cast<int>(std::lround(v)) - rad, 2 * rad + 1, 2 * rad + 1);
-  if ((patch & cv::Rect(0, 0, r.grey.cols, r.grey.rows)) != patch) {
+  const bool inside = u >= 0 && v >= 0 && u <= grey.cols - 1 && v <= grey.rows - 1;
+  if (rad == 0 && !inside) {
+    char b[160];
+    std::snprintf(b, sizeof b, "'%s': outside the %dx%d image", word.c_str(), grey.cols, grey.rows);
+    *error = b;
+    return false;
+  }
+  const cv::Rect patch(inside ? static_cast<int>(std::lround(u)) - rad : -1,
+                       inside ? static_cast<int>(std::lround(v)) - rad : -1, 2 * rad + 1,
+                       2 * rad + 1);
+  if ((patch & cv::Rect(0, 0, grey.cols, grey.rows)) != patch) {
     char b[160];
     std::snprintf(b, sizeof b, "'%s': its %dx%d template leaves the %dx%d image", word.c_str(),
-                  patch.width, patch.height, r.grey.cols, r.grey.rows);
+                  patch.width, patch.height, grey.cols, grey.rows);
     *error = b;
     return false;
   }
   cv::Scalar mean, stddev;
-  cv::meanStdDev(r.grey(patch), mean, stddev);
-  if (stddev[0] < r.min_texture_stddev) {
+  cv::meanStdDev(grey(patch), mean, stddev);
+  if (stddev[0] < min_texture) {
     char b[160];
     std::snprintf(b, sizeof b, "'%s': too flat to match (texture %.1f grey levels, %.1f needed)",
-                  word.c_str(), stddev[0], r.min_texture_stddev);
+                  word.c_str(), stddev[0], min_texture);
     *error = b;
     return false;
   }
-  *pixel = {std::round(u), std::round(v)};
+  *pixel = {u, v};  // sub-pixel kept: a landmark's click is its survey's sighting
   return true;
 }
 
@@ -101,7 +108,10 @@ bool apply_review_line(const std::string& line, const FeatureReviewRequest& requ
     }
     if (verb == "add") {
       Eigen::Vector2d p;
-      if (!added_pixel(word, request, &p, error)) return false;
+      if (!added_pixel(word, request.grey, request.template_radius_px, request.min_texture_stddev,
+                       &p, error)) {
+        return false;
+      }
       added.push_back(p);
       continue;
     }
@@ -128,6 +138,35 @@ bool apply_review_line(const std::string& line, const FeatureReviewRequest& requ
   for (const auto& p : added) out.features.push_back({p, true});
   *review = out;
   return true;
+}
+
+bool apply_landmark_line(const std::string& line, const LandmarkPickRequest& request,
+                         std::optional<Eigen::Vector2d>* pixel, std::string* error) {
+  std::istringstream words(line);
+  std::vector<std::string> w;
+  for (std::string s; words >> s;) w.push_back(s);
+  const bool slave = request.view == LandmarkView::kSlave;
+  if ((!slave && w.size() == 1 && w[0] == "skip") || (slave && w.empty())) {
+    *pixel = std::nullopt;
+    return true;
+  }
+  if (w.size() != 1) {
+    *error = "'" + line + "': expected the landmark's pixel U,V or " +
+             (slave ? "an empty line" : "skip");
+    return false;
+  }
+  Eigen::Vector2d p;
+  // The slave's click is a point, not a template: inside the image is all it needs.
+  if (!added_pixel(w[0], request.grey, slave ? 0 : request.template_radius_px,
+                   slave ? 0.0 : request.min_texture_stddev, &p, error)) {
+    return false;
+  }
+  *pixel = p;
+  return true;
+}
+
+std::optional<Eigen::Vector2d> FeatureReviewer::pick_landmark(const LandmarkPickRequest&) {
+  return std::nullopt;
 }
 
 cv::Mat draw_candidates(const FeatureReviewRequest& r) {
@@ -182,6 +221,35 @@ FeatureReview StreamFeatureReviewer::review(const FeatureReviewRequest& r) {
     std::string error;
     if (apply_review_line(line, r, &review, &error)) return review;
     out_ << "node " << r.node << ": " << error << "; nothing applied, try again\n";
+  }
+}
+
+std::optional<Eigen::Vector2d> StreamFeatureReviewer::pick_landmark(const LandmarkPickRequest& r) {
+  const bool slave = r.view == LandmarkView::kSlave;
+  const char* camera = slave ? "slave" : "master";
+  char name[48];
+  std::snprintf(name, sizeof name, "/landmark_%02d_%s.png", r.index, camera);
+  const std::string image = image_dir_ + name;
+  cv::imwrite(image, r.grey);
+  char head[240];
+  std::snprintf(head, sizeof head,
+                "landmark %d (E %.3f, N %.3f, U %.3f m) in the %s image at pan %.3f deg, tilt %.3f "
+                "deg",
+                r.index, r.enu_m.x(), r.enu_m.y(), r.enu_m.z(), camera,
+                core::rad_to_deg(r.joints.pan_rad), core::rad_to_deg(r.joints.tilt_rad));
+  out_ << head << ": " << image << "\n  its pixel U,V | "
+       << (slave ? "[Enter] it is at the image centre" : "skip") << "\n";
+  for (;;) {
+    out_ << "landmark " << r.index << "> " << std::flush;
+    std::string line;
+    if (!std::getline(in_, line)) {
+      out_ << "\n";
+      return std::nullopt;
+    }
+    std::optional<Eigen::Vector2d> pixel;
+    std::string error;
+    if (apply_landmark_line(line, r, &pixel, &error)) return pixel;
+    out_ << "landmark " << r.index << ": " << error << "; try again\n";
   }
 }
 

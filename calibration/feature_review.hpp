@@ -1,5 +1,6 @@
 // Manual mode of `ptztrack-calib pairs`: before the slave measures a node's features, an operator
-// confirms them, drops some, adds pixels of their own, skips the node or ends the grid.
+// confirms them, drops some, adds pixels of their own, skips the node or ends the grid; and says
+// where a surveyed landmark is in the master image.
 // docs/calibration.md, "Manual mode".
 //
 // The session asks a FeatureReviewer once per node; StreamFeatureReviewer is the terminal one
@@ -11,6 +12,7 @@
 #include <Eigen/Core>
 #include <iosfwd>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -42,10 +44,28 @@ struct FeatureReview {
   std::string note;                       // what ended the grid, for the warnings
 };
 
+// A surveyed landmark in view (PairsOptions::landmarks): the operator says where it is. In the
+// master's image when no pixel was given (nullopt: not sighted); then in the slave's, after the
+// slave has centred the master's patch around that pixel (nullopt: the centring stands). The
+// slave's zoomed image places the mark ~20x finer than the master's click.
+enum class LandmarkView { kMaster, kSlave };
+struct LandmarkPickRequest {
+  int index = 0;  // 1-based, as given
+  LandmarkView view = LandmarkView::kMaster;
+  Eigen::Vector3d enu_m = Eigen::Vector3d::Zero();  // its survey
+  core::JointAngles joints;                         // measured encoder angles of the image
+  cv::Mat grey;
+  int template_radius_px = 16;  // master view: as FeatureReviewRequest
+  double min_texture_stddev = 6.0;
+};
+
 class FeatureReviewer {
  public:
   virtual ~FeatureReviewer() = default;
   virtual FeatureReview review(const FeatureReviewRequest& request) = 0;
+  // The landmark's pixel in the request's view, or nullopt (see LandmarkPickRequest). Default:
+  // nullopt.
+  virtual std::optional<Eigen::Vector2d> pick_landmark(const LandmarkPickRequest& request);
 };
 
 // One operator line applied to a node's candidates (1-based numbers as drawn):
@@ -59,6 +79,12 @@ class FeatureReviewer {
 bool apply_review_line(const std::string& line, const FeatureReviewRequest& request,
                        FeatureReview* review, std::string* error);
 
+// One operator line for a landmark: "U,V" (master view: measurable as an added feature; slave
+// view: inside the image), or nullopt by "skip" (master view) or an empty line (slave view: the
+// centring stands). Returns false with `error` naming the word that was refused.
+bool apply_landmark_line(const std::string& line, const LandmarkPickRequest& request,
+                         std::optional<Eigen::Vector2d>* pixel, std::string* error);
+
 // The candidates drawn with their numbers (BGR), for the operator to look at.
 cv::Mat draw_candidates(const FeatureReviewRequest& request);
 
@@ -68,6 +94,7 @@ class StreamFeatureReviewer final : public FeatureReviewer {
   // End of input ends the grid (the pairs measured so far are kept).
   StreamFeatureReviewer(std::istream& in, std::ostream& out, std::string image_dir);
   FeatureReview review(const FeatureReviewRequest& request) override;
+  std::optional<Eigen::Vector2d> pick_landmark(const LandmarkPickRequest& request) override;
 
  private:
   std::istream& in_;

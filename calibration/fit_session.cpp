@@ -1,8 +1,7 @@
 #include "calibration/fit_session.hpp"
 
-#include <Eigen/Geometry>
-
 #include <Eigen/Eigenvalues>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -94,8 +93,7 @@ void FitSessionOptions::check() const {
   if (budget_mrad < 0) throw SessionError("fit: --budget-mrad must be >= 0");
   if (!(huber_sigmas > 0) || !(probe_huber_sigmas > 0))
     throw SessionError("fit: huber_sigmas and probe_huber_sigmas must be > 0");
-  if (!(camera_offset_sigma_m > 0))
-    throw SessionError("fit: --camera-offset-sigma-mm must be > 0");
+  if (!(camera_offset_sigma_m > 0)) throw SessionError("fit: --camera-offset-sigma-mm must be > 0");
   if (!master_camera_offset_m.allFinite() || !slave_camera_offset_m.allFinite())
     throw SessionError("fit: camera offsets must be finite");
 }
@@ -103,6 +101,9 @@ void FitSessionOptions::check() const {
 FitSessionResult run_fit_session(const FitSessionOptions& o) {
   o.check();
   const PairsFile pf = read_pairs_file(o.pairs_file);
+  // Landmarks: the command line's, else those the pairs session sighted.
+  const std::vector<LandmarkSighting>& landmarks = o.landmarks.empty() ? pf.landmarks : o.landmarks;
+  const std::string landmarks_from = o.landmarks.empty() ? "pairs.json" : "--landmark";
   const RigNominal& n = pf.nominal;
   std::vector<Correspondence> data;
   for (const auto& p : pf.pairs) data.push_back(p.c);
@@ -152,10 +153,10 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   rig.slave_camera_offset_guess_m = o.slave_camera_offset_m;
   rig.min_points = o.min_correspondences;
   // Landmarks sighted by both gimbals go into the fit as surveyed points (all or none).
-  const bool surveyed = std::any_of(o.landmarks.begin(), o.landmarks.end(),
+  const bool surveyed = std::any_of(landmarks.begin(), landmarks.end(),
                                     [](const LandmarkSighting& l) { return l.slave.has_value(); });
-  for (size_t i = 0; i < o.landmarks.size() && surveyed; ++i) {
-    const LandmarkSighting& l = o.landmarks[i];
+  for (size_t i = 0; i < landmarks.size() && surveyed; ++i) {
+    const LandmarkSighting& l = landmarks[i];
     if (!l.slave) {
       throw SessionError("fit: --landmark " + std::to_string(i + 1) +
                          " has no slave sighting: give it for every landmark or for none; " +
@@ -214,15 +215,16 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
       if (static_cast<int>(kept.size()) >= o.min_correspondences) data = std::move(kept);
     }
     const double p10 = percentile(ranges, 0.1), p90 = percentile(ranges, 0.9);
-    probe_json = {{"ok", r.ok()},
-                  {"error", r.error},
-                  {"rms_master_px", r.rms_master_px},
-                  {"rms_slave_mrad", r.rms_slave_rad * 1e3},
-                  {"iterations", r.iterations},
-                  {"solver", r.solver_report},
-                  {"start", r.start},
-                  {"start_final_costs", {{"plain", r.start_costs[0]}, {"staged", r.start_costs[1]}}},
-                  {"triangulated", ranges.size()}};
+    probe_json = {
+        {"ok", r.ok()},
+        {"error", r.error},
+        {"rms_master_px", r.rms_master_px},
+        {"rms_slave_mrad", r.rms_slave_rad * 1e3},
+        {"iterations", r.iterations},
+        {"solver", r.solver_report},
+        {"start", r.start},
+        {"start_final_costs", {{"plain", r.start_costs[0]}, {"staged", r.start_costs[1]}}},
+        {"triangulated", ranges.size()}};
     if (o.scene == "auto") depth = !ranges.empty() && p90 > kDepthRatio * p10;
     scene_json = {
         {"mode", o.scene},    {"has_depth", depth},
@@ -262,25 +264,28 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   // Heading: the fit's frame turned into ENU by the landmarks (before anything is written).
   nlohmann::json heading_json = {
       {"mode", "none"},
-      {"frame", "master base (no north: azimuths are off by the master's pan zero; give --landmark)"}};
-  if (!o.landmarks.empty() && !cal.rig_model) {
+      {"frame",
+       "master base (no north: azimuths are off by the master's pan zero; give --landmark)"}};
+  if (!landmarks.empty() && !cal.rig_model) {
     throw SessionError("fit: --landmark needs a RigModel, and none was fitted; " +
                        calibration_file + " left as it was");
   }
   if (surveyed) {
-    heading_json = {{"mode", "surveyed points in the fit"},
-                    {"frame", "ENU around the rig's surveyed point"},
-                    {"landmarks", o.landmarks.size()},
-                    {"landmark_error_after_mrad",
-                     landmark_ray_errors_mrad(*cal.rig_model, o.landmarks)}};
-  } else if (!o.landmarks.empty()) {
-    const HeadingFit h = fit_heading(*cal.rig_model, o.landmarks);
+    heading_json = {
+        {"mode", "surveyed points in the fit"},
+        {"frame", "ENU around the rig's surveyed point"},
+        {"landmarks", landmarks.size()},
+        {"landmarks_from", landmarks_from},
+        {"landmark_error_after_mrad", landmark_ray_errors_mrad(*cal.rig_model, landmarks)}};
+  } else if (!landmarks.empty()) {
+    const HeadingFit h = fit_heading(*cal.rig_model, landmarks);
     cal.rig_model = rotate_world(*cal.rig_model, h.world_from_fit, rig.ground_plane);
     const Eigen::AngleAxisd aa(h.world_from_fit);
     const Eigen::Vector3d rv = aa.angle() * aa.axis();
     heading_json = {{"mode", h.mode},
                     {"frame", "ENU around the rig's surveyed point"},
-                    {"landmarks", o.landmarks.size()},
+                    {"landmarks", landmarks.size()},
+                    {"landmarks_from", landmarks_from},
                     {"world_from_fit_rotation_mrad", {rv.x() * 1e3, rv.y() * 1e3, rv.z() * 1e3}},
                     {"landmark_error_before_mrad", h.before_mrad},
                     {"landmark_error_after_mrad", h.after_mrad}};

@@ -45,7 +45,8 @@ struct FitSessionOptions {
   double probe_huber_sigmas = 3.0;
   double huber_sigmas = 1.0;
   // Surveyed landmarks sighted by the master (calibration/heading.hpp): the fitted rig is turned
-  // into the ENU frame. None: the world frame is the master base frame (no north).
+  // into the ENU frame. None here: the landmarks the pairs file holds (`pairs --landmark`); none
+  // there either: the world frame is the master base frame (no north).
   std::vector<LandmarkSighting> landmarks;
   void check() const;
 };

@@ -23,7 +23,8 @@ std::vector<double> numbers(const std::string& text, const std::string& part, si
       if (used != item.size() || !std::isfinite(v)) throw std::invalid_argument(item);
       out.push_back(v);
     } catch (const std::exception&) {
-      throw SessionError("--landmark " + whole + ": '" + item + "' in " + text + " is not a number");
+      throw SessionError("--landmark " + whole + ": '" + item + "' in " + text +
+                         " is not a number");
     }
   }
   if (out.size() != want) {
@@ -33,7 +34,9 @@ std::vector<double> numbers(const std::string& text, const std::string& part, si
   return out;
 }
 
-Eigen::Matrix3d yaw(double a) { return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix(); }
+Eigen::Matrix3d yaw(double a) {
+  return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+}
 
 }  // namespace
 
@@ -43,8 +46,9 @@ LandmarkSighting parse_landmark(const std::string& text) {
   std::string part;
   while (std::getline(ss, part, '@')) parts.push_back(part);
   if (parts.size() != 3 && parts.size() != 4) {
-    throw SessionError("--landmark " + text +
-                       ": expected E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX[@SLAVE_PAN_DEG,SLAVE_TILT_DEG]");
+    throw SessionError(
+        "--landmark " + text +
+        ": expected E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX[@SLAVE_PAN_DEG,SLAVE_TILT_DEG]");
   }
   const auto enu = numbers("E,N,U", parts[0], 3, text);
   const auto joints = numbers("PAN_DEG,TILT_DEG", parts[1], 2, text);
@@ -58,6 +62,26 @@ LandmarkSighting parse_landmark(const std::string& text) {
     s.slave = core::JointAngles{core::deg_to_rad(slave[0]), core::deg_to_rad(slave[1])};
   }
   return s;
+}
+
+LandmarkTarget parse_landmark_target(const std::string& text) {
+  std::vector<std::string> parts;
+  std::stringstream ss(text);
+  std::string part;
+  while (std::getline(ss, part, '@')) parts.push_back(part);
+  if (parts.size() != 2 && parts.size() != 3) {
+    throw SessionError("--landmark " + text + ": expected E,N,U@PAN_DEG,TILT_DEG[@U_PX,V_PX]");
+  }
+  const auto enu = numbers("E,N,U", parts[0], 3, text);
+  const auto joints = numbers("PAN_DEG,TILT_DEG", parts[1], 2, text);
+  LandmarkTarget t;
+  t.enu_m = {enu[0], enu[1], enu[2]};
+  t.master = {core::deg_to_rad(joints[0]), core::deg_to_rad(joints[1])};
+  if (parts.size() == 3) {
+    const auto px = numbers("U_PX,V_PX", parts[2], 2, text);
+    t.pixel = Eigen::Vector2d(px[0], px[1]);
+  }
+  return t;
 }
 
 std::vector<double> landmark_ray_errors_mrad(const core::RigModel& model,
@@ -97,7 +121,8 @@ HeadingFit fit_heading(const core::RigModel& fitted, std::span<const LandmarkSig
       for (size_t j = i + 1; j < rays.size(); ++j) {
         if (core::angle_between(rays[i].dir, rays[j].dir) < kMinLandmarkSeparationRad) {
           throw SessionError("heading: landmarks " + std::to_string(i + 1) + " and " +
-                             std::to_string(j + 1) + " are less than 5 deg apart seen from the "
+                             std::to_string(j + 1) +
+                             " are less than 5 deg apart seen from the "
                              "master: the rotation about them is free (give one of them, or "
                              "landmarks farther apart)");
         }
@@ -112,7 +137,8 @@ HeadingFit fit_heading(const core::RigModel& fitted, std::span<const LandmarkSig
   for (int pass = 0; pass < 3; ++pass) {
     if (landmarks.size() == 1) {
       const Eigen::Vector3d want = landmarks[0].enu_m - r * rays[0].origin;
-      const double a = std::atan2(want.y(), want.x()) - std::atan2(rays[0].dir.y(), rays[0].dir.x());
+      const double a =
+          std::atan2(want.y(), want.x()) - std::atan2(rays[0].dir.y(), rays[0].dir.x());
       r = yaw(core::wrap_pi(a));
       continue;
     }
@@ -142,8 +168,8 @@ std::shared_ptr<core::RigModel> rotate_world(const core::RigModel& fitted,
   w.linear() = world_from_fit;
   const core::Rig& f = fitted.rig();
   core::Rig rig;
-  rig.master = core::GimbalKinematics(w * f.master.world_from_base(), f.master.offsets(),
-                                      f.master.limits());
+  rig.master =
+      core::GimbalKinematics(w * f.master.world_from_base(), f.master.offsets(), f.master.limits());
   rig.slave =
       core::GimbalKinematics(w * f.slave.world_from_base(), f.slave.offsets(), f.slave.limits());
   core::Plane plane = fitted.plane();

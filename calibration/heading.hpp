@@ -26,15 +26,27 @@ constexpr double kMinLandmarkSeparationRad = 0.0873;  // 5 deg
 // (RigFitOptions::surveyed_points), where it also fixes the slave; by the master only, it gives
 // the fitted rig its heading afterwards (fit_heading).
 struct LandmarkSighting {
-  Eigen::Vector3d enu_m = Eigen::Vector3d::Zero();  // ENU from the master's pan/tilt axis intersection
-  core::JointAngles master;                          // master encoder angles of the sighting
-  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();   // landmark's master pixel
-  std::optional<core::JointAngles> slave;            // slave encoder angles, point centred
+  Eigen::Vector3d enu_m =
+      Eigen::Vector3d::Zero();  // ENU from the master's pan/tilt axis intersection
+  core::JointAngles master;     // master encoder angles of the sighting
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();  // landmark's master pixel
+  std::optional<core::JointAngles> slave;           // slave encoder angles, point centred
 };
 
 // Parses "E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX[@SLAVE_PAN_DEG,SLAVE_TILT_DEG]" (metres, degrees,
 // pixels). Throws SessionError naming the text and what is wrong.
 LandmarkSighting parse_landmark(const std::string& text);
+
+// A landmark for `pairs` to sight: its survey, where the master looks to see it and, if known, its
+// master pixel there (else the operator picks it in manual mode); the slave's sighting is measured.
+struct LandmarkTarget {
+  Eigen::Vector3d enu_m = Eigen::Vector3d::Zero();
+  core::JointAngles master;
+  std::optional<Eigen::Vector2d> pixel;
+};
+
+// Parses "E,N,U@PAN_DEG,TILT_DEG[@U_PX,V_PX]". Throws SessionError naming the text.
+LandmarkTarget parse_landmark_target(const std::string& text);
 
 struct HeadingFit {
   Eigen::Matrix3d world_from_fit = Eigen::Matrix3d::Identity();

@@ -579,7 +579,7 @@ std::optional<PairRecord> PairMeasurer::measure(const cv::Mat& master_grey,
                                                 const core::JointAngles& master,
                                                 const Eigen::Vector2d& pixel,
                                                 const core::JointAngles& slave_guess,
-                                                std::string* why) {
+                                                std::string* why, cv::Mat* slave_image) {
   auto& m = *impl_;
   const double t0 = m.now_s();
   const Eigen::Vector2d pp(m.n.slave_pinhole.cx, m.n.slave_pinhole.cy);
@@ -650,6 +650,7 @@ std::optional<PairRecord> PairMeasurer::measure(const cv::Mat& master_grey,
       rec.warp = best_warp;
       rec.iterations = it;
       rec.seconds = m.now_s() - t0;
+      if (slave_image != nullptr) *slave_image = slave_grey;
       return rec;
     }
     target = m.centring_joints(measured, found);
@@ -739,7 +740,8 @@ int PairMeasurer::link_nodes(const std::vector<NodeImage>& images, std::vector<P
 // ---- files -----------------------------------------------------------------------------------
 
 nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNominal& nominal,
-                             const core::LutGrid& g) {
+                             const core::LutGrid& g,
+                             const std::vector<LandmarkSighting>& landmarks) {
   nlohmann::json list = nlohmann::json::array();
   for (const auto& p : pairs) {
     list.push_back(
@@ -757,6 +759,15 @@ nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNomi
          {"first_offset_px", p.first_offset_px},
          {"seconds", p.seconds}});
   }
+  nlohmann::json sighted = nlohmann::json::array();
+  for (const auto& l : landmarks) {
+    nlohmann::json j = {
+        {"enu_m", {l.enu_m.x(), l.enu_m.y(), l.enu_m.z()}},
+        {"master", {{"pan_rad", l.master.pan_rad}, {"tilt_rad", l.master.tilt_rad}}},
+        {"master_pixel", {l.pixel.x(), l.pixel.y()}}};
+    if (l.slave) j["slave"] = {{"pan_rad", l.slave->pan_rad}, {"tilt_rad", l.slave->tilt_rad}};
+    sighted.push_back(j);
+  }
   return {{"format", "ptztrack-calibration-pairs"},
           {"version", 1},
           {"created_utc", utc_now_iso8601()},
@@ -768,7 +779,8 @@ nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNomi
             {"tilt_min_rad", g.tilt_min_rad},
             {"tilt_step_rad", g.tilt_step_rad},
             {"tilt_count", g.tilt_count}}},
-          {"pairs", list}};
+          {"pairs", list},
+          {"landmarks", sighted}};
 }
 
 PairsFile read_pairs_file(const std::string& path) {
@@ -814,6 +826,25 @@ PairsFile read_pairs_file(const std::string& path) {
           !std::isfinite(r.c.master.pan_rad) || !std::isfinite(r.c.slave.pan_rad))
         throw SessionError(where + ": not finite");
       f.pairs.push_back(r);
+    }
+    k = 0;
+    for (const auto& l : doc.value("landmarks", nlohmann::json::array())) {
+      const std::string where = path + ": landmarks[" + std::to_string(k++) + "]";
+      LandmarkSighting s;
+      s.enu_m = {l.at("enu_m").at(0).get<double>(), l.at("enu_m").at(1).get<double>(),
+                 l.at("enu_m").at(2).get<double>()};
+      s.master = {l.at("master").at("pan_rad").get<double>(),
+                  l.at("master").at("tilt_rad").get<double>()};
+      s.pixel = {l.at("master_pixel").at(0).get<double>(),
+                 l.at("master_pixel").at(1).get<double>()};
+      if (l.contains("slave")) {
+        s.slave = core::JointAngles{l.at("slave").at("pan_rad").get<double>(),
+                                    l.at("slave").at("tilt_rad").get<double>()};
+      }
+      if (!s.enu_m.allFinite() || !s.pixel.allFinite() || !std::isfinite(s.master.pan_rad) ||
+          !std::isfinite(s.master.tilt_rad))
+        throw SessionError(where + ": not finite");
+      f.landmarks.push_back(s);
     }
   } catch (const nlohmann::json::exception& e) {
     throw SessionError(path + ": " + e.what());
@@ -923,6 +954,61 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
       result.pairs.push_back(*rec);
     }
   }
+  // Surveyed landmarks: the master looks, the pixel is given or picked, the slave is measured.
+  int landmarks_clicked_in_slave = 0;
+  for (size_t k = 0; k < o.landmarks.size(); ++k) {
+    const LandmarkTarget& target = o.landmarks[k];
+    const std::string name = "landmark " + std::to_string(k + 1);
+    cv::Mat grey;
+    core::JointAngles master;
+    measurer.master_to(target.master, &grey, &master);
+    std::optional<Eigen::Vector2d> pixel = target.pixel;
+    if (!pixel && reviewer != nullptr) {
+      LandmarkPickRequest pick;
+      pick.index = static_cast<int>(k + 1);
+      pick.enu_m = target.enu_m;
+      pick.joints = master;
+      pick.grey = grey;
+      pick.template_radius_px = o.template_radius_px;
+      pick.min_texture_stddev = o.min_texture_stddev;
+      pixel = reviewer->pick_landmark(pick);
+    }
+    if (!pixel) {
+      result.warnings.push_back(name + ": no master pixel (given or picked); not sighted");
+      continue;
+    }
+    core::JointAngles guess = measurer.predict_nominal(master, *pixel);
+    guess.pan_rad += median(corr_pan);
+    guess.tilt_rad += median(corr_tilt);
+    std::string why;
+    cv::Mat slave_grey;
+    const auto rec = measurer.measure(grey, master, *pixel, guess, &why, &slave_grey);
+    if (!rec) {
+      result.warnings.push_back(name + ": the slave did not find it: " + why);
+      continue;
+    }
+    Correspondence sighted = rec->c;
+    if (reviewer != nullptr) {
+      // The operator places the mark in the slave's zoomed image (finer than the master click).
+      LandmarkPickRequest pick;
+      pick.index = static_cast<int>(k + 1);
+      pick.view = LandmarkView::kSlave;
+      pick.enu_m = target.enu_m;
+      pick.joints = rec->c.slave;
+      pick.grey = slave_grey;
+      if (const auto click = reviewer->pick_landmark(pick)) {
+        sighted.slave_offset_px =
+            *click - Eigen::Vector2d(nominal.slave_pinhole.cx, nominal.slave_pinhole.cy);
+        ++landmarks_clicked_in_slave;
+      }
+    }
+    LandmarkSighting sighting;
+    sighting.enu_m = target.enu_m;
+    sighting.master = master;
+    sighting.pixel = *pixel;
+    sighting.slave = centred_slave_joints(sighted, nominal.slave_pinhole.fx, OffsetUse::kFold);
+    result.landmarks.push_back(sighting);
+  }
   result.total_seconds = measurer.now_s() - t0;
   for (const auto& note : measurer.drive_recoveries()) result.warnings.push_back(note);
   const size_t primary = result.pairs.size();
@@ -965,6 +1051,9 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
       {"features_rejected", result.features_rejected},
       {"correspondences", primary},
       {"linked_observations", result.linked},
+      {"landmarks_given", o.landmarks.size()},
+      {"landmarks_sighted", result.landmarks.size()},
+      {"landmarks_placed_in_slave_image", landmarks_clicked_in_slave},
       {"ground_plane_warps", ground_plane_warps},
       {"records", result.pairs.size()},
       {"seconds_total", result.total_seconds},
@@ -1021,7 +1110,8 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
     p.series = {a, b};
     p.save_png(o.out_dir + "/offsets.png");
   }
-  write_json_atomic(o.out_dir + "/pairs.json", pairs_to_json(result.pairs, nominal, o.grid));
+  write_json_atomic(o.out_dir + "/pairs.json",
+                    pairs_to_json(result.pairs, nominal, o.grid, result.landmarks));
   write_json_atomic(o.out_dir + "/report.json", result.report);
   return result;
 }

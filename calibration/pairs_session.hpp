@@ -25,6 +25,7 @@
 
 #include "calibration/correspondence.hpp"
 #include "calibration/feature_review.hpp"
+#include "calibration/heading.hpp"
 #include "core/camera.hpp"
 #include "core/pointing_map.hpp"
 #include "drivers/axis.hpp"
@@ -100,6 +101,9 @@ struct PairsOptions {
   // (focal length, distortion, encoder zeros) at no slew time.
   bool link_nodes = true;
   double link_search_radius_px = 40;
+  // After the grid: surveyed landmarks to sight (master slewed there, its pixel given or picked by
+  // the reviewer, the slave measured like a feature); pairs.json keeps them for `fit`.
+  std::vector<LandmarkTarget> landmarks;
   std::string out_dir;
   void check() const;
 };
@@ -122,6 +126,7 @@ struct PairRecord {
 struct PairsResult {
   std::vector<PairRecord> pairs;  // measured ones first, then the linked observations
   int linked = 0;                 // linked observations (no slew: found in other master images)
+  std::vector<LandmarkSighting> landmarks;  // sighted by both gimbals (slave centred on each)
   int features_tried = 0, features_rejected = 0;
   std::vector<std::string> warnings;  // nodes with too few features, lost features, ...
   double total_seconds = 0.0;         // clock time of the session (all slews included)
@@ -156,9 +161,11 @@ class PairMeasurer {
   // Slews the master (both axes) and waits until settled and a frame exposed after settling has
   // arrived; fills the frame (grey) and the measured encoder angles.
   void master_to(const core::JointAngles& target, cv::Mat* grey, core::JointAngles* measured);
+  // `slave_image`: if given, the slave's image of the recorded measurement.
   std::optional<PairRecord> measure(const cv::Mat& master_grey, const core::JointAngles& master,
                                     const Eigen::Vector2d& pixel,
-                                    const core::JointAngles& slave_guess, std::string* why);
+                                    const core::JointAngles& slave_guess, std::string* why,
+                                    cv::Mat* slave_image = nullptr);
   // Slave joints predicted by the nominal model for a master pixel (no running correction).
   core::JointAngles predict_nominal(const core::JointAngles& master,
                                     const Eigen::Vector2d& pixel) const;
@@ -178,11 +185,13 @@ class PairMeasurer {
 std::vector<Eigen::Vector2d> pick_features(const cv::Mat& grey, const PairsOptions& options);
 
 nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNominal& nominal,
-                             const core::LutGrid& grid);
+                             const core::LutGrid& grid,
+                             const std::vector<LandmarkSighting>& landmarks = {});
 struct PairsFile {
   RigNominal nominal;
   core::LutGrid grid;
   std::vector<PairRecord> pairs;
+  std::vector<LandmarkSighting> landmarks;  // sighted in the session (slave sighting included)
 };
 PairsFile read_pairs_file(const std::string& path);
 

@@ -3,7 +3,7 @@
 //   ptztrack-calib intrinsics --images DIR --board 9x6 --square S --out DIR [--charuco ...]
 //   ptztrack-calib zoom --step ENC=DIR ... [--holdout ENC=DIR ...] --board 9x6 --square S --out DIR
 //   ptztrack-calib pairs (--sim SCENARIO.toml | --config rig.toml) --out DIR [--grid ...]
-//                        [--manual]
+//                        [--manual] [--landmark E,N,U@PAN_DEG,TILT_DEG[@U_PX,V_PX] ...]
 //   ptztrack-calib fit --pairs DIR/pairs.json --out DIR [--calibration FILE] [--truth-scenario S]
 //                      [--landmark E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX ...]
 //                      [--master-camera-offset-mm X,Y,Z] [--slave-camera-offset-mm X,Y,Z]
@@ -232,6 +232,8 @@ void print_pairs(const PairsResult& r, const std::string& out) {
   std::printf("iterations mean %.2f, first-pointing offset median %.1f px\n",
               r.report["iterations_mean"].get<double>(),
               r.report["first_offset_px_median"].get<double>());
+  if (!r.landmarks.empty())
+    std::printf("landmarks sighted by both gimbals: %zu\n", r.landmarks.size());
   std::printf("wrote %s/pairs.json, report.json, master_pixels.png, offsets.png\n", out.c_str());
 }
 
@@ -267,7 +269,14 @@ int on_rig(const Args& a, const std::string& session,
 }
 
 int cmd_pairs(const Args& a) {
-  const PairsOptions o = pairs_options(a);
+  PairsOptions o = pairs_options(a);
+  for (const std::string& text : a.all("landmark")) {
+    o.landmarks.push_back(parse_landmark_target(text));
+    if (!o.landmarks.back().pixel && !a.has("manual")) {
+      throw SessionError("--landmark " + text +
+                         ": no master pixel: give @U_PX,V_PX or pick it with --manual");
+    }
+  }
   return on_rig(a, "pairs", [&](RigDevices& d, const RigNominal& n) {
     // --manual: the operator reviews each node's features on the terminal (docs/calibration.md).
     std::unique_ptr<StreamFeatureReviewer> operator_review;

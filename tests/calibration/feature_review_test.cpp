@@ -14,6 +14,8 @@
 namespace ptz::calibration {
 namespace {
 
+namespace fs = std::filesystem;
+
 // Textured 320x240 image whose right quarter is flat grey, three candidates on the texture.
 FeatureReviewRequest request() {
   FeatureReviewRequest r;
@@ -65,7 +67,7 @@ TEST(FeatureReview, KeepDropAndAddChangeTheListByTheDrawnNumbers) {
   ASSERT_EQ(rv.features.size(), 3u);
   EXPECT_EQ(rv.features[0].pixel, Eigen::Vector2d(150, 80));
   EXPECT_FALSE(rv.features[0].operator_added);
-  EXPECT_EQ(rv.features[1].pixel, Eigen::Vector2d(200, 120));  // rounded to the pixel
+  EXPECT_EQ(rv.features[1].pixel, Eigen::Vector2d(200.4, 120));
   EXPECT_TRUE(rv.features[1].operator_added);
   EXPECT_EQ(rv.features[2].pixel, Eigen::Vector2d(40, 200));
   EXPECT_TRUE(rv.features[2].operator_added);
@@ -142,6 +144,48 @@ TEST(FeatureReview, TheTerminalAsksAgainAfterARefusalAndDrawsTheCandidates) {
   const cv::Vec3b box = drawn.at<cv::Vec3b>(60 - 16, 60);
   EXPECT_GT(box[2], 200);
   EXPECT_LT(box[1], 60);
+}
+
+TEST(FeatureReview, ALandmarkIsClickedInTheMasterThenPlacedInTheSlave) {
+  LandmarkPickRequest master;
+  master.index = 2;
+  master.grey = request().grey;
+  std::optional<Eigen::Vector2d> pixel;
+  std::string error;
+  ASSERT_TRUE(apply_landmark_line("100.25,120.5", master, &pixel, &error)) << error;
+  EXPECT_EQ(*pixel, Eigen::Vector2d(100.25, 120.5));  // sub-pixel: the survey's sighting
+  ASSERT_TRUE(apply_landmark_line("skip", master, &pixel, &error));
+  EXPECT_FALSE(pixel.has_value());
+  EXPECT_FALSE(apply_landmark_line("", master, &pixel, &error));
+  EXPECT_EQ(error, "'': expected the landmark's pixel U,V or skip");
+  EXPECT_FALSE(apply_landmark_line("280,120", master, &pixel, &error));  // the flat quarter
+  EXPECT_EQ(error, "'280,120': too flat to match (texture 0.0 grey levels, 6.0 needed)");
+  // In the slave's image the click is a point: flat or near the border is fine, outside is not.
+  LandmarkPickRequest slave = master;
+  slave.view = LandmarkView::kSlave;
+  ASSERT_TRUE(apply_landmark_line("280,2", slave, &pixel, &error)) << error;
+  EXPECT_EQ(*pixel, Eigen::Vector2d(280, 2));
+  ASSERT_TRUE(apply_landmark_line("", slave, &pixel, &error));
+  EXPECT_FALSE(pixel.has_value());  // the centring stands
+  EXPECT_FALSE(apply_landmark_line("320,10", slave, &pixel, &error));
+  EXPECT_EQ(error, "'320,10': outside the 320x240 image");
+  EXPECT_FALSE(apply_landmark_line("skip", slave, &pixel, &error));
+  EXPECT_EQ(error, "'skip': expected a pixel U,V");
+  EXPECT_FALSE(apply_landmark_line("1,2 3,4", slave, &pixel, &error));
+  EXPECT_EQ(error, "'1,2 3,4': expected the landmark's pixel U,V or an empty line");
+
+  const std::string dir = fresh_temp_dir("ptz_review_", "landmark");
+  std::istringstream in("1e9,5\n150.5,80\n");
+  std::ostringstream out;
+  StreamFeatureReviewer reviewer(in, out, dir);
+  const auto picked = reviewer.pick_landmark(master);
+  ASSERT_TRUE(picked.has_value());
+  EXPECT_EQ(*picked, Eigen::Vector2d(150.5, 80));
+  EXPECT_NE(out.str().find("landmark 2: '1e9,5': its 33x33 template leaves the 320x240 image; "
+                           "try again"),
+            std::string::npos)
+      << out.str();
+  EXPECT_TRUE(fs::exists(dir + "/landmark_02_master.png"));
 }
 
 TEST(FeatureReview, EndOfOperatorInputEndsTheGrid) {

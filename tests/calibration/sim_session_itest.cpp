@@ -277,6 +277,15 @@ TEST(CalibCli, BadInputExitsNonZeroWithAMessage) {
   EXPECT_NE(out.find("at least 2 zoom steps"), std::string::npos) << out;
   EXPECT_EQ(run("pairs --sim /nonexistent.toml --out " + temp_dir("cli_p"), &out), 2);
   EXPECT_NE(out.find("/nonexistent.toml"), std::string::npos) << out;
+  EXPECT_EQ(run("pairs --sim x.toml --landmark 1,2,3@4 --out " + temp_dir("cli_p"), &out), 2);
+  EXPECT_NE(out.find("--landmark 1,2,3@4: PAN_DEG,TILT_DEG needs 2 comma-separated numbers, got 1"),
+            std::string::npos)
+      << out;
+  EXPECT_EQ(run("pairs --sim x.toml --landmark 1,2,3@4,5 --out " + temp_dir("cli_p"), &out), 2);
+  EXPECT_NE(out.find("--landmark 1,2,3@4,5: no master pixel: give @U_PX,V_PX or pick it with "
+                     "--manual"),
+            std::string::npos)
+      << out;
   EXPECT_EQ(run("frobnicate", &out), 2);
 }
 
