@@ -50,7 +50,70 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
   std::vector<double> errs, firsts, px, py, du, dv;
   std::vector<std::string> warnings;
   const double t0 = measurer.now_s();
+  // One re-measured correspondence: `pointed` is where the stored calibration says the slave
+  // must point, `want` where the measurement centred it.
+  auto record = [&](const core::JointAngles& master, const Eigen::Vector2d& f,
+                    const PairRecord& rec, const core::JointAngles& pointed,
+                    const core::JointAngles& want) {
+    const double e =
+        core::angle_between(core::nominal_direction(pointed), core::nominal_direction(want));
+    errs.push_back(e * 1e3);
+    firsts.push_back(rec.first_offset_px);
+    px.push_back(f.x());
+    py.push_back(f.y());
+    const Eigen::Vector2d arrow = pointing_error_px(pointed, want, fpx);
+    du.push_back(arrow.x());
+    dv.push_back(arrow.y());
+    list.push_back(
+        {{"master", {{"pan_rad", master.pan_rad}, {"tilt_rad", master.tilt_rad}}},
+         {"master_pixel", {f.x(), f.y()}},
+         {"slave", {{"pan_rad", rec.c.slave.pan_rad}, {"tilt_rad", rec.c.slave.tilt_rad}}},
+         {"slave_offset_px", {rec.c.slave_offset_px.x(), rec.c.slave_offset_px.y()}},
+         {"drift_mrad", e * 1e3},
+         {"first_pointing_offset_px", rec.first_offset_px},
+         {"quality", rec.c.quality}});
+  };
+  // With reference pairs the same world points are measured again: the slave angles that centre
+  // each must not have moved. Without them the stored model points with the range triangulated
+  // from the new measurement itself, which absorbs any drift along the epipolar direction (a
+  // slave pan slip with a level baseline, towards nearer ranges).
+  const bool by_reference = !stored.reference_pairs.empty();
+  std::vector<std::vector<Correspondence>> reference_nodes;
+  for (const auto& c : stored.reference_pairs) {
+    auto it = std::find_if(reference_nodes.begin(), reference_nodes.end(), [&](const auto& n) {
+      return n.front().master.pan_rad == c.master.pan_rad &&
+             n.front().master.tilt_rad == c.master.tilt_rad;
+    });
+    if (it == reference_nodes.end()) {
+      reference_nodes.push_back({c});
+    } else {
+      it->push_back(c);
+    }
+  }
+  if (reference_nodes.size() > static_cast<size_t>(o.nodes)) reference_nodes.resize(o.nodes);
+  for (const auto& node : reference_nodes) {
+    cv::Mat grey;
+    core::JointAngles master;
+    measurer.master_to(node.front().master, &grey, &master);
+    for (size_t k = 0; k < node.size() && k < static_cast<size_t>(o.features_per_node); ++k) {
+      const Correspondence& ref = node[k];
+      const auto f = measurer.same_direction_pixel(ref.master, ref.master_pixel, master);
+      if (!f) {
+        warnings.push_back("reference pair outside the master image after the re-slew");
+        continue;
+      }
+      const core::JointAngles stored_slave = centred_slave_joints(ref, fpx, OffsetUse::kFold);
+      std::string why;
+      const auto rec = measurer.measure(grey, master, *f, stored_slave, &why);
+      if (!rec) {
+        warnings.push_back(why);
+        continue;
+      }
+      record(master, *f, *rec, stored_slave, centred_slave_joints(rec->c, fpx, OffsetUse::kFold));
+    }
+  }
   for (const auto& [i, j] : picks) {
+    if (by_reference) break;
     const core::JointAngles target{g.pan_of(i), g.tilt_of(j)};
     cv::Mat grey;
     core::JointAngles master;
@@ -91,23 +154,7 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
                            core::to_string(r.status));
         continue;
       }
-      const double e =
-          core::angle_between(core::nominal_direction(r.slave), core::nominal_direction(want));
-      errs.push_back(e * 1e3);
-      firsts.push_back(rec->first_offset_px);
-      px.push_back(f.x());
-      py.push_back(f.y());
-      const Eigen::Vector2d arrow = pointing_error_px(r.slave, want, fpx);
-      du.push_back(arrow.x());
-      dv.push_back(arrow.y());
-      list.push_back(
-          {{"master", {{"pan_rad", master.pan_rad}, {"tilt_rad", master.tilt_rad}}},
-           {"master_pixel", {f.x(), f.y()}},
-           {"slave", {{"pan_rad", rec->c.slave.pan_rad}, {"tilt_rad", rec->c.slave.tilt_rad}}},
-           {"slave_offset_px", {rec->c.slave_offset_px.x(), rec->c.slave_offset_px.y()}},
-           {"drift_mrad", e * 1e3},
-           {"first_pointing_offset_px", rec->first_offset_px},
-           {"quality", rec->c.quality}});
+      record(master, f, *rec, r.slave, want);
     }
   }
   if (errs.size() < 3) {
@@ -131,7 +178,10 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
         stored_mrad = c["held_out"].value("rms_mrad", 0.0);
     }
   }
-  const double limit = std::max(o.drift_threshold_mrad, kStoredErrorFactor * stored_mrad);
+  // Against reference pairs the floor is the measurement's repeatability, not the model's error.
+  const double limit = by_reference
+                           ? o.drift_threshold_mrad
+                           : std::max(o.drift_threshold_mrad, kStoredErrorFactor * stored_mrad);
   res.drifted = res.rms_mrad > limit;
   res.report = {
       {"session", "check"},
@@ -145,7 +195,13 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
       {"threshold_mrad", o.drift_threshold_mrad},
       {"stored_held_out_rms_mrad", stored_mrad},
       {"limit_mrad", limit},
-      {"rule", "drifted when rms > max(threshold, 1.5 x the stored model's held-out rms)"},
+      {"method", by_reference ? "reference pairs: the stored correspondences measured again"
+                              : "stored model, range triangulated from the new measurement "
+                                "(blind to drift along the epipolar direction; the file has no "
+                                "reference pairs)"},
+      {"rule", by_reference
+                   ? "drifted when rms > threshold"
+                   : "drifted when rms > max(threshold, 1.5 x the stored model's held-out rms)"},
       {"drifted", res.drifted},
       {"first_pointing_offset_px_median", res.first_pointing_offset_px_median},
       {"seconds", measurer.now_s() - t0},

@@ -1,7 +1,9 @@
 // `ptztrack-calib check`: on a running rig, re-measures a few correspondences (same measurement as
 // `pairs`, slave first pointed by the stored calibration) and reports how far the stored
-// calibration now points from them (encoders and mounts drift over months). Never writes the
-// calibration file. docs/calibration.md.
+// calibration now points from them (encoders and mounts drift over months). When the file holds
+// reference pairs (`fit` stores nine), those very correspondences are measured again and compared
+// with their stored slave angles; else new features are compared with the stored model's
+// pointing. Never writes the calibration file. docs/calibration.md.
 #pragma once
 
 #include <nlohmann/json.hpp>

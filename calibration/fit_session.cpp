@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <set>
 
 #include "calibration/intrinsics_session.hpp"
 #include "calibration/plot.hpp"
@@ -14,6 +15,40 @@
 
 namespace ptz::calibration {
 namespace {
+
+// Reference pairs for `check` (PointingCalibration::reference_pairs): of the correspondences the
+// fit kept, the measured ones (a linked observation repeats its point's slave measurement), at
+// three master nodes spread over the session (first, middle, last), three per node spread across
+// the image.
+std::vector<Correspondence> pick_reference_pairs(const std::vector<Correspondence>& kept) {
+  std::vector<std::vector<const Correspondence*>> nodes;  // in session order
+  std::set<int> points;
+  for (const auto& c : kept) {
+    if (c.point_id >= 0 && !points.insert(c.point_id).second) continue;
+    auto same = [&](const std::vector<const Correspondence*>& n) {
+      return n.front()->master.pan_rad == c.master.pan_rad &&
+             n.front()->master.tilt_rad == c.master.tilt_rad;
+    };
+    auto it = std::find_if(nodes.begin(), nodes.end(), same);
+    if (it == nodes.end()) {
+      nodes.push_back({&c});
+    } else {
+      it->push_back(&c);
+    }
+  }
+  std::vector<Correspondence> out;
+  if (nodes.empty()) return out;
+  std::set<size_t> picks = {0, nodes.size() / 2, nodes.size() - 1};
+  for (size_t k : picks) {
+    std::vector<const Correspondence*> n = nodes[k];
+    std::sort(n.begin(), n.end(), [](const auto* a, const auto* b) {
+      return a->master_pixel.x() < b->master_pixel.x();
+    });
+    std::set<size_t> spread = {0, n.size() / 2, n.size() - 1};
+    for (size_t i : spread) out.push_back(*n[i]);
+  }
+  return out;
+}
 
 constexpr double kDepthRatio = 1.5;  // p90/p10 of the ranges above this: the scene has depth
 constexpr double kOutlierFloorMrad = 3.0;
@@ -260,6 +295,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   cal.rig_name = n.rig_name;
   cal.created_utc = utc_now_iso8601();
   cal.source = o.pairs_file;
+  cal.reference_pairs = pick_reference_pairs(data);
 
   // Heading: the fit's frame turned into ENU by the landmarks (before anything is written).
   nlohmann::json heading_json = {
@@ -340,6 +376,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
         {"rule", "pointing error of a first RigModel fit above max(3 mrad, 5 x median)"}}},
       {"selection", rep},
       {"selected_model", core::to_string(cal.report.recommended)},
+      {"reference_pairs", cal.reference_pairs.size()},
       {"selected_error_mrad",
        {{"rms", 0.0},
         {"p90", percentile(err_mrad, 0.9)},

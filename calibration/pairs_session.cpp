@@ -562,6 +562,16 @@ void PairMeasurer::master_to(const core::JointAngles& target, cv::Mat* grey,
   }
 }
 
+std::optional<Eigen::Vector2d> PairMeasurer::same_direction_pixel(
+    const core::JointAngles& from, const Eigen::Vector2d& pixel,
+    const core::JointAngles& to) const {
+  const auto& m = *impl_;
+  const auto u = m.master_model->unproject(pixel);
+  if (!u.ok()) return std::nullopt;
+  const Eigen::Vector3d in_base = core::nominal_base_from_camera(from) * u.dir_in_camera;
+  return m.master_model->project(core::nominal_base_from_camera(to).transpose() * in_base);
+}
+
 core::JointAngles PairMeasurer::predict_nominal(const core::JointAngles& master,
                                                 const Eigen::Vector2d& pixel) const {
   const auto& m = *impl_;

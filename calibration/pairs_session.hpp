@@ -166,6 +166,11 @@ class PairMeasurer {
                                     const Eigen::Vector2d& pixel,
                                     const core::JointAngles& slave_guess, std::string* why,
                                     cv::Mat* slave_image = nullptr);
+  // Where the master pixel `pixel`'s direction at encoder angles `from` shows at `to` (nominal
+  // model, rotation only: a re-slew lands within the drives' repeatability); nullopt outside.
+  std::optional<Eigen::Vector2d> same_direction_pixel(const core::JointAngles& from,
+                                                      const Eigen::Vector2d& pixel,
+                                                      const core::JointAngles& to) const;
   // Slave joints predicted by the nominal model for a master pixel (no running correction).
   core::JointAngles predict_nominal(const core::JointAngles& master,
                                     const Eigen::Vector2d& pixel) const;

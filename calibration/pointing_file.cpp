@@ -21,8 +21,8 @@ json matrix_json(const Eigen::Matrix3d& m) {
 }
 
 json grid_json(const core::LutGrid& g) {
-  return {{"pan_min_rad", g.pan_min_rad},   {"pan_step_rad", g.pan_step_rad},
-          {"pan_count", g.pan_count},       {"tilt_min_rad", g.tilt_min_rad},
+  return {{"pan_min_rad", g.pan_min_rad},     {"pan_step_rad", g.pan_step_rad},
+          {"pan_count", g.pan_count},         {"tilt_min_rad", g.tilt_min_rad},
           {"tilt_step_rad", g.tilt_step_rad}, {"tilt_count", g.tilt_count}};
 }
 
@@ -34,8 +34,9 @@ json lut_error_json(const core::LutErrorModel& e) {
 
 json camera_json(const core::CameraModel& cam) {
   const core::Pinhole& p = cam.pinhole();
-  json j = {{"width", cam.width()}, {"height", cam.height()}, {"fx", p.fx}, {"fy", p.fy},
-            {"cx", p.cx},           {"cy", p.cy},             {"skew", p.skew}};
+  json j = {
+      {"width", cam.width()}, {"height", cam.height()}, {"fx", p.fx}, {"fy", p.fy}, {"cx", p.cx},
+      {"cy", p.cy},           {"skew", p.skew}};
   if (const auto* bc = dynamic_cast<const core::BrownConradyCamera*>(&cam)) {
     const auto& d = bc->distortion();
     j["model"] = "brown_conrady";
@@ -85,7 +86,9 @@ json gimbal_json(const core::GimbalKinematics& g) {
 }
 
 json stats_json(const ResidualStats& s) {
-  return {{"rms_mrad", s.rms_rad * 1e3}, {"max_mrad", s.max_rad * 1e3}, {"count", s.count},
+  return {{"rms_mrad", s.rms_rad * 1e3},
+          {"max_mrad", s.max_rad * 1e3},
+          {"count", s.count},
           {"failed", s.failed}};
 }
 
@@ -109,6 +112,16 @@ struct Reader {
     const json& v = at(j, key, path);
     if (!v.is_number_integer()) fail(path + key, "not an integer");
     return v.get<int>();
+  }
+  Eigen::Vector2d vec2(const json& j, const std::string& key, const std::string& path) const {
+    const json& v = at(j, key, path);
+    if (!v.is_array() || v.size() != 2 || !v[0].is_number() || !v[1].is_number())
+      fail(path + key, "not an array of 2 numbers");
+    return {v[0].get<double>(), v[1].get<double>()};
+  }
+  core::JointAngles joints(const json& j, const std::string& key, const std::string& path) const {
+    const json& v = at(j, key, path);
+    return {num(v, "pan_rad", path + key + "."), num(v, "tilt_rad", path + key + ".")};
   }
   Eigen::Vector3d vec3(const json& j, const std::string& key, const std::string& path) const {
     const json& v = at(j, key, path);
@@ -183,7 +196,8 @@ struct Reader {
   core::GimbalKinematics gimbal(const json& j, const std::string& p) const {
     const json& wb = at(j, "world_from_base", p);
     const json& q = at(wb, "quaternion_wxyz", p + "world_from_base.");
-    if (!q.is_array() || q.size() != 4) fail(p + "world_from_base.quaternion_wxyz", "not 4 numbers");
+    if (!q.is_array() || q.size() != 4)
+      fail(p + "world_from_base.quaternion_wxyz", "not 4 numbers");
     Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
     pose.linear() = Eigen::Quaterniond(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
                                        q[3].get<double>())
@@ -256,9 +270,9 @@ json calibration_to_json(const PointingCalibration& cal) {
     json j = {{"grid", grid_json(m.grid())},
               {"nodes", nodes},
               {"error", lut_error_json(m.error_model())},
-              {"interpolation",
-               m.interpolation() == core::DirectionLut::Interpolation::kDirection ? "direction"
-                                                                                  : "elements"}};
+              {"interpolation", m.interpolation() == core::DirectionLut::Interpolation::kDirection
+                                    ? "direction"
+                                    : "elements"}};
     j["master_camera"] = m.master_camera() ? camera_json(*m.master_camera()) : json(nullptr);
     models["DirectionLut"] = j;
   }
@@ -273,11 +287,21 @@ json calibration_to_json(const PointingCalibration& cal) {
          {{"on_plane_rms_rad", m.error_model().on_plane_rms_rad},
           {"off_plane_rms_rad", m.error_model().off_plane_rms_rad}}}};
   }
+  json references = json::array();
+  for (const auto& c : cal.reference_pairs) {
+    references.push_back(
+        {{"master", {{"pan_rad", c.master.pan_rad}, {"tilt_rad", c.master.tilt_rad}}},
+         {"master_pixel", {c.master_pixel.x(), c.master_pixel.y()}},
+         {"slave", {{"pan_rad", c.slave.pan_rad}, {"tilt_rad", c.slave.tilt_rad}}},
+         {"slave_offset_px", {c.slave_offset_px.x(), c.slave_offset_px.y()}},
+         {"zoom", c.zoom}});
+  }
   json doc = {{"format", kPointingFileFormat},
               {"version", kPointingFileVersion},
               {"model", core::to_string(cal.report.recommended)},
               {"models", models},
-              {"report", report_to_json(cal.report)}};
+              {"report", report_to_json(cal.report)},
+              {"reference_pairs", references}};
   if (!cal.rig_name.empty()) {
     doc["rig"] = {{"name", cal.rig_name}, {"created_utc", cal.created_utc}, {"source", cal.source}};
   }
@@ -310,6 +334,20 @@ LoadedPointing pointing_from_json(const json& doc, const std::string& where) {
   LoadedPointing out;
   out.kind = *kind;
   if (doc.contains("report")) out.report = doc["report"];
+  if (doc.contains("reference_pairs")) {
+    const json& refs = doc["reference_pairs"];
+    if (!refs.is_array()) rd.fail("reference_pairs", "not an array");
+    for (size_t k = 0; k < refs.size(); ++k) {
+      const std::string rp = "reference_pairs[" + std::to_string(k) + "].";
+      Correspondence c;
+      c.master = rd.joints(refs[k], "master", rp);
+      c.master_pixel = rd.vec2(refs[k], "master_pixel", rp);
+      c.slave = rd.joints(refs[k], "slave", rp);
+      c.slave_offset_px = rd.vec2(refs[k], "slave_offset_px", rp);
+      c.zoom = rd.num(refs[k], "zoom", rp);
+      out.reference_pairs.push_back(c);
+    }
+  }
   try {
     switch (*kind) {
       case core::PointingModelKind::kHomographyLut: {

@@ -3,8 +3,8 @@
 // same folder, fsync, rename). Schema: docs/pointing-map.md.
 #pragma once
 
-#include <nlohmann/json.hpp>
 #include <memory>
+#include <nlohmann/json.hpp>
 #include <string>
 
 #include "calibration/pointing_fit.hpp"
@@ -25,6 +25,7 @@ struct LoadedPointing {
   std::shared_ptr<const core::PointingMap> map;  // the model the file says to use
   core::PointingModelKind kind = core::PointingModelKind::kRigModel;
   nlohmann::json report;
+  std::vector<Correspondence> reference_pairs;  // empty in files written without them
 };
 
 // Reads a calibration file and builds the selected model. Throws std::runtime_error naming the

@@ -3,8 +3,8 @@
 // See docs/pointing-map.md.
 #pragma once
 
-#include <array>
 #include <Eigen/Core>
+#include <array>
 #include <memory>
 #include <optional>
 #include <span>
@@ -119,8 +119,8 @@ struct RigFitOptions {
   double plane_sigma_m = 0.5;
   // Priors on the unknown gimbal offsets: angles zero-mean; camera centre offsets from the tilt
   // axis centred on the mechanical drawing's values. A calibration whose points all lie at one
-  // depth cannot tell a translation across the line of sight from a rotation (docs/pointing-map.md),
-  // so the slave base survey and these drawings set the off-plane accuracy.
+  // depth cannot tell a translation across the line of sight from a rotation
+  // (docs/pointing-map.md), so the slave base survey and these drawings set the off-plane accuracy.
   double offset_angle_sigma_rad = 0.01;
   double offset_position_sigma_m = 0.05;
   Eigen::Vector3d master_camera_offset_guess_m{0, 0, 0};
@@ -164,10 +164,10 @@ struct RigFitOptions {
 };
 
 struct RigFitResult : FitResult<core::RigModel> {
-  double rms_master_px = 0.0;    // weighted-fit residuals at the solution
+  double rms_master_px = 0.0;  // weighted-fit residuals at the solution
   double rms_slave_rad = 0.0;
   int iterations = 0;
-  std::string solver_report;     // Ceres' brief report
+  std::string solver_report;  // Ceres' brief report
   // The start the solution came from ("plain" or "staged", rig_fit.cpp) and both final costs.
   std::string start;
   std::array<double, 2> start_costs{};
@@ -197,9 +197,9 @@ ResidualStats evaluate_on_correspondences(const core::PointingMap& map,
 struct ModelCandidate {
   core::PointingModelKind kind;
   bool fitted = false;
-  std::string error;             // fit failure (full data) or a fold failure
-  ResidualStats training;        // fitted on all data, evaluated on all data
-  ResidualStats held_out;        // k-fold cross-validated
+  std::string error;       // fit failure (full data) or a fold failure
+  ResidualStats training;  // fitted on all data, evaluated on all data
+  ResidualStats held_out;  // k-fold cross-validated
   double fit_ms = 0.0;
   std::size_t memory_bytes = 0;
   bool within_budget = false;
@@ -239,6 +239,9 @@ struct PointingCalibration {
   std::shared_ptr<core::DirectionLut> direction_lut;
   std::shared_ptr<core::RigModel> rig_model;
   CalibrationReport report;
+  // A few measured correspondences (master encoder angles, pixel, slave angles with the point
+  // centred) kept for `check`: re-measured later, they show drift without any depth assumption.
+  std::vector<Correspondence> reference_pairs;
   const core::PointingMap* selected() const;
 };
 

@@ -1,6 +1,7 @@
 #include "calibration/pointing_fit.hpp"
 
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -8,7 +9,6 @@
 #include <filesystem>
 #include <fstream>
 #include <random>
-#include <unistd.h>
 
 #include "calibration/pointing_file.hpp"
 #include "calibration/synthetic_rig.hpp"
@@ -91,7 +91,8 @@ TEST_F(PointingFitTest, DegenerateNodeDataIsNamed) {
     for (size_t k = 3; k < node.size(); ++k) data[node[k]].master.pan_rad = 1e6;  // marked
     std::erase_if(data, [](const Correspondence& c) { return c.master.pan_rad == 1e6; });
     const auto r = fit_homography_lut(data, lo);
-    EXPECT_TRUE(contains(r.error, name) && contains(r.error, "at least 4 points, got 3")) << r.error;
+    EXPECT_TRUE(contains(r.error, name) && contains(r.error, "at least 4 points, got 3"))
+        << r.error;
   }
   {  // collinear pixels
     auto data = base;
@@ -119,7 +120,8 @@ TEST_F(PointingFitTest, DegenerateNodeDataIsNamed) {
     auto data = base;
     data[node[0]].master.pan_rad += deg_to_rad(1.0);
     const auto r = fit_homography_lut(data, lo);
-    EXPECT_TRUE(contains(r.error, "is not within") && contains(r.error, "of a grid node")) << r.error;
+    EXPECT_TRUE(contains(r.error, "is not within") && contains(r.error, "of a grid node"))
+        << r.error;
   }
 }
 
@@ -127,7 +129,8 @@ TEST_F(PointingFitTest, PurePanDataIsRejectedByEveryModel) {
   const SyntheticRig rig(options(true));
   std::mt19937_64 rng(4);
   std::vector<Correspondence> data;
-  for (double pan : {-10.0, -5.0, 0.0, 5.0, 10.0}) rig.record_node({deg_to_rad(pan), 0.0}, rng, &data);
+  for (double pan : {-10.0, -5.0, 0.0, 5.0, 10.0})
+    rig.record_node({deg_to_rad(pan), 0.0}, rng, &data);
   const auto lo = rig.lut_fit_options(rig.grid(5.0), OffsetUse::kFold);
   const auto h = fit_homography_lut(data, lo);
   EXPECT_TRUE(contains(h.error, "data from pure pan only")) << h.error;
@@ -266,6 +269,30 @@ TEST_F(PointingFitTest, SelectionPicksSimplestWithinBudgetAndFileRoundTrips) {
     FAIL();
   } catch (const std::runtime_error& e) {
     EXPECT_TRUE(contains(e.what(), "models.RigModel.plane.offset_m: missing")) << e.what();
+  }
+  // Reference pairs (for `check`) survive the file; a damaged one is refused by its index.
+  all.reference_pairs = {data[0], data[5]};
+  doc = calibration_to_json(all);
+  const LoadedPointing with_refs = pointing_from_json(doc, "test.json");
+  ASSERT_EQ(with_refs.reference_pairs.size(), 2u);
+  EXPECT_EQ(with_refs.reference_pairs[1].master_pixel, data[5].master_pixel);
+  EXPECT_EQ(with_refs.reference_pairs[1].slave.pan_rad, data[5].slave.pan_rad);
+  EXPECT_EQ(with_refs.reference_pairs[1].slave_offset_px, data[5].slave_offset_px);
+  doc["reference_pairs"][1]["master_pixel"] = {1.0};
+  try {
+    pointing_from_json(doc, "test.json");
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_TRUE(contains(e.what(), "reference_pairs[1].master_pixel: not an array of 2 numbers"))
+        << e.what();
+  }
+  doc["reference_pairs"][1]["master_pixel"] = {1.0, 2.0};
+  doc["reference_pairs"][0]["slave"].erase("tilt_rad");
+  try {
+    pointing_from_json(doc, "test.json");
+    FAIL();
+  } catch (const std::runtime_error& e) {
+    EXPECT_TRUE(contains(e.what(), "reference_pairs[0].slave.tilt_rad: missing")) << e.what();
   }
   std::filesystem::remove(path);
 }

@@ -199,6 +199,68 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
   if (!::testing::Test::HasFailure()) fs::remove_all(dir);
 }
 
+// `check --config` through the same protocols, on a calibration fitted from recorded pairs of the
+// default scenario (it holds reference pairs): on the same rig it reports no drift; on a rig whose
+// slave pan encoder zero has slipped by 10 mrad (the scenario with that zero changed) it reports
+// the drift (exit 3). It never writes the calibration file.
+TEST(CalibrationRig, CheckThroughTheRealProtocolsSeesASlippedEncoder) {
+  PTZ_RUN_IN_NETNS("CalibrationRig.CheckThroughTheRealProtocolsSeesASlippedEncoder");
+  const fs::path dir =
+      fs::temp_directory_path() / ("ptztrack-calib-check-" + std::to_string(getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir / "truth");
+  ASSERT_EQ(run(kBin + "ptztrack-sim-calibration --scenario " + kCalibrationScenario + " --out " +
+                (dir / "truth").string() + " >/dev/null"),
+            0);
+  const fs::path fitted = dir / "fitted.json";
+  ASSERT_EQ(run(kBin + "ptztrack-calib fit --pairs " + kSource +
+                "/tests/calibration/data/false_minimum_pairs.json --out " + (dir / "fit").string() +
+                " --calibration " + fitted.string() + " >/dev/null"),
+            0);
+  ASSERT_EQ(json::parse(read_file(fitted))["reference_pairs"].size(), 9u);
+  const std::string fitted_text = read_file(fitted);
+  // The slipped rig: the slave pan zero 10 mrad (0.5730 deg) further.
+  std::string scenario_text = read_file(kCalibrationScenario);
+  replace(&scenario_text, "pan_zero_deg = -1.1", "pan_zero_deg = -0.5270");
+  const fs::path slipped_scenario = dir / "slipped.toml";
+  std::ofstream(slipped_scenario) << scenario_text;
+  std::ofstream(dir / "placeholder.json") << "{}\n";
+  const fs::path config = write_daemon_config(dir, "session", dir / "placeholder.json",
+                                              dir / "truth" / "slave_intrinsics.yaml");
+  auto check = [&](const std::string& scenario, const std::string& out) {
+    std::fflush(stdout);
+    Child sim({kBin + "ptztrack-sim", "--scenario", scenario, "--duration", "300"}, dir,
+              out + "_sim");
+    EXPECT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
+    const int rc = run(kBin + "ptztrack-calib check --config " + config.string() +
+                       " --slave-base " + kSlaveBase + " --master-height " + kMasterHeight +
+                       " --master-focal-guess " + kMasterFocalGuess + " --calibration " +
+                       fitted.string() + " --out " + (dir / out).string());
+    if (rc != 0 && rc != 3) ADD_FAILURE() << "check exit " << rc << "\n" << read_file(sim.err);
+    return rc;
+  };
+  EXPECT_EQ(check(kCalibrationScenario, "check_same"), 0);
+  EXPECT_EQ(check(slipped_scenario.string(), "check_slipped"), 3);
+  const json same = json::parse(read_file(dir / "check_same" / "report.json"));
+  const json slipped = json::parse(read_file(dir / "check_slipped" / "report.json"));
+  std::printf(
+      "check on the same rig: rms %.3f mrad (max %.3f) over %d; on the slipped rig: rms "
+      "%.3f mrad (max %.3f) over %d; method: %s\n",
+      same["drift_rms_mrad"].get<double>(), same["drift_max_mrad"].get<double>(),
+      same["count"].get<int>(), slipped["drift_rms_mrad"].get<double>(),
+      slipped["drift_max_mrad"].get<double>(), slipped["count"].get<int>(),
+      same["method"].get<std::string>().c_str());
+  EXPECT_EQ(same["method"].get<std::string>().rfind("reference pairs", 0), 0u);
+  EXPECT_FALSE(same["drifted"].get<bool>());
+  EXPECT_GE(same["count"].get<int>(), 6);
+  EXPECT_LT(same["drift_rms_mrad"].get<double>(), 0.5);
+  EXPECT_TRUE(slipped["drifted"].get<bool>());
+  EXPECT_GE(slipped["count"].get<int>(), 6);
+  EXPECT_NEAR(slipped["drift_rms_mrad"].get<double>(), 10.0, 1.5);
+  EXPECT_EQ(read_file(fitted), fitted_text);
+  if (!::testing::Test::HasFailure()) fs::remove_all(dir);
+}
+
 }  // namespace
 
 #endif  // PTZ_CALIB_HAVE_HARDWARE
