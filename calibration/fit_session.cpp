@@ -129,6 +129,7 @@ void FitSessionOptions::check() const {
   if (!(huber_sigmas > 0) || !(probe_huber_sigmas > 0))
     throw SessionError("fit: huber_sigmas and probe_huber_sigmas must be > 0");
   if (!(camera_offset_sigma_m > 0)) throw SessionError("fit: --camera-offset-sigma-mm must be > 0");
+  if (!(camera_yaw_sigma_rad > 0)) throw SessionError("fit: --camera-yaw-sigma-mrad must be > 0");
   if (!master_camera_offset_m.allFinite() || !slave_camera_offset_m.allFinite())
     throw SessionError("fit: camera offsets must be finite");
 }
@@ -184,6 +185,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   rig.max_iterations = 200;
   rig.huber_sigmas = o.huber_sigmas;
   rig.offset_position_sigma_m = o.camera_offset_sigma_m;
+  rig.camera_yaw_sigma_rad = o.camera_yaw_sigma_rad;
   rig.master_camera_offset_guess_m = o.master_camera_offset_m;
   rig.slave_camera_offset_guess_m = o.slave_camera_offset_m;
   rig.min_points = o.min_correspondences;
@@ -369,6 +371,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
        {{"master", millimetres(o.master_camera_offset_m)},
         {"slave", millimetres(o.slave_camera_offset_m)},
         {"sigma", 1e3 * o.camera_offset_sigma_m}}},
+      {"camera_yaw_prior_mrad", {{"mean", 0.0}, {"sigma", 1e3 * o.camera_yaw_sigma_rad}}},
       {"huber_sigmas", {{"probe", o.probe_huber_sigmas}, {"models", o.huber_sigmas}}},
       {"outliers",
        {{"removed", outliers},

@@ -37,6 +37,10 @@ struct FitSessionOptions {
   Eigen::Vector3d master_camera_offset_m{0, 0, 0};
   Eigen::Vector3d slave_camera_offset_m{0, 0, 0};
   double camera_offset_sigma_m = 0.02;
+  // Prior on each camera's yaw on its mount, about 0 (a machined camera plate: 0.1 deg). On a grid
+  // of few tilts the images cannot tell it from the pan zero; this decides their split
+  // (docs/calibration.md, "Camera yaw").
+  double camera_yaw_sigma_rad = 0.002;
   // Huber loss scales of the rig fits, in sigmas. The probe fit (all pairs, no plane) measures the
   // scene's depth and screens outliers at the library's 3; the fits that make the models use 1:
   // the same few features sit 1 mrad (~10 sigma) off in every session, and at 3 sigma they pulled

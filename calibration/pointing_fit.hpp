@@ -122,6 +122,9 @@ struct RigFitOptions {
   // depth cannot tell a translation across the line of sight from a rotation
   // (docs/pointing-map.md), so the slave base survey and these drawings set the off-plane accuracy.
   double offset_angle_sigma_rad = 0.01;
+  // The camera's yaw on its mount: only a spread of tilts tells it from the pan zero (they differ
+  // through 1 - cos(tilt)), so without one this prior decides their split.
+  double camera_yaw_sigma_rad = 0.01;
   double offset_position_sigma_m = 0.05;
   Eigen::Vector3d master_camera_offset_guess_m{0, 0, 0};
   Eigen::Vector3d slave_camera_offset_guess_m{0, 0, 0};

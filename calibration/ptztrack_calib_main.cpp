@@ -7,7 +7,7 @@
 //   ptztrack-calib fit --pairs DIR/pairs.json --out DIR [--calibration FILE] [--truth-scenario S]
 //                      [--landmark E,N,U@PAN_DEG,TILT_DEG@U_PX,V_PX ...]
 //                      [--master-camera-offset-mm X,Y,Z] [--slave-camera-offset-mm X,Y,Z]
-//                      [--camera-offset-sigma-mm S]
+//                      [--camera-offset-sigma-mm S] [--camera-yaw-sigma-mrad S]
 //   ptztrack-calib check (--sim S.toml | --config rig.toml) --calibration FILE --out DIR
 //
 // Exit status: 0 done, 2 bad input or a failed measurement (the message names what and where),
@@ -311,6 +311,7 @@ int cmd_fit(const Args& a) {
   o.scene = a.get("scene", "auto");
   for (const std::string& l : a.all("landmark")) o.landmarks.push_back(parse_landmark(l));
   o.camera_offset_sigma_m = a.number("camera-offset-sigma-mm", 1e3 * o.camera_offset_sigma_m) / 1e3;
+  o.camera_yaw_sigma_rad = a.number("camera-yaw-sigma-mrad", 1e3 * o.camera_yaw_sigma_rad) / 1e3;
   if (a.has("master-camera-offset-mm")) {
     o.master_camera_offset_m = vector_mm(a, "master-camera-offset-mm");
   }

@@ -12,8 +12,8 @@
 #include <Eigen/SVD>
 #include <algorithm>
 #include <chrono>
-#include <map>
 #include <cmath>
+#include <map>
 #include <sstream>
 #include <stdexcept>
 #include <tuple>
@@ -93,8 +93,7 @@ struct PlaneCost {
   bool operator()(const T* w, const T* point, T* res) const {
     using std::sqrt;
     const T norm = sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]);
-    res[0] = ((w[0] * point[0] + w[1] * point[1] + w[2] * point[2]) - T(1.0)) / norm *
-             T(inv_sigma);
+    res[0] = ((w[0] * point[0] + w[1] * point[1] + w[2] * point[2]) - T(1.0)) / norm * T(inv_sigma);
     return true;
   }
 };
@@ -171,8 +170,8 @@ struct BaselinePrior {
   template <typename T>
   bool operator()(const T* tb, T* res) const {
     using std::sqrt;
-    res[0] = (sqrt(tb[0] * tb[0] + tb[1] * tb[1] + tb[2] * tb[2]) - T(baseline)) *
-             T(inv_sigma_length);
+    res[0] =
+        (sqrt(tb[0] * tb[0] + tb[1] * tb[1] + tb[2] * tb[2]) - T(baseline)) * T(inv_sigma_length);
     for (int i = 0; i < 3; ++i) res[1 + i] = (tb[i] - T(guess[i])) * T(inv_sigma_position);
     return true;
   }
@@ -258,12 +257,11 @@ struct HeldFixed {
 };
 // The staged start's first solve: distortion, camera centre offsets, camera yaw and tilt-axis skew
 // of both gimbals held; focal lengths, principal point, tilt zeros, slave base and points free.
-const HeldFixed kStagedFixed{
-    {kK1, kK2, kP1, kP2},
-    {core::kCameraOffsetX, core::kCameraOffsetY, core::kCameraOffsetZ, core::kCameraYaw,
-     core::kTiltAxisSkew, core::kCameraRoll},
-    {core::kCameraOffsetX, core::kCameraOffsetY, core::kCameraOffsetZ, core::kCameraYaw,
-     core::kTiltAxisSkew}};
+const HeldFixed kStagedFixed{{kK1, kK2, kP1, kP2},
+                             {core::kCameraOffsetX, core::kCameraOffsetY, core::kCameraOffsetZ,
+                              core::kCameraYaw, core::kTiltAxisSkew, core::kCameraRoll},
+                             {core::kCameraOffsetX, core::kCameraOffsetY, core::kCameraOffsetZ,
+                              core::kCameraYaw, core::kTiltAxisSkew}};
 
 // Shared points: every correspondence uses the point of the first one with its point_id.
 std::vector<size_t> shared_point_blocks(std::span<const Correspondence> data) {
@@ -334,25 +332,27 @@ void solve(const FitProblem& fp, const HeldFixed& held, FitState* s) {
             c.slave, slave_offset_normalised(c, o, fp.fpx), w / o.slave_angle_sigma_rad}),
         loss, s->slave_q, s->slave_t, s->slave_off, s->points[k].data());
     if (o.plane_residuals) {
-      problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneCost, 1, 3, 3>(
-                                   new PlaneCost{1.0 / o.plane_sigma_m}),
-                               nullptr, s->plane_w, s->points[k].data());
+      problem.AddResidualBlock(
+          new ceres::AutoDiffCostFunction<PlaneCost, 1, 3, 3>(new PlaneCost{1.0 / o.plane_sigma_m}),
+          nullptr, s->plane_w, s->points[k].data());
     }
   }
   problem.SetManifold(s->slave_q, new ceres::EigenQuaternionManifold);
   for (size_t i = 0; i < o.surveyed_points.size(); ++i) {
     const size_t k = fp.first_surveyed + i;
     if (!fp.usable[block_of[k]]) continue;
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<SurveyTieCost, 3, 4, 3>(
-                                 new SurveyTieCost{o.surveyed_points[i].enu_m, 1.0 / o.survey_sigma_m}),
-                             nullptr, s->world_q, s->points[k].data());
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<SurveyTieCost, 3, 4, 3>(
+            new SurveyTieCost{o.surveyed_points[i].enu_m, 1.0 / o.survey_sigma_m}),
+        nullptr, s->world_q, s->points[k].data());
   }
-  if (!o.surveyed_points.empty()) problem.SetManifold(s->world_q, new ceres::EigenQuaternionManifold);
+  if (!o.surveyed_points.empty())
+    problem.SetManifold(s->world_q, new ceres::EigenQuaternionManifold);
   if (o.plane_distance_prior_m && o.plane_residuals) {
-    problem.AddResidualBlock(new ceres::AutoDiffCostFunction<PlaneDistancePrior, 1, 3>(
-                                 new PlaneDistancePrior{*o.plane_distance_prior_m,
-                                                        1.0 / o.plane_distance_sigma_m}),
-                             nullptr, s->plane_w);
+    problem.AddResidualBlock(
+        new ceres::AutoDiffCostFunction<PlaneDistancePrior, 1, 3>(
+            new PlaneDistancePrior{*o.plane_distance_prior_m, 1.0 / o.plane_distance_sigma_m}),
+        nullptr, s->plane_w);
   }
   if (o.plane_orientation_prior && o.plane_residuals) {
     const PlaneOrientationPrior& p = *o.plane_orientation_prior;
@@ -369,9 +369,11 @@ void solve(const FitProblem& fp, const HeldFixed& held, FitState* s) {
     OffsetPrior* prior = new OffsetPrior;
     std::copy(mean, mean + kOffsets, prior->mean);
     for (int i = 0; i < kOffsets; ++i) {
-      const bool position = i == core::kCameraOffsetX || i == core::kCameraOffsetY ||
-                            i == core::kCameraOffsetZ;
-      prior->inv_sigma[i] = 1.0 / (position ? o.offset_position_sigma_m : o.offset_angle_sigma_rad);
+      const bool position =
+          i == core::kCameraOffsetX || i == core::kCameraOffsetY || i == core::kCameraOffsetZ;
+      prior->inv_sigma[i] = 1.0 / (position                ? o.offset_position_sigma_m
+                                   : i == core::kCameraYaw ? o.camera_yaw_sigma_rad
+                                                           : o.offset_angle_sigma_rad);
     }
     for (int i : fixed) prior->inv_sigma[i] = 0.0;
     problem.AddResidualBlock(
@@ -413,10 +415,10 @@ void solve(const FitProblem& fp, const HeldFixed& held, FitState* s) {
     }
     if (!fixed.empty()) problem.SetManifold(s->intr, new ceres::SubsetManifold(kIntrinsics, fixed));
   }
-  problem.AddResidualBlock(
-      new ceres::AutoDiffCostFunction<BaselinePrior, 4, 3>(new BaselinePrior{
-          o.slave_base_guess_m, o.baseline_m, 1.0 / o.baseline_sigma_m, 1.0 / o.slave_base_sigma_m}),
-      nullptr, s->slave_t);
+  problem.AddResidualBlock(new ceres::AutoDiffCostFunction<BaselinePrior, 4, 3>(new BaselinePrior{
+                               o.slave_base_guess_m, o.baseline_m, 1.0 / o.baseline_sigma_m,
+                               1.0 / o.slave_base_sigma_m}),
+                           nullptr, s->slave_t);
 
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_SCHUR;
@@ -443,7 +445,8 @@ void RigFitOptions::check() const {
           "baseline_m, baseline_sigma_m, slave_base_sigma_m must be > 0");
   require(master_pixel_sigma_px > 0 && slave_angle_sigma_rad > 0 && plane_sigma_m > 0,
           "measurement sigmas must be > 0");
-  require(offset_angle_sigma_rad > 0 && offset_position_sigma_m > 0, "offset sigmas must be > 0");
+  require(offset_angle_sigma_rad > 0 && offset_position_sigma_m > 0 && camera_yaw_sigma_rad > 0,
+          "offset sigmas must be > 0");
   require(huber_sigmas > 0, "huber_sigmas must be > 0");
   require(offset_use == OffsetUse::kIgnore || slave_focal_px > 0,
           "slave_focal_px must be > 0 to fold offsets");
@@ -458,7 +461,8 @@ void RigFitOptions::check() const {
     require(plane_residuals, "plane_orientation_prior needs plane_residuals (a calibration plane)");
   }
   if (intrinsics_prior) {
-    require(intrinsics_prior->focal_sigma_px > 0 && intrinsics_prior->principal_point_sigma_px > 0 &&
+    require(intrinsics_prior->focal_sigma_px > 0 &&
+                intrinsics_prior->principal_point_sigma_px > 0 &&
                 intrinsics_prior->distortion_sigma > 0,
             "intrinsics_prior sigmas must be > 0");
   }
@@ -483,13 +487,19 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
   data = with_survey;
 
   // ---- parameters and their starting values
-  double intr[kIntrinsics] = {o.master_pinhole_guess.fx, o.master_pinhole_guess.fy,
-                              o.master_pinhole_guess.cx, o.master_pinhole_guess.cy, 0, 0, 0, 0};
+  double intr[kIntrinsics] = {o.master_pinhole_guess.fx,
+                              o.master_pinhole_guess.fy,
+                              o.master_pinhole_guess.cx,
+                              o.master_pinhole_guess.cy,
+                              0,
+                              0,
+                              0,
+                              0};
   if (o.intrinsics_prior) {
     const auto& p = *o.intrinsics_prior;
-    const double v[kIntrinsics] = {p.pinhole.fx, p.pinhole.fy, p.pinhole.cx, p.pinhole.cy,
-                                   p.distortion.k1, p.distortion.k2, p.distortion.p1,
-                                   p.distortion.p2};
+    const double v[kIntrinsics] = {p.pinhole.fx,    p.pinhole.fy,    p.pinhole.cx,
+                                   p.pinhole.cy,    p.distortion.k1, p.distortion.k2,
+                                   p.distortion.p1, p.distortion.p2};
     std::copy(v, v + kIntrinsics, intr);
   }
   double master_off[kOffsets] = {};

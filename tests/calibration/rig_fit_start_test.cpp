@@ -4,8 +4,8 @@
 // 50 mm) the plain start alone settled with both camera centres 0.3-0.4 m off their tilt axes and
 // the slave base 0.76 m off its survey: final cost 243, held-out RMS 11.0 mrad (budget 7.1). The
 // staged start reaches cost 38 and 0.43 mrad, and the lower cost is kept. With the session's
-// defaults (probe at 3 sigma, models at 1 sigma, offsets within 20 mm) the probe's plain start is
-// still trapped (cost 425 against 71).
+// defaults (probe at 3 sigma, models at 1 sigma, offsets within 20 mm, camera yaw within 2 mrad)
+// the plain start is no longer trapped; both starts end near cost 39.
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -54,6 +54,7 @@ TEST(RigFitStart, TheLowerCostStartWinsOnPairsThatTrapThePlainStart) {
   FitSessionOptions earlier;
   earlier.huber_sigmas = earlier.probe_huber_sigmas = 3.0;
   earlier.camera_offset_sigma_m = 0.05;
+  earlier.camera_yaw_sigma_rad = 0.01;  // the 2 mrad camera-yaw prior also frees the plain start
   const FitSessionResult r = fit(earlier, out);
   ASSERT_TRUE(r.scene_has_depth);
 

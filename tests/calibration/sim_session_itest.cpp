@@ -271,6 +271,10 @@ TEST(CalibCli, BadInputExitsNonZeroWithAMessage) {
       run("fit --pairs p.json --out " + temp_dir("cli_fit") + " --camera-offset-sigma-mm 0", &out),
       2);
   EXPECT_NE(out.find("--camera-offset-sigma-mm must be > 0"), std::string::npos) << out;
+  EXPECT_EQ(
+      run("fit --pairs p.json --out " + temp_dir("cli_fit") + " --camera-yaw-sigma-mrad -1", &out),
+      2);
+  EXPECT_NE(out.find("--camera-yaw-sigma-mrad must be > 0"), std::string::npos) << out;
   EXPECT_EQ(run("intrinsics --images /nonexistent --out " + temp_dir("cli_i"), &out), 2);
   EXPECT_NE(out.find("--images /nonexistent: not a folder"), std::string::npos) << out;
   EXPECT_EQ(run("zoom --step 0=/x --out " + temp_dir("cli_z"), &out), 2);
