@@ -17,6 +17,13 @@ namespace ptz::calibration {
 
 namespace {
 
+std::vector<std::string> words_of(const std::string& line) {
+  std::istringstream words(line);
+  std::vector<std::string> w;
+  for (std::string s; words >> s;) w.push_back(s);
+  return w;
+}
+
 // 1-based candidate number; false if `word` is not one of 1..n.
 bool candidate_number(const std::string& word, size_t n, size_t* index) {
   if (word.empty() || word.find_first_not_of("0123456789") != std::string::npos) return false;
@@ -71,9 +78,7 @@ bool added_pixel(const std::string& word, const cv::Mat& grey, int rad, double m
 
 bool apply_review_line(const std::string& line, const FeatureReviewRequest& request,
                        FeatureReview* review, std::string* error) {
-  std::istringstream words(line);
-  std::vector<std::string> w;
-  for (std::string s; words >> s;) w.push_back(s);
+  const std::vector<std::string> w = words_of(line);
   const size_t n = request.candidates.size();
   FeatureReview out;
   if (w.empty() || (w.size() == 1 && w[0] == "ok")) {
@@ -142,9 +147,7 @@ bool apply_review_line(const std::string& line, const FeatureReviewRequest& requ
 
 bool apply_landmark_line(const std::string& line, const LandmarkPickRequest& request,
                          std::optional<Eigen::Vector2d>* pixel, std::string* error) {
-  std::istringstream words(line);
-  std::vector<std::string> w;
-  for (std::string s; words >> s;) w.push_back(s);
+  const std::vector<std::string> w = words_of(line);
   const bool slave = request.view == LandmarkView::kSlave;
   if ((!slave && w.size() == 1 && w[0] == "skip") || (slave && w.empty())) {
     *pixel = std::nullopt;

@@ -38,13 +38,19 @@ Eigen::Matrix3d yaw(double a) {
   return Eigen::AngleAxisd(a, Eigen::Vector3d::UnitZ()).toRotationMatrix();
 }
 
-}  // namespace
-
-LandmarkSighting parse_landmark(const std::string& text) {
+// "A@B@C" -> {"A", "B", "C"}.
+std::vector<std::string> at_parts(const std::string& text) {
   std::vector<std::string> parts;
   std::stringstream ss(text);
   std::string part;
   while (std::getline(ss, part, '@')) parts.push_back(part);
+  return parts;
+}
+
+}  // namespace
+
+LandmarkSighting parse_landmark(const std::string& text) {
+  const std::vector<std::string> parts = at_parts(text);
   if (parts.size() != 3 && parts.size() != 4) {
     throw SessionError(
         "--landmark " + text +
@@ -65,10 +71,7 @@ LandmarkSighting parse_landmark(const std::string& text) {
 }
 
 LandmarkTarget parse_landmark_target(const std::string& text) {
-  std::vector<std::string> parts;
-  std::stringstream ss(text);
-  std::string part;
-  while (std::getline(ss, part, '@')) parts.push_back(part);
+  const std::vector<std::string> parts = at_parts(text);
   if (parts.size() != 2 && parts.size() != 3) {
     throw SessionError("--landmark " + text + ": expected E,N,U@PAN_DEG,TILT_DEG[@U_PX,V_PX]");
   }

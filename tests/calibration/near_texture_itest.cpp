@@ -36,11 +36,17 @@ sim::Scenario near_scenario() {
   return sim::load_scenario(std::string(PTZ_SOURCE_DIR) + "/config/calib-sim-near.toml");
 }
 
-RigNominal near_nominal(const sim::Scenario& scenario) {
-  SimNominalOptions no;
-  no.survey_error_m = {0.004, -0.006, 0.003};  // tape survey of the slave position, a few mm off
-  return sim_nominal(scenario, no);
-}
+// The near scenario's rig in process, and what the session knows of it beforehand.
+struct NearRig {
+  sim::Scenario scenario = near_scenario();
+  SimRigDevices sim{scenario};
+  RigDevices devices = sim.devices();
+  RigNominal nominal = [this] {
+    SimNominalOptions no;
+    no.survey_error_m = {0.004, -0.006, 0.003};  // tape survey of the slave position, mm off
+    return sim_nominal(scenario, no);
+  }();
+};
 
 PairsOptions near_pairs_options(const std::string& out) {
   PairsOptions po;
@@ -55,12 +61,11 @@ PairsOptions near_pairs_options(const std::string& out) {
 }
 
 TEST(NearTextureCalibration, NearGroundPinsTheSlaveBase) {
-  const sim::Scenario scenario = near_scenario();
-  SimRigDevices sim(scenario);
-  RigDevices devices = sim.devices();
-  const RigNominal nominal = near_nominal(scenario);
+  NearRig rig;
+  const sim::Scenario& scenario = rig.scenario;
+  const RigNominal& nominal = rig.nominal;
   PairsOptions po = near_pairs_options("pairs");
-  const PairsResult pr = run_pairs_session(devices, nominal, po);
+  const PairsResult pr = run_pairs_session(rig.devices, nominal, po);
   const int primary = pr.report["correspondences"].get<int>();
   int lower_half = 0;
   for (int k = 0; k < primary; ++k) {
@@ -160,10 +165,8 @@ core::JointAngles master_looking_at(const sim::Scenario& s, const Eigen::Vector3
 }
 
 TEST(NearTextureCalibration, GroundMarkersSightedInThePairsSessionPutTheRigIntoEnu) {
-  const sim::Scenario scenario = near_scenario();
-  SimRigDevices sim(scenario);
-  RigDevices devices = sim.devices();
-  const RigNominal nominal = near_nominal(scenario);
+  NearRig rig;
+  const sim::Scenario& scenario = rig.scenario;
   PairsOptions po = near_pairs_options("marker_pairs");
   std::mt19937 rng(9);
   std::normal_distribution<double> survey(0.0, 0.005);  // 5 mm per axis
@@ -174,7 +177,7 @@ TEST(NearTextureCalibration, GroundMarkersSightedInThePairsSessionPutTheRigIntoE
     po.landmarks.push_back(t);  // no pixel: the operator clicks it
   }
   MarkerOperator operator_eye(scenario);
-  const PairsResult pr = run_pairs_session(devices, nominal, po, &operator_eye);
+  const PairsResult pr = run_pairs_session(rig.devices, rig.nominal, po, &operator_eye);
   for (const auto& w : pr.warnings) std::printf("  warning: %s\n", w.c_str());
   ASSERT_EQ(pr.landmarks.size(), kGroundMarkers.size());
   EXPECT_EQ(pr.report["landmarks_sighted"], 4);
@@ -221,8 +224,8 @@ TEST(NearTextureCalibration, GroundMarkersSightedInThePairsSessionPutTheRigIntoE
   std::printf("world frame without markers: %s\nwith: %s\nheading: %s\n", w0.dump().c_str(),
               w.dump().c_str(), with.report["heading"].dump().c_str());
   // Without them the world frame is the master base (its pan zero 0.8 deg = 14 mrad off north)
-  // and both gimbals point 12-14 mrad off in ENU. With them (measured: master centre ray -0.76 /
-  // -0.35 mrad, slave boresight -0.20 / -0.34 mrad, rms 0.63 over its joint range) the rest is the
+  // and both gimbals point 12-14 mrad off in ENU. With them (measured: master centre ray -0.72 /
+  // -0.35 mrad, slave boresight -0.21 / -0.34 mrad, rms 0.62 over its joint range) the rest is the
   // fit's own error on this near scene, where the master camera offset (11 mm fitted, 0 in the
   // renderer) moves the rays of markers 18-55 m away (docs/calibration.md, "Landmarks in pairs").
   EXPECT_GT(std::abs(w0["master_centre_ray_az_el_error_mrad"][0].get<double>()), 5.0);
