@@ -15,6 +15,21 @@ HardwareRig::HardwareRig(const std::string& config_file, const HardwareNominalOp
                          int realtime_priority) {
   try {
     config_ = daemon::load_config(config_file);
+  } catch (const std::exception& e) {
+    throw SessionError(std::string("--config ") + config_file + ": " + e.what());
+  }
+  if (o.slave_base_m) {
+    nominal_.slave_base_m = *o.slave_base_m;
+  } else if (config_.slave_base_survey_m) {
+    const auto& b = *config_.slave_base_survey_m;
+    nominal_.slave_base_m = {b[0], b[1], b[2]};
+  } else {
+    throw SessionError("--slave-base X,Y,Z or calibration.slave_base_survey_m in " + config_file +
+                       " is required (m, survey of the slave gimbal in the master base frame)");
+  }
+  nominal_.master_height_above_ground_m =
+      o.master_height_above_ground_m.value_or(config_.master_height_above_ground_m.value_or(0.0));
+  try {
     daemon::HardwareOptions ho;
     // The session only waits for the drives to settle: a SYNC / poll rate far below the
     // daemon's control rate is enough and keeps the request/response Modbus link unhurried.
@@ -46,8 +61,6 @@ HardwareRig::HardwareRig(const std::string& config_file, const HardwareNominalOp
   nominal_.slave_height = s.height;
   nominal_.slave_pinhole = s.pinhole;
   nominal_.slave_distortion = s.distortion;
-  nominal_.slave_base_m = o.slave_base_m;
-  nominal_.master_height_above_ground_m = o.master_height_above_ground_m;
   nominal_.check();
   auto guard = [](const std::string& what, auto&& fn) {
     try {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 
 #include "calibration/pairs_session.hpp"
@@ -13,11 +14,14 @@
 namespace ptz::calibration {
 
 struct HardwareNominalOptions {
-  double master_focal_guess_px = 0.0;     // 0: needs --master-intrinsics
-  std::string master_intrinsics;          // intrinsics.yaml of the master (optional)
-  std::string slave_intrinsics;           // default: the config's calibration.slave_intrinsics
-  Eigen::Vector3d slave_base_m{0, 0, 0};  // survey, master base frame (required)
-  double master_height_above_ground_m = 0.0;
+  double master_focal_guess_px = 0.0;  // 0: needs --master-intrinsics
+  std::string master_intrinsics;       // intrinsics.yaml of the master (optional)
+  std::string slave_intrinsics;        // default: the config's calibration.slave_intrinsics
+  // Survey of the slave gimbal in the master base frame and the master's height above the ground;
+  // unset: the configuration's calibration.slave_base_survey_m / master_height_above_ground_m
+  // (the survey is required from one of them; the height defaults to 0, unknown).
+  std::optional<Eigen::Vector3d> slave_base_m;
+  std::optional<double> master_height_above_ground_m;
 };
 
 class HardwareRig {

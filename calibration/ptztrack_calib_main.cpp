@@ -193,19 +193,27 @@ PairsOptions pairs_options(const Args& a) {
   return o;
 }
 
+// --KEY X,Y,Z (three finite numbers in `unit`, nothing after them).
+Eigen::Vector3d triple(const Args& a, const std::string& key, const std::string& unit) {
+  Eigen::Vector3d v;
+  char rest = 0;
+  if (std::sscanf(a.get(key).c_str(), "%lf,%lf,%lf%c", &v.x(), &v.y(), &v.z(), &rest) != 3 ||
+      !v.allFinite()) {
+    throw SessionError("--" + key + " " + a.get(key) + ": expected X,Y,Z in " + unit);
+  }
+  return v;
+}
+
 #ifdef PTZ_CALIB_HAVE_HARDWARE
+// Without --slave-base / --master-height the configuration's calibration.slave_base_survey_m /
+// master_height_above_ground_m are used (HardwareRig).
 HardwareNominalOptions hardware_options(const Args& a) {
   HardwareNominalOptions h;
   h.master_focal_guess_px = a.number("master-focal-guess", 0.0);
   h.master_intrinsics = a.get("master-intrinsics");
   h.slave_intrinsics = a.get("slave-intrinsics");
-  const std::string b = a.get("slave-base");
-  if (std::sscanf(b.c_str(), "%lf,%lf,%lf", &h.slave_base_m.x(), &h.slave_base_m.y(),
-                  &h.slave_base_m.z()) != 3) {
-    throw SessionError(
-        "--slave-base X,Y,Z (m, survey of the slave gimbal in the master base frame) is required");
-  }
-  h.master_height_above_ground_m = a.number("master-height", 0.0);
+  if (a.has("slave-base")) h.slave_base_m = triple(a, "slave-base", "m");
+  if (a.has("master-height")) h.master_height_above_ground_m = a.number("master-height", 0.0);
   return h;
 }
 #endif
@@ -291,13 +299,7 @@ int cmd_pairs(const Args& a) {
 
 // --KEY X,Y,Z in millimetres, returned in metres.
 Eigen::Vector3d vector_mm(const Args& a, const std::string& key) {
-  Eigen::Vector3d v;
-  char rest = 0;
-  if (std::sscanf(a.get(key).c_str(), "%lf,%lf,%lf%c", &v.x(), &v.y(), &v.z(), &rest) != 3 ||
-      !v.allFinite()) {
-    throw SessionError("--" + key + " " + a.get(key) + ": expected X,Y,Z in mm");
-  }
-  return v / 1e3;
+  return triple(a, key, "mm") / 1e3;
 }
 
 int cmd_fit(const Args& a) {

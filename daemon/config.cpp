@@ -1,5 +1,7 @@
 #include "daemon/config.hpp"
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 
 namespace ptz::daemon {
@@ -54,15 +56,16 @@ AxisConfig read_axis(TomlReader t, double range_lo_deg, double range_hi_deg) {
   return a;
 }
 
-// A lens motor: Modbus only (its driver reports raw encoder counts, drivers/modbus/modbus_axis.hpp),
-// travel and rates in counts.
+// A lens motor: Modbus only (its driver reports raw encoder counts,
+// drivers/modbus/modbus_axis.hpp), travel and rates in counts.
 AxisConfig read_zoom_axis(TomlReader t) {
   AxisConfig a;
   a.counts = true;
   a.protocol = t.choice("protocol", {"canopen", "modbus"});
   if (a.protocol != "modbus") {
-    t.fail("protocol", "a zoom axis must be a Modbus lens motor (CANopen zoom axes are not "
-                       "supported in this version)");
+    t.fail("protocol",
+           "a zoom axis must be a Modbus lens motor (CANopen zoom axes are not "
+           "supported in this version)");
   }
   a.modbus_address = t.string("address");
   if (a.modbus_address.rfind("tcp:", 0) != 0 && a.modbus_address.rfind("rtu:", 0) != 0) {
@@ -135,6 +138,20 @@ Config load_config(const std::string& file) {
                        "'" + c.slave_zoom_lens_file + "' does not exist or is not a file");
     }
   }
+  if (calibration.has("slave_base_survey_m")) {
+    const std::vector<double> b = calibration.number_array("slave_base_survey_m", 3, 3);
+    const bool finite = std::all_of(
+        b.begin(), b.end(), [](double x) { return std::isfinite(x) && std::abs(x) <= 1000.0; });
+    if (!finite) calibration.fail("slave_base_survey_m", "must be 3 finite numbers within 1000 m");
+    if (std::hypot(b[0], b[1], b[2]) < 0.05) {
+      calibration.fail("slave_base_survey_m", "must be at least 0.05 m from the master");
+    }
+    c.slave_base_survey_m = std::array<double, 3>{b[0], b[1], b[2]};
+  }
+  if (calibration.has("master_height_above_ground_m")) {
+    c.master_height_above_ground_m =
+        calibration.number("master_height_above_ground_m", 0.0, 10000.0);
+  }
   calibration.finish();
 
   c.master = read_gimbal(root.table("master"));
@@ -190,9 +207,10 @@ Config load_config(const std::string& file) {
     zoom->finish();
     c.zoom = zc;
     if (c.slave.zoom && c.slave_zoom_lens_file.empty()) {
-      throw ConfigError(file + ": calibration.slave_zoom_lens: required when [zoom] and "
-                               "slave.zoom are configured (the zoom lens model maps focal length "
-                               "to zoom position; ptztrack-calib zoom writes zoom_lens.json)");
+      throw ConfigError(file +
+                        ": calibration.slave_zoom_lens: required when [zoom] and "
+                        "slave.zoom are configured (the zoom lens model maps focal length "
+                        "to zoom position; ptztrack-calib zoom writes zoom_lens.json)");
     }
   }
 
@@ -209,9 +227,12 @@ Config load_config(const std::string& file) {
     c.service.park_timeout_s = service->number("park_timeout_s", 0.1, 600.0, 10.0);
     service->finish();
   }
-  if (c.service.park_tilt_rad < c.slave.tilt.min_rad || c.service.park_tilt_rad > c.slave.tilt.max_rad ||
-      c.service.park_pan_rad < c.slave.pan.min_rad || c.service.park_pan_rad > c.slave.pan.max_rad) {
-    throw ConfigError(file + ": service.park_pan_deg/park_tilt_deg: park position outside the "
+  if (c.service.park_tilt_rad < c.slave.tilt.min_rad ||
+      c.service.park_tilt_rad > c.slave.tilt.max_rad ||
+      c.service.park_pan_rad < c.slave.pan.min_rad ||
+      c.service.park_pan_rad > c.slave.pan.max_rad) {
+    throw ConfigError(file +
+                      ": service.park_pan_deg/park_tilt_deg: park position outside the "
                       "slave's soft limits");
   }
   root.finish();

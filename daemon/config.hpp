@@ -1,8 +1,10 @@
 // ptztrackd's configuration (docs/configuration.md): TOML, read strictly at start-up. Every section
-// maps to a struct; any unknown key, wrong type, out-of-range value or missing file stops the daemon
-// with "FILE: key.path: reason" (ConfigError). Angles are in degrees in the file, radians here.
+// maps to a struct; any unknown key, wrong type, out-of-range value or missing file stops the
+// daemon with "FILE: key.path: reason" (ConfigError). Angles are in degrees in the file, radians
+// here.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <optional>
 #include <string>
@@ -27,18 +29,18 @@ struct CameraConfig {
   double fps = 30.0;
   double exposure_us = 5000.0;
   double gain_db = 0.0;
-  int packet_size = 0;       // 0: negotiate
+  int packet_size = 0;  // 0: negotiate
 };
 
 struct AxisConfig {
-  std::string protocol;      // "canopen" or "modbus"
+  std::string protocol;  // "canopen" or "modbus"
   // canopen
   int node_id = 0;
-  std::string can_interface; // "can0" (SocketCAN) or "udp:HOST:PORT" (frame transport)
+  std::string can_interface;  // "can0" (SocketCAN) or "udp:HOST:PORT" (frame transport)
   // modbus
   std::string modbus_address;  // "tcp:HOST:PORT" or "rtu:/dev/ttyX:BAUD"
   int unit_id = 1;
-  std::string profile;       // register map profile name
+  std::string profile;  // register map profile name
   int encoder_bits = 20;
   // Zoom axes (slave.zoom) are in encoder counts: limits in counts, velocity in counts/s.
   bool counts = false;
@@ -74,11 +76,16 @@ struct ZoomConfig {
 struct Config {
   std::string file;
   SiteConfig site;
-  std::string calibration_file;  // pointing calibration (ptztrack-calib fit); must exist
+  std::string calibration_file;       // pointing calibration (ptztrack-calib fit); must exist
   std::string slave_intrinsics_file;  // slave camera at its working zoom, OpenCV YAML; must exist
   // The slave's zoom lens model (`ptztrack-calib zoom` zoom_lens.json, zoom in the zoom axis's
   // encoder counts); required when the zoom loop runs, else "".
   std::string slave_zoom_lens_file;
+  // Survey of the slave gimbal centre in the master base frame (m) and the master's height above
+  // the ground (m), for `ptztrack-calib pairs/check --config`; optional, the daemon does not use
+  // them (its calibration file holds the fitted rig).
+  std::optional<std::array<double, 3>> slave_base_survey_m;
+  std::optional<double> master_height_above_ground_m;
   GimbalConfig master, slave;
   control::PointingOptions pointing;
   std::optional<ZoomConfig> zoom;

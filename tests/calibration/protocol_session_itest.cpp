@@ -225,15 +225,33 @@ TEST(CalibrationRig, CheckThroughTheRealProtocolsSeesASlippedEncoder) {
   const fs::path slipped_scenario = dir / "slipped.toml";
   std::ofstream(slipped_scenario) << scenario_text;
   std::ofstream(dir / "placeholder.json") << "{}\n";
-  const fs::path config = write_daemon_config(dir, "session", dir / "placeholder.json",
-                                              dir / "truth" / "slave_intrinsics.yaml");
+  const fs::path plain_config = write_daemon_config(dir, "plain", dir / "placeholder.json",
+                                                    dir / "truth" / "slave_intrinsics.yaml");
+  // The survey in the configuration instead of --slave-base / --master-height.
+  std::string config_text = read_file(plain_config);
+  const std::string intrinsics_line =
+      "slave_intrinsics = \"" + (dir / "truth" / "slave_intrinsics.yaml").string() + "\"";
+  replace(&config_text, intrinsics_line,
+          intrinsics_line + "\nslave_base_survey_m = [" + kSlaveBase +
+              "]\nmaster_height_above_ground_m = " + kMasterHeight);
+  const fs::path config = dir / "session.toml";
+  std::ofstream(config) << config_text;
+  // Without either, the session stops before it opens a device, naming both.
+  ASSERT_EQ(run(kBin + "ptztrack-calib check --config " + plain_config.string() +
+                " --master-focal-guess 1100 --calibration " + fitted.string() + " --out " +
+                (dir / "no_survey").string() + " > " + (dir / "no_survey.txt").string() + " 2>&1"),
+            2);
+  EXPECT_NE(read_file(dir / "no_survey.txt")
+                .find("--slave-base X,Y,Z or calibration.slave_base_survey_m in " +
+                      plain_config.string() + " is required"),
+            std::string::npos)
+      << read_file(dir / "no_survey.txt");
   auto check = [&](const std::string& scenario, const std::string& out) {
     std::fflush(stdout);
     Child sim({kBin + "ptztrack-sim", "--scenario", scenario, "--duration", "300"}, dir,
               out + "_sim");
     EXPECT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
     const int rc = run(kBin + "ptztrack-calib check --config " + config.string() +
-                       " --slave-base " + kSlaveBase + " --master-height " + kMasterHeight +
                        " --master-focal-guess " + kMasterFocalGuess + " --calibration " +
                        fitted.string() + " --out " + (dir / out).string());
     if (rc != 0 && rc != 3) ADD_FAILURE() << "check exit " << rc << "\n" << read_file(sim.err);

@@ -290,6 +290,13 @@ TEST(CalibCli, BadInputExitsNonZeroWithAMessage) {
                      "--manual"),
             std::string::npos)
       << out;
+#ifdef PTZ_CALIB_HAVE_HARDWARE
+  EXPECT_EQ(
+      run("check --config x.toml --slave-base 3,0 --calibration c.json --out " + temp_dir("cli_c"),
+          &out),
+      2);
+  EXPECT_NE(out.find("--slave-base 3,0: expected X,Y,Z in m"), std::string::npos) << out;
+#endif
   EXPECT_EQ(run("frobnicate", &out), 2);
 }
 

@@ -122,6 +122,29 @@ TEST_F(ConfigTest, InconsistentLimits) {
             "service.park_pan_deg/park_tilt_deg: park position outside the slave's soft limits");
 }
 
+// The survey keys `ptztrack-calib pairs/check --config` read (optional; the daemon ignores them).
+TEST_F(ConfigTest, CalibrationSurveyKeys) {
+  const std::string intrinsics = "slave_intrinsics = \"cal/slave_intrinsics.yaml\"";
+  EXPECT_FALSE(load_config(write(sim_)).slave_base_survey_m.has_value());
+  std::string text = sim_;
+  replace(
+      &text, intrinsics,
+      intrinsics + "\nslave_base_survey_m = [3.004, -0.006, 3]\nmaster_height_above_ground_m = 8");
+  const Config c = load_config(write(text));
+  ASSERT_TRUE(c.slave_base_survey_m.has_value());
+  EXPECT_EQ((*c.slave_base_survey_m)[0], 3.004);
+  EXPECT_EQ((*c.slave_base_survey_m)[2], 3.0);
+  EXPECT_EQ(c.master_height_above_ground_m, 8.0);
+  EXPECT_EQ(error_with(intrinsics, intrinsics + "\nslave_base_survey_m = [3, 0]"),
+            "calibration.slave_base_survey_m: must have 3..3 elements, has 2");
+  EXPECT_EQ(error_with(intrinsics, intrinsics + "\nslave_base_survey_m = [3, nan, 0]"),
+            "calibration.slave_base_survey_m: must be 3 finite numbers within 1000 m");
+  EXPECT_EQ(error_with(intrinsics, intrinsics + "\nslave_base_survey_m = [0, 0, 0.01]"),
+            "calibration.slave_base_survey_m: must be at least 0.05 m from the master");
+  EXPECT_EQ(error_with(intrinsics, intrinsics + "\nmaster_height_above_ground_m = -2"),
+            "calibration.master_height_above_ground_m: -2 is out of range [0, 10000]");
+}
+
 TEST_F(ConfigTest, MissingKeyAndMissingCalibrationFile) {
   EXPECT_EQ(error_with("height_m = 480.0\n", ""), "site.height_m: missing required key");
   EXPECT_EQ(error_with("file = \"cal/calibration.json\"", "file = \"cal/none.json\""),
