@@ -78,18 +78,8 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
   // from the new measurement itself, which absorbs any drift along the epipolar direction (a
   // slave pan slip with a level baseline, towards nearer ranges).
   const bool by_reference = !stored.reference_pairs.empty();
-  std::vector<std::vector<Correspondence>> reference_nodes;
-  for (const auto& c : stored.reference_pairs) {
-    auto it = std::find_if(reference_nodes.begin(), reference_nodes.end(), [&](const auto& n) {
-      return n.front().master.pan_rad == c.master.pan_rad &&
-             n.front().master.tilt_rad == c.master.tilt_rad;
-    });
-    if (it == reference_nodes.end()) {
-      reference_nodes.push_back({c});
-    } else {
-      it->push_back(c);
-    }
-  }
+  std::vector<std::vector<Correspondence>> reference_nodes =
+      group_by_master_node(stored.reference_pairs);
   if (reference_nodes.size() > static_cast<size_t>(o.nodes)) reference_nodes.resize(o.nodes);
   for (const auto& node : reference_nodes) {
     cv::Mat grey;

@@ -34,9 +34,8 @@ bool candidate_number(const std::string& word, size_t n, size_t* index) {
   return true;
 }
 
-// "U,V" as a measurable master pixel (template inside the image, enough texture); else an error.
-bool added_pixel(const std::string& word, const cv::Mat& grey, int rad, double min_texture,
-                 Eigen::Vector2d* pixel, std::string* error) {
+// "U,V" (sub-pixel kept: a landmark's click is its survey's sighting); else an error.
+bool parse_pixel(const std::string& word, Eigen::Vector2d* pixel, std::string* error) {
   double u = 0, v = 0;
   char tail = 0;
   if (std::sscanf(word.c_str(), "%lf,%lf%c", &u, &v, &tail) != 2 || !std::isfinite(u) ||
@@ -44,15 +43,33 @@ bool added_pixel(const std::string& word, const cv::Mat& grey, int rad, double m
     *error = "'" + word + "': expected a pixel U,V";
     return false;
   }
-  const bool inside = u >= 0 && v >= 0 && u <= grey.cols - 1 && v <= grey.rows - 1;
-  if (rad == 0 && !inside) {
-    char b[160];
-    std::snprintf(b, sizeof b, "'%s': outside the %dx%d image", word.c_str(), grey.cols, grey.rows);
-    *error = b;
-    return false;
-  }
-  const cv::Rect patch(inside ? static_cast<int>(std::lround(u)) - rad : -1,
-                       inside ? static_cast<int>(std::lround(v)) - rad : -1, 2 * rad + 1,
+  *pixel = {u, v};
+  return true;
+}
+
+bool inside_image(const Eigen::Vector2d& p, const cv::Mat& grey) {
+  return p.x() >= 0 && p.y() >= 0 && p.x() <= grey.cols - 1 && p.y() <= grey.rows - 1;
+}
+
+// A point click (the slave's view): inside the image.
+bool clicked_point(const std::string& word, const cv::Mat& grey, Eigen::Vector2d* pixel,
+                   std::string* error) {
+  if (!parse_pixel(word, pixel, error)) return false;
+  if (inside_image(*pixel, grey)) return true;
+  char b[160];
+  std::snprintf(b, sizeof b, "'%s': outside the %dx%d image", word.c_str(), grey.cols, grey.rows);
+  *error = b;
+  return false;
+}
+
+// A measurable master pixel: its template inside the image, with enough texture.
+bool added_pixel(const std::string& word, const cv::Mat& grey, int rad, double min_texture,
+                 Eigen::Vector2d* pixel, std::string* error) {
+  Eigen::Vector2d p;
+  if (!parse_pixel(word, &p, error)) return false;
+  const bool inside = inside_image(p, grey);
+  const cv::Rect patch(inside ? static_cast<int>(std::lround(p.x())) - rad : -1,
+                       inside ? static_cast<int>(std::lround(p.y())) - rad : -1, 2 * rad + 1,
                        2 * rad + 1);
   if ((patch & cv::Rect(0, 0, grey.cols, grey.rows)) != patch) {
     char b[160];
@@ -70,7 +87,7 @@ bool added_pixel(const std::string& word, const cv::Mat& grey, int rad, double m
     *error = b;
     return false;
   }
-  *pixel = {u, v};  // sub-pixel kept: a landmark's click is its survey's sighting
+  *pixel = p;
   return true;
 }
 
@@ -160,12 +177,11 @@ bool apply_landmark_line(const std::string& line, const LandmarkPickRequest& req
   }
   Eigen::Vector2d p;
   // The slave's click is a point, not a template: inside the image is all it needs.
-  if (!added_pixel(w[0], request.grey, slave ? 0 : request.template_radius_px,
-                   slave ? 0.0 : request.min_texture_stddev, &p, error)) {
-    return false;
-  }
-  *pixel = p;
-  return true;
+  const bool ok = slave ? clicked_point(w[0], request.grey, &p, error)
+                        : added_pixel(w[0], request.grey, request.template_radius_px,
+                                      request.min_texture_stddev, &p, error);
+  if (ok) *pixel = p;
+  return ok;
 }
 
 std::optional<Eigen::Vector2d> FeatureReviewer::pick_landmark(const LandmarkPickRequest&) {
@@ -210,21 +226,16 @@ FeatureReview StreamFeatureReviewer::review(const FeatureReviewRequest& r) {
     out_ << "  " << (k + 1) << " (" << r.candidates[k].x() << ", " << r.candidates[k].y() << ")\n";
   }
   out_ << "  [Enter] measure them | keep N.. | drop N.. | add U,V.. | skip | quit\n";
-  for (;;) {
-    out_ << "node " << r.node << "> " << std::flush;
-    std::string line;
-    if (!std::getline(in_, line)) {
-      out_ << "\n";
-      FeatureReview stop;
-      stop.stop = true;
-      stop.note = "operator input ended";
-      return stop;
-    }
-    FeatureReview review;
-    std::string error;
-    if (apply_review_line(line, r, &review, &error)) return review;
-    out_ << "node " << r.node << ": " << error << "; nothing applied, try again\n";
-  }
+  FeatureReview review;
+  const bool answered = ask("node " + std::to_string(r.node), "nothing applied, try again",
+                            [&](const std::string& line, std::string* error) {
+                              return apply_review_line(line, r, &review, error);
+                            });
+  if (answered) return review;
+  FeatureReview stop;
+  stop.stop = true;
+  stop.note = "operator input ended";
+  return stop;
 }
 
 std::optional<Eigen::Vector2d> StreamFeatureReviewer::pick_landmark(const LandmarkPickRequest& r) {
@@ -242,17 +253,27 @@ std::optional<Eigen::Vector2d> StreamFeatureReviewer::pick_landmark(const Landma
                 core::rad_to_deg(r.joints.pan_rad), core::rad_to_deg(r.joints.tilt_rad));
   out_ << head << ": " << image << "\n  its pixel U,V | "
        << (slave ? "[Enter] it is at the image centre" : "skip") << "\n";
+  std::optional<Eigen::Vector2d> pixel;
+  ask("landmark " + std::to_string(r.index), "try again",
+      [&](const std::string& line, std::string* error) {
+        return apply_landmark_line(line, r, &pixel, error);
+      });
+  return pixel;  // end of input: nullopt
+}
+
+bool StreamFeatureReviewer::ask(
+    const std::string& who, const std::string& again,
+    const std::function<bool(const std::string& line, std::string* error)>& accept) {
   for (;;) {
-    out_ << "landmark " << r.index << "> " << std::flush;
+    out_ << who << "> " << std::flush;
     std::string line;
     if (!std::getline(in_, line)) {
       out_ << "\n";
-      return std::nullopt;
+      return false;
     }
-    std::optional<Eigen::Vector2d> pixel;
     std::string error;
-    if (apply_landmark_line(line, r, &pixel, &error)) return pixel;
-    out_ << "landmark " << r.index << ": " << error << "; try again\n";
+    if (accept(line, &error)) return true;
+    out_ << who << ": " << error << "; " << again << "\n";
   }
 }
 

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <functional>
 #include <iosfwd>
 #include <opencv2/core.hpp>
 #include <optional>
@@ -97,6 +98,10 @@ class StreamFeatureReviewer final : public FeatureReviewer {
   std::optional<Eigen::Vector2d> pick_landmark(const LandmarkPickRequest& request) override;
 
  private:
+  // Prompts `who> ` and reads lines until `accept` takes one (true) or input ends (false); a
+  // refused line is answered with `who: error; again`.
+  bool ask(const std::string& who, const std::string& again,
+           const std::function<bool(const std::string& line, std::string* error)>& accept);
   std::istream& in_;
   std::ostream& out_;
   std::string image_dir_;

@@ -21,31 +21,22 @@ namespace {
 // three master nodes spread over the session (first, middle, last), three per node spread across
 // the image.
 std::vector<Correspondence> pick_reference_pairs(const std::vector<Correspondence>& kept) {
-  std::vector<std::vector<const Correspondence*>> nodes;  // in session order
+  std::vector<Correspondence> measured;
   std::set<int> points;
   for (const auto& c : kept) {
-    if (c.point_id >= 0 && !points.insert(c.point_id).second) continue;
-    auto same = [&](const std::vector<const Correspondence*>& n) {
-      return n.front()->master.pan_rad == c.master.pan_rad &&
-             n.front()->master.tilt_rad == c.master.tilt_rad;
-    };
-    auto it = std::find_if(nodes.begin(), nodes.end(), same);
-    if (it == nodes.end()) {
-      nodes.push_back({&c});
-    } else {
-      it->push_back(&c);
-    }
+    if (c.point_id < 0 || points.insert(c.point_id).second) measured.push_back(c);
   }
+  const std::vector<std::vector<Correspondence>> nodes = group_by_master_node(measured);
   std::vector<Correspondence> out;
   if (nodes.empty()) return out;
-  std::set<size_t> picks = {0, nodes.size() / 2, nodes.size() - 1};
+  const std::set<size_t> picks = {0, nodes.size() / 2, nodes.size() - 1};
   for (size_t k : picks) {
-    std::vector<const Correspondence*> n = nodes[k];
-    std::sort(n.begin(), n.end(), [](const auto* a, const auto* b) {
-      return a->master_pixel.x() < b->master_pixel.x();
+    std::vector<Correspondence> n = nodes[k];
+    std::sort(n.begin(), n.end(), [](const Correspondence& a, const Correspondence& b) {
+      return a.master_pixel.x() < b.master_pixel.x();
     });
-    std::set<size_t> spread = {0, n.size() / 2, n.size() - 1};
-    for (size_t i : spread) out.push_back(*n[i]);
+    const std::set<size_t> spread = {0, n.size() / 2, n.size() - 1};
+    for (size_t i : spread) out.push_back(n[i]);
   }
   return out;
 }

@@ -873,6 +873,13 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
   PairsResult result;
   const double t0 = measurer.now_s();
   std::vector<double> corr_pan, corr_tilt;  // running model correction (measured - nominal)
+  // First slave pointing for a master pixel: the nominal model plus the running correction.
+  auto first_guess = [&](const core::JointAngles& master, const Eigen::Vector2d& pixel) {
+    core::JointAngles guess = measurer.predict_nominal(master, pixel);
+    guess.pan_rad += median(corr_pan);
+    guess.tilt_rad += median(corr_tilt);
+    return guess;
+  };
   std::vector<NodeImage> node_images;
   int nodes_done = 0;
   int reviewed = 0, review_dropped = 0, review_added = 0, review_skipped = 0;
@@ -938,10 +945,8 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
     for (const auto& reviewed_feature : features) {
       const Eigen::Vector2d& f = reviewed_feature.pixel;
       ++result.features_tried;
-      core::JointAngles guess = measurer.predict_nominal(master, f);
-      const core::JointAngles nominal_guess = guess;
-      guess.pan_rad += median(corr_pan);
-      guess.tilt_rad += median(corr_tilt);
+      const core::JointAngles nominal_guess = measurer.predict_nominal(master, f);
+      const core::JointAngles guess = first_guess(master, f);
       std::string why;
       auto rec = measurer.measure(grey, master, f, guess, &why);
       if (!rec) {
@@ -969,30 +974,31 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
   for (size_t k = 0; k < o.landmarks.size(); ++k) {
     const LandmarkTarget& target = o.landmarks[k];
     const std::string name = "landmark " + std::to_string(k + 1);
+    // The operator's click in one view (master: template rules of an added feature).
+    auto pick = [&](LandmarkView view, const core::JointAngles& joints, const cv::Mat& image) {
+      LandmarkPickRequest r;
+      r.index = static_cast<int>(k + 1);
+      r.view = view;
+      r.enu_m = target.enu_m;
+      r.joints = joints;
+      r.grey = image;
+      r.template_radius_px = o.template_radius_px;
+      r.min_texture_stddev = o.min_texture_stddev;
+      return reviewer->pick_landmark(r);
+    };
     cv::Mat grey;
     core::JointAngles master;
     measurer.master_to(target.master, &grey, &master);
     std::optional<Eigen::Vector2d> pixel = target.pixel;
-    if (!pixel && reviewer != nullptr) {
-      LandmarkPickRequest pick;
-      pick.index = static_cast<int>(k + 1);
-      pick.enu_m = target.enu_m;
-      pick.joints = master;
-      pick.grey = grey;
-      pick.template_radius_px = o.template_radius_px;
-      pick.min_texture_stddev = o.min_texture_stddev;
-      pixel = reviewer->pick_landmark(pick);
-    }
+    if (!pixel && reviewer != nullptr) pixel = pick(LandmarkView::kMaster, master, grey);
     if (!pixel) {
       result.warnings.push_back(name + ": no master pixel (given or picked); not sighted");
       continue;
     }
-    core::JointAngles guess = measurer.predict_nominal(master, *pixel);
-    guess.pan_rad += median(corr_pan);
-    guess.tilt_rad += median(corr_tilt);
     std::string why;
     cv::Mat slave_grey;
-    const auto rec = measurer.measure(grey, master, *pixel, guess, &why, &slave_grey);
+    const auto rec =
+        measurer.measure(grey, master, *pixel, first_guess(master, *pixel), &why, &slave_grey);
     if (!rec) {
       result.warnings.push_back(name + ": the slave did not find it: " + why);
       continue;
@@ -1000,13 +1006,7 @@ PairsResult run_pairs_session(RigDevices& devices, const RigNominal& nominal, co
     Correspondence sighted = rec->c;
     if (reviewer != nullptr) {
       // The operator places the mark in the slave's zoomed image (finer than the master click).
-      LandmarkPickRequest pick;
-      pick.index = static_cast<int>(k + 1);
-      pick.view = LandmarkView::kSlave;
-      pick.enu_m = target.enu_m;
-      pick.joints = rec->c.slave;
-      pick.grey = slave_grey;
-      if (const auto click = reviewer->pick_landmark(pick)) {
+      if (const auto click = pick(LandmarkView::kSlave, rec->c.slave, slave_grey)) {
         sighted.slave_offset_px =
             *click - Eigen::Vector2d(nominal.slave_pinhole.cx, nominal.slave_pinhole.cy);
         ++landmarks_clicked_in_slave;
