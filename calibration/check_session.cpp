@@ -64,14 +64,13 @@ CheckResult run_check_session(RigDevices& devices, const RigNominal& nominal,
     const Eigen::Vector2d arrow = pointing_error_px(pointed, want, fpx);
     du.push_back(arrow.x());
     dv.push_back(arrow.y());
-    list.push_back(
-        {{"master", {{"pan_rad", master.pan_rad}, {"tilt_rad", master.tilt_rad}}},
-         {"master_pixel", {f.x(), f.y()}},
-         {"slave", {{"pan_rad", rec.c.slave.pan_rad}, {"tilt_rad", rec.c.slave.tilt_rad}}},
-         {"slave_offset_px", {rec.c.slave_offset_px.x(), rec.c.slave_offset_px.y()}},
-         {"drift_mrad", e * 1e3},
-         {"first_pointing_offset_px", rec.first_offset_px},
-         {"quality", rec.c.quality}});
+    list.push_back({{"master", joints_json(master)},
+                    {"master_pixel", {f.x(), f.y()}},
+                    {"slave", joints_json(rec.c.slave)},
+                    {"slave_offset_px", {rec.c.slave_offset_px.x(), rec.c.slave_offset_px.y()}},
+                    {"drift_mrad", e * 1e3},
+                    {"first_pointing_offset_px", rec.first_offset_px},
+                    {"quality", rec.c.quality}});
   };
   // With reference pairs the same world points are measured again: the slave angles that centre
   // each must not have moved. Without them the stored model points with the range triangulated

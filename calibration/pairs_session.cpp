@@ -9,6 +9,7 @@
 #include <sstream>
 #include <thread>
 
+#include "calibration/json_reader.hpp"
 #include "calibration/plot.hpp"
 #include "calibration/session_common.hpp"
 #include "core/angles.hpp"
@@ -136,21 +137,6 @@ nlohmann::json pinhole_json(const core::Pinhole& p) {
 nlohmann::json distortion_json(const core::BrownConrady& d) {
   return {{"k1", d.k1}, {"k2", d.k2}, {"k3", d.k3}, {"p1", d.p1}, {"p2", d.p2}};
 }
-double num(const nlohmann::json& j, const char* key, const std::string& where) {
-  if (!j.contains(key) || !j[key].is_number())
-    throw SessionError(where + ": " + key + ": missing or not a number");
-  return j[key].get<double>();
-}
-core::Pinhole pinhole_from(const nlohmann::json& j, const std::string& where) {
-  return {num(j, "fx", where), num(j, "fy", where), num(j, "cx", where), num(j, "cy", where),
-          j.value("skew", 0.0)};
-}
-core::BrownConrady distortion_from(const nlohmann::json& j) {
-  core::BrownConrady d;
-  d.k1 = j.value("k1", 0.0), d.k2 = j.value("k2", 0.0), d.k3 = j.value("k3", 0.0);
-  d.p1 = j.value("p1", 0.0), d.p2 = j.value("p2", 0.0);
-  return d;
-}
 }  // namespace
 
 nlohmann::json RigNominal::to_json() const {
@@ -172,28 +158,41 @@ nlohmann::json RigNominal::to_json() const {
 }
 
 RigNominal RigNominal::from_json(const nlohmann::json& j, const std::string& where) {
+  const JsonReader rd(where);
   RigNominal n;
+  const nlohmann::json& name = rd.at(j, "name", "rig.");
+  if (!name.is_string()) rd.fail("rig.name", "not a string");
+  n.rig_name = name.get<std::string>();
+  auto camera = [&](const char* key, int* width, int* height, core::Pinhole* pinhole,
+                    core::BrownConrady* distortion) {
+    const std::string at = std::string("rig.") + key + ".";
+    const nlohmann::json& c = rd.at(j, key, "rig.");
+    *width = rd.integer(c, "width", at);
+    *height = rd.integer(c, "height", at);
+    const nlohmann::json& p = rd.at(c, "pinhole", at);
+    const std::string pp = at + "pinhole.";
+    *pinhole = {rd.num(p, "fx", pp), rd.num(p, "fy", pp), rd.num(p, "cx", pp), rd.num(p, "cy", pp),
+                rd.num_or(p, "skew", pp, 0.0)};
+    const nlohmann::json& d = rd.at(c, "distortion", at);
+    const std::string pd = at + "distortion.";
+    distortion->k1 = rd.num_or(d, "k1", pd, 0.0);
+    distortion->k2 = rd.num_or(d, "k2", pd, 0.0);
+    distortion->k3 = rd.num_or(d, "k3", pd, 0.0);
+    distortion->p1 = rd.num_or(d, "p1", pd, 0.0);
+    distortion->p2 = rd.num_or(d, "p2", pd, 0.0);
+  };
+  camera("master_camera", &n.master_width, &n.master_height, &n.master_pinhole,
+         &n.master_distortion);
+  camera("slave_camera", &n.slave_width, &n.slave_height, &n.slave_pinhole, &n.slave_distortion);
+  n.slave_zoom = rd.num_or(rd.at(j, "slave_camera", "rig."), "zoom", "rig.slave_camera.", 0.0);
+  n.slave_base_m = rd.vec3(j, "slave_base_m", "rig.");
+  n.master_height_above_ground_m = rd.num_or(j, "master_height_above_ground_m", "rig.", 0.0);
+  n.default_range_m = rd.num_or(j, "default_range_m", "rig.", 300.0);
   try {
-    n.rig_name = j.at("name").get<std::string>();
-    const auto& m = j.at("master_camera");
-    n.master_width = m.at("width").get<int>();
-    n.master_height = m.at("height").get<int>();
-    n.master_pinhole = pinhole_from(m.at("pinhole"), where + ": rig.master_camera.pinhole");
-    n.master_distortion = distortion_from(m.at("distortion"));
-    const auto& s = j.at("slave_camera");
-    n.slave_width = s.at("width").get<int>();
-    n.slave_height = s.at("height").get<int>();
-    n.slave_pinhole = pinhole_from(s.at("pinhole"), where + ": rig.slave_camera.pinhole");
-    n.slave_distortion = distortion_from(s.at("distortion"));
-    n.slave_zoom = s.value("zoom", 0.0);
-    const auto& b = j.at("slave_base_m");
-    n.slave_base_m = {b.at(0).get<double>(), b.at(1).get<double>(), b.at(2).get<double>()};
-    n.master_height_above_ground_m = j.value("master_height_above_ground_m", 0.0);
-    n.default_range_m = j.value("default_range_m", 300.0);
-  } catch (const nlohmann::json::exception& e) {
-    throw SessionError(where + ": rig: " + e.what());
+    n.check();
+  } catch (const SessionError& e) {
+    throw SessionError(where + ": " + e.what());
   }
-  n.check();
   return n;
 }
 
@@ -754,28 +753,26 @@ nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNomi
                              const std::vector<LandmarkSighting>& landmarks) {
   nlohmann::json list = nlohmann::json::array();
   for (const auto& p : pairs) {
-    list.push_back(
-        {{"node", p.node},
-         {"master", {{"pan_rad", p.c.master.pan_rad}, {"tilt_rad", p.c.master.tilt_rad}}},
-         {"master_pixel", {p.c.master_pixel.x(), p.c.master_pixel.y()}},
-         {"slave", {{"pan_rad", p.c.slave.pan_rad}, {"tilt_rad", p.c.slave.tilt_rad}}},
-         {"slave_offset_px", {p.c.slave_offset_px.x(), p.c.slave_offset_px.y()}},
-         {"zoom", p.c.zoom},
-         {"quality", p.c.quality},
-         {"point_id", p.c.point_id},
-         {"iterations", p.iterations},
-         {"warp", p.warp == TemplateWarp::kGroundPlane ? "ground_plane" : "rotation"},
-         {"picked", p.operator_added ? "operator" : "detector"},
-         {"first_offset_px", p.first_offset_px},
-         {"seconds", p.seconds}});
+    list.push_back({{"node", p.node},
+                    {"master", joints_json(p.c.master)},
+                    {"master_pixel", {p.c.master_pixel.x(), p.c.master_pixel.y()}},
+                    {"slave", joints_json(p.c.slave)},
+                    {"slave_offset_px", {p.c.slave_offset_px.x(), p.c.slave_offset_px.y()}},
+                    {"zoom", p.c.zoom},
+                    {"quality", p.c.quality},
+                    {"point_id", p.c.point_id},
+                    {"iterations", p.iterations},
+                    {"warp", p.warp == TemplateWarp::kGroundPlane ? "ground_plane" : "rotation"},
+                    {"picked", p.operator_added ? "operator" : "detector"},
+                    {"first_offset_px", p.first_offset_px},
+                    {"seconds", p.seconds}});
   }
   nlohmann::json sighted = nlohmann::json::array();
   for (const auto& l : landmarks) {
-    nlohmann::json j = {
-        {"enu_m", {l.enu_m.x(), l.enu_m.y(), l.enu_m.z()}},
-        {"master", {{"pan_rad", l.master.pan_rad}, {"tilt_rad", l.master.tilt_rad}}},
-        {"master_pixel", {l.pixel.x(), l.pixel.y()}}};
-    if (l.slave) j["slave"] = {{"pan_rad", l.slave->pan_rad}, {"tilt_rad", l.slave->tilt_rad}};
+    nlohmann::json j = {{"enu_m", {l.enu_m.x(), l.enu_m.y(), l.enu_m.z()}},
+                        {"master", joints_json(l.master)},
+                        {"master_pixel", {l.pixel.x(), l.pixel.y()}}};
+    if (l.slave) j["slave"] = joints_json(*l.slave);
     sighted.push_back(j);
   }
   return {{"format", "ptztrack-calibration-pairs"},
@@ -795,69 +792,51 @@ nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNomi
 
 PairsFile read_pairs_file(const std::string& path) {
   const nlohmann::json doc = read_json_file(path);
+  const JsonReader rd(path);
   PairsFile f;
-  if (doc.value("format", "") != "ptztrack-calibration-pairs")
-    throw SessionError(path + ": format: not ptztrack-calibration-pairs");
-  if (doc.value("version", 0) > 1) throw SessionError(path + ": version: newer than 1");
-  if (!doc.contains("rig")) throw SessionError(path + ": rig: missing");
-  f.nominal = RigNominal::from_json(doc["rig"], path);
-  try {
-    const auto& g = doc.at("grid");
-    f.grid.pan_min_rad = g.at("pan_min_rad").get<double>();
-    f.grid.pan_step_rad = g.at("pan_step_rad").get<double>();
-    f.grid.pan_count = g.at("pan_count").get<int>();
-    f.grid.tilt_min_rad = g.at("tilt_min_rad").get<double>();
-    f.grid.tilt_step_rad = g.at("tilt_step_rad").get<double>();
-    f.grid.tilt_count = g.at("tilt_count").get<int>();
-    size_t k = 0;
-    for (const auto& p : doc.at("pairs")) {
-      PairRecord r;
-      const std::string where = path + ": pairs[" + std::to_string(k++) + "]";
-      r.node = p.value("node", 0);
-      r.c.master = {p.at("master").at("pan_rad").get<double>(),
-                    p.at("master").at("tilt_rad").get<double>()};
-      r.c.master_pixel = {p.at("master_pixel").at(0).get<double>(),
-                          p.at("master_pixel").at(1).get<double>()};
-      r.c.slave = {p.at("slave").at("pan_rad").get<double>(),
-                   p.at("slave").at("tilt_rad").get<double>()};
-      r.c.slave_offset_px = {p.at("slave_offset_px").at(0).get<double>(),
-                             p.at("slave_offset_px").at(1).get<double>()};
-      r.c.zoom = p.value("zoom", 0.0);
-      r.c.quality = p.value("quality", 1.0);
-      r.c.point_id = p.value("point_id", -1);
-      r.iterations = p.value("iterations", 0);
-      r.warp = p.value("warp", std::string("rotation")) == "ground_plane"
-                   ? TemplateWarp::kGroundPlane
-                   : TemplateWarp::kRotation;
-      r.operator_added = p.value("picked", std::string("detector")) == "operator";
-      r.first_offset_px = p.value("first_offset_px", 0.0);
-      r.seconds = p.value("seconds", 0.0);
-      if (!r.c.master_pixel.allFinite() || !r.c.slave_offset_px.allFinite() ||
-          !std::isfinite(r.c.master.pan_rad) || !std::isfinite(r.c.slave.pan_rad))
-        throw SessionError(where + ": not finite");
-      f.pairs.push_back(r);
-    }
-    k = 0;
-    for (const auto& l : doc.value("landmarks", nlohmann::json::array())) {
-      const std::string where = path + ": landmarks[" + std::to_string(k++) + "]";
+  if (rd.string_or(doc, "format", "", "") != "ptztrack-calibration-pairs")
+    rd.fail("format", "not ptztrack-calibration-pairs");
+  if (rd.integer_or(doc, "version", "", 0) > 1) rd.fail("version", "newer than 1");
+  f.nominal = RigNominal::from_json(rd.at(doc, "rig", ""), path);
+  f.grid = rd.grid(rd.at(doc, "grid", ""), "grid.");
+  const nlohmann::json& pairs = rd.array(doc, "pairs", "");
+  for (size_t k = 0; k < pairs.size(); ++k) {
+    const nlohmann::json& p = pairs[k];
+    const std::string at = "pairs[" + std::to_string(k) + "].";
+    PairRecord r;
+    r.node = rd.integer_or(p, "node", at, 0);
+    r.c.master = rd.joints(p, "master", at);
+    r.c.master_pixel = rd.vec2(p, "master_pixel", at);
+    r.c.slave = rd.joints(p, "slave", at);
+    r.c.slave_offset_px = rd.vec2(p, "slave_offset_px", at);
+    r.c.zoom = rd.num_or(p, "zoom", at, 0.0);
+    r.c.quality = rd.num_or(p, "quality", at, 1.0);
+    r.c.point_id = rd.integer_or(p, "point_id", at, -1);
+    r.iterations = rd.integer_or(p, "iterations", at, 0);
+    const std::string warp = rd.string_or(p, "warp", at, "rotation");
+    if (warp != "rotation" && warp != "ground_plane")
+      rd.fail(at + "warp", "'" + warp + "' is not rotation or ground_plane");
+    r.warp = warp == "ground_plane" ? TemplateWarp::kGroundPlane : TemplateWarp::kRotation;
+    const std::string picked = rd.string_or(p, "picked", at, "detector");
+    if (picked != "detector" && picked != "operator")
+      rd.fail(at + "picked", "'" + picked + "' is not detector or operator");
+    r.operator_added = picked == "operator";
+    r.first_offset_px = rd.num_or(p, "first_offset_px", at, 0.0);
+    r.seconds = rd.num_or(p, "seconds", at, 0.0);
+    f.pairs.push_back(r);
+  }
+  if (doc.contains("landmarks")) {
+    const nlohmann::json& landmarks = rd.array(doc, "landmarks", "");
+    for (size_t k = 0; k < landmarks.size(); ++k) {
+      const nlohmann::json& l = landmarks[k];
+      const std::string at = "landmarks[" + std::to_string(k) + "].";
       LandmarkSighting s;
-      s.enu_m = {l.at("enu_m").at(0).get<double>(), l.at("enu_m").at(1).get<double>(),
-                 l.at("enu_m").at(2).get<double>()};
-      s.master = {l.at("master").at("pan_rad").get<double>(),
-                  l.at("master").at("tilt_rad").get<double>()};
-      s.pixel = {l.at("master_pixel").at(0).get<double>(),
-                 l.at("master_pixel").at(1).get<double>()};
-      if (l.contains("slave")) {
-        s.slave = core::JointAngles{l.at("slave").at("pan_rad").get<double>(),
-                                    l.at("slave").at("tilt_rad").get<double>()};
-      }
-      if (!s.enu_m.allFinite() || !s.pixel.allFinite() || !std::isfinite(s.master.pan_rad) ||
-          !std::isfinite(s.master.tilt_rad))
-        throw SessionError(where + ": not finite");
+      s.enu_m = rd.vec3(l, "enu_m", at);
+      s.master = rd.joints(l, "master", at);
+      s.pixel = rd.vec2(l, "master_pixel", at);
+      if (l.contains("slave")) s.slave = rd.joints(l, "slave", at);
       f.landmarks.push_back(s);
     }
-  } catch (const nlohmann::json::exception& e) {
-    throw SessionError(path + ": " + e.what());
   }
   return f;
 }

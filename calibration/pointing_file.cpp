@@ -1,9 +1,11 @@
 #include "calibration/pointing_file.hpp"
 
 #include <Eigen/Geometry>
+#include <algorithm>
 #include <sstream>
 #include <stdexcept>
 
+#include "calibration/json_reader.hpp"
 #include "calibration/session_common.hpp"
 
 namespace ptz::calibration {
@@ -94,55 +96,8 @@ json stats_json(const ResidualStats& s) {
 
 // ---- reading, with errors naming the key path
 
-struct Reader {
-  std::string where;
-  [[noreturn]] void fail(const std::string& key, const std::string& what) const {
-    throw std::runtime_error(where + ": " + key + ": " + what);
-  }
-  const json& at(const json& j, const std::string& key, const std::string& path) const {
-    if (!j.is_object() || !j.contains(key)) fail(path + key, "missing");
-    return j.at(key);
-  }
-  double num(const json& j, const std::string& key, const std::string& path) const {
-    const json& v = at(j, key, path);
-    if (!v.is_number()) fail(path + key, "not a number");
-    return v.get<double>();
-  }
-  int integer(const json& j, const std::string& key, const std::string& path) const {
-    const json& v = at(j, key, path);
-    if (!v.is_number_integer()) fail(path + key, "not an integer");
-    return v.get<int>();
-  }
-  Eigen::Vector2d vec2(const json& j, const std::string& key, const std::string& path) const {
-    const json& v = at(j, key, path);
-    if (!v.is_array() || v.size() != 2 || !v[0].is_number() || !v[1].is_number())
-      fail(path + key, "not an array of 2 numbers");
-    return {v[0].get<double>(), v[1].get<double>()};
-  }
-  core::JointAngles joints(const json& j, const std::string& key, const std::string& path) const {
-    const json& v = at(j, key, path);
-    return {num(v, "pan_rad", path + key + "."), num(v, "tilt_rad", path + key + ".")};
-  }
-  Eigen::Vector3d vec3(const json& j, const std::string& key, const std::string& path) const {
-    const json& v = at(j, key, path);
-    if (!v.is_array() || v.size() != 3) fail(path + key, "not an array of 3 numbers");
-    return {v[0].get<double>(), v[1].get<double>(), v[2].get<double>()};
-  }
-  core::LutGrid grid(const json& j, const std::string& p) const {
-    core::LutGrid g;
-    g.pan_min_rad = num(j, "pan_min_rad", p);
-    g.pan_step_rad = num(j, "pan_step_rad", p);
-    g.pan_count = integer(j, "pan_count", p);
-    g.tilt_min_rad = num(j, "tilt_min_rad", p);
-    g.tilt_step_rad = num(j, "tilt_step_rad", p);
-    g.tilt_count = integer(j, "tilt_count", p);
-    try {
-      g.check();
-    } catch (const std::exception& e) {
-      fail(p, e.what());
-    }
-    return g;
-  }
+struct Reader : JsonReader {
+  using JsonReader::JsonReader;
   std::vector<Eigen::Matrix3d> nodes(const json& j, const std::string& p, int count) const {
     const json& a = at(j, "nodes", p);
     if (!a.is_array() || static_cast<int>(a.size()) != count) {
@@ -153,7 +108,11 @@ struct Reader {
       if (!a[k].is_array() || a[k].size() != 9) {
         fail(p + "nodes[" + std::to_string(k) + "]", "not 9 numbers (row-major 3x3)");
       }
-      for (int e = 0; e < 9; ++e) out[k](e / 3, e % 3) = a[k][static_cast<size_t>(e)].get<double>();
+      for (int e = 0; e < 9; ++e) {
+        const json& v = a[k][static_cast<size_t>(e)];
+        if (!v.is_number()) fail(p + "nodes[" + std::to_string(k) + "]", "not 9 numbers");
+        out[k](e / 3, e % 3) = v.get<double>();
+      }
     }
     return out;
   }
@@ -196,7 +155,8 @@ struct Reader {
   core::GimbalKinematics gimbal(const json& j, const std::string& p) const {
     const json& wb = at(j, "world_from_base", p);
     const json& q = at(wb, "quaternion_wxyz", p + "world_from_base.");
-    if (!q.is_array() || q.size() != 4)
+    if (!q.is_array() || q.size() != 4 ||
+        !std::all_of(q.begin(), q.end(), [](const json& v) { return v.is_number(); }))
       fail(p + "world_from_base.quaternion_wxyz", "not 4 numbers");
     Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
     pose.linear() = Eigen::Quaterniond(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
@@ -289,12 +249,11 @@ json calibration_to_json(const PointingCalibration& cal) {
   }
   json references = json::array();
   for (const auto& c : cal.reference_pairs) {
-    references.push_back(
-        {{"master", {{"pan_rad", c.master.pan_rad}, {"tilt_rad", c.master.tilt_rad}}},
-         {"master_pixel", {c.master_pixel.x(), c.master_pixel.y()}},
-         {"slave", {{"pan_rad", c.slave.pan_rad}, {"tilt_rad", c.slave.tilt_rad}}},
-         {"slave_offset_px", {c.slave_offset_px.x(), c.slave_offset_px.y()}},
-         {"zoom", c.zoom}});
+    references.push_back({{"master", joints_json(c.master)},
+                          {"master_pixel", {c.master_pixel.x(), c.master_pixel.y()}},
+                          {"slave", joints_json(c.slave)},
+                          {"slave_offset_px", {c.slave_offset_px.x(), c.slave_offset_px.y()}},
+                          {"zoom", c.zoom}});
   }
   json doc = {{"format", kPointingFileFormat},
               {"version", kPointingFileVersion},

@@ -66,6 +66,10 @@ nlohmann::json read_json_file(const std::string& path) {
   }
 }
 
+nlohmann::json joints_json(const core::JointAngles& j) {
+  return {{"pan_rad", j.pan_rad}, {"tilt_rad", j.tilt_rad}};
+}
+
 std::string utc_now_iso8601() {
   const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
   std::tm tm{};

@@ -27,6 +27,8 @@ void write_file_atomic(const std::string& path, const std::string& text);
 void write_json_atomic(const std::string& path, const nlohmann::json& doc);
 // Reads and parses a JSON file; throws SessionError naming the path.
 nlohmann::json read_json_file(const std::string& path);
+// {"pan_rad": .., "tilt_rad": ..}: joint angles as every calibration document writes them.
+nlohmann::json joints_json(const core::JointAngles& j);
 // "2026-12-13T03:40:00Z"
 std::string utc_now_iso8601();
 

@@ -7,6 +7,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <random>
 #include <sstream>
 
@@ -143,6 +144,52 @@ TEST(FitSession, BadPairsFilesNameTheKey) {
   } catch (const SessionError& e) {
     EXPECT_NE(std::string(e.what()).find("format"), std::string::npos) << e.what();
   }
+}
+
+// Each damaged entry is refused with the file and its key path named.
+TEST(FitSession, DamagedPairsEntriesNameTheirKeyPath) {
+  const std::string dir = temp_dir("damaged");
+  const Data d = synthetic();
+  const nlohmann::json good = pairs_to_json(d.pairs, d.nominal, d.grid);
+  ASSERT_GT(good.at("pairs").size(), 3u);
+  EXPECT_EQ(read_pairs_file(write_pairs(d, dir)).pairs.size(), d.pairs.size());
+  auto refused = [&](const std::function<void(nlohmann::json&)>& damage) {
+    nlohmann::json doc = good;
+    doc["landmarks"] = nlohmann::json::array({{{"enu_m", {100.0, 200.0, 3.0}},
+                                               {"master", {{"pan_rad", 0.1}, {"tilt_rad", 0.0}}},
+                                               {"master_pixel", {500.0, 400.0}}}});
+    damage(doc);
+    const std::string path = dir + "/pairs_damaged.json";
+    write_json_atomic(path, doc);
+    try {
+      read_pairs_file(path);
+    } catch (const SessionError& e) {
+      return std::string(e.what());
+    }
+    return std::string("(accepted)");
+  };
+  const std::string path = dir + "/pairs_damaged.json";
+  EXPECT_EQ(refused([](nlohmann::json&) {}), "(accepted)");
+  EXPECT_EQ(refused([](nlohmann::json& j) { j["pairs"][3]["master"]["tilt_rad"] = "x"; }),
+            path + ": pairs[3].master.tilt_rad: not a number");
+  EXPECT_EQ(refused([](nlohmann::json& j) { j["pairs"][2].erase("slave"); }),
+            path + ": pairs[2].slave: missing");
+  EXPECT_EQ(refused([](nlohmann::json& j) { j["pairs"][0]["master_pixel"] = {1.0}; }),
+            path + ": pairs[0].master_pixel: not an array of 2 numbers");
+  EXPECT_EQ(refused([](nlohmann::json& j) { j["pairs"][1]["warp"] = "affine"; }),
+            path + ": pairs[1].warp: 'affine' is not rotation or ground_plane");
+  EXPECT_EQ(refused([](nlohmann::json& j) {
+              j["landmarks"][0]["enu_m"] = {1.0, 2.0};
+            }),
+            path + ": landmarks[0].enu_m: not an array of 3 numbers");
+  EXPECT_EQ(refused([](nlohmann::json& j) { j["landmarks"] = 7; }),
+            path + ": landmarks: not an array");
+  EXPECT_EQ(refused([](nlohmann::json& j) { j["rig"]["master_camera"]["pinhole"].erase("fx"); }),
+            path + ": rig.master_camera.pinhole.fx: missing");
+  EXPECT_EQ(refused([](nlohmann::json& j) { j["grid"]["pan_count"] = 1.5; }),
+            path + ": grid.pan_count: not an integer");
+  EXPECT_EQ(refused([](nlohmann::json& j) { j["pairs"] = nlohmann::json::object(); }),
+            path + ": pairs: not an array");
 }
 
 }  // namespace
