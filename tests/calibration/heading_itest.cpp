@@ -18,6 +18,7 @@
 #include "calibration/session_common.hpp"
 #include "core/angles.hpp"
 #include "tests/calibration/landmark_sightings.hpp"
+#include "tests/calibration/quiet_ceres.hpp"
 #include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {

@@ -12,6 +12,7 @@
 #include <string>
 
 #include "calibration/fit_session.hpp"
+#include "tests/calibration/quiet_ceres.hpp"
 
 namespace ptz::calibration {
 namespace {
