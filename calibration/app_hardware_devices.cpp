@@ -14,7 +14,7 @@ constexpr double kSessionBusRateHz = 50.0;  // CANopen SYNC and Modbus polls per
 HardwareRig::HardwareRig(const std::string& config_file, const HardwareNominalOptions& o,
                          int realtime_priority) {
   try {
-    config_ = daemon::load_config(config_file);
+    config_ = daemon::load_config(config_file, daemon::ConfigUse::kCalibrationSession);
   } catch (const std::exception& e) {
     throw SessionError(std::string("--config ") + config_file + ": " + e.what());
   }
@@ -55,8 +55,13 @@ HardwareRig::HardwareRig(const std::string& config_file, const HardwareNominalOp
                                0.5 * (nominal_.master_width - 1),
                                0.5 * (nominal_.master_height - 1), 0};
   }
-  const IntrinsicsFile s = read_intrinsics_yaml(
-      o.slave_intrinsics.empty() ? config_.slave_intrinsics_file : o.slave_intrinsics);
+  const std::string slave_intrinsics =
+      o.slave_intrinsics.empty() ? config_.slave_intrinsics_file : o.slave_intrinsics;
+  if (slave_intrinsics.empty()) {
+    throw SessionError("--slave-intrinsics FILE or calibration.slave_intrinsics in " +
+                       config_file + " is required (the slave camera at its working zoom)");
+  }
+  const IntrinsicsFile s = read_intrinsics_yaml(slave_intrinsics);
   nominal_.slave_width = s.width;
   nominal_.slave_height = s.height;
   nominal_.slave_pinhole = s.pinhole;

@@ -109,7 +109,7 @@ TcpServerOptions read_server(TomlReader t, std::uint16_t default_port) {
 
 }  // namespace
 
-Config load_config(const std::string& file) {
+Config load_config(const std::string& file, ConfigUse use) {
   const toml::table root_table = TomlReader::parse_file(file);
   TomlReader root(root_table, file);
   Config c;
@@ -122,14 +122,19 @@ Config load_config(const std::string& file) {
   site.finish();
 
   TomlReader calibration = root.table("calibration");
-  c.calibration_file = resolve(calibration.string("file"), file);
-  if (!fs::is_regular_file(c.calibration_file)) {
-    calibration.fail("file", "'" + c.calibration_file + "' does not exist or is not a file");
+  const bool daemon = use == ConfigUse::kDaemon;
+  if (daemon || calibration.has("file")) {
+    c.calibration_file = resolve(calibration.string("file"), file);
+    if (daemon && !fs::is_regular_file(c.calibration_file)) {
+      calibration.fail("file", "'" + c.calibration_file + "' does not exist or is not a file");
+    }
   }
-  c.slave_intrinsics_file = resolve(calibration.string("slave_intrinsics"), file);
-  if (!fs::is_regular_file(c.slave_intrinsics_file)) {
-    calibration.fail("slave_intrinsics",
-                     "'" + c.slave_intrinsics_file + "' does not exist or is not a file");
+  if (daemon || calibration.has("slave_intrinsics")) {
+    c.slave_intrinsics_file = resolve(calibration.string("slave_intrinsics"), file);
+    if (daemon && !fs::is_regular_file(c.slave_intrinsics_file)) {
+      calibration.fail("slave_intrinsics",
+                       "'" + c.slave_intrinsics_file + "' does not exist or is not a file");
+    }
   }
   if (calibration.has("slave_zoom_lens")) {
     c.slave_zoom_lens_file = resolve(calibration.string("slave_zoom_lens"), file);

@@ -78,6 +78,7 @@ struct Config {
   SiteConfig site;
   std::string calibration_file;       // pointing calibration (ptztrack-calib fit); must exist
   std::string slave_intrinsics_file;  // slave camera at its working zoom, OpenCV YAML; must exist
+                                      // (both: for the daemon; see ConfigUse)
   // The slave's zoom lens model (`ptztrack-calib zoom` zoom_lens.json, zoom in the zoom axis's
   // encoder counts); required when the zoom loop runs, else "".
   std::string slave_zoom_lens_file;
@@ -95,7 +96,13 @@ struct Config {
   ServiceConfig service;
 };
 
+// What the configuration is loaded for. The daemon needs its calibration files to exist; a
+// calibration session (ptztrack-calib pairs / check --config) drives the same hardware before
+// there is a calibration: calibration.file may then be absent or not yet written, and the slave
+// intrinsics are checked by the session when it reads them (it may take --slave-intrinsics).
+enum class ConfigUse { kDaemon, kCalibrationSession };
+
 // Reads and validates; relative paths are resolved against the config file's folder.
-Config load_config(const std::string& file);
+Config load_config(const std::string& file, ConfigUse use = ConfigUse::kDaemon);
 
 }  // namespace ptz::daemon

@@ -108,15 +108,16 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
   fs::remove_all(dir);
   fs::create_directories(dir / "truth");
   // The slave's intrinsics at its working zoom stand in for a `zoom` session (the simulator's lens
-  // table); the truth calibration is the comparison run's. The session reads only the slave
-  // intrinsics: its calibration file is a placeholder (daemon::load_config wants it to exist).
+  // table); the truth calibration is the comparison run's. The session's configuration names the
+  // calibration file the fit will write, which does not exist yet: a first calibration
+  // (daemon::ConfigUse::kCalibrationSession).
   ASSERT_EQ(run(kBin + "ptztrack-sim-calibration --scenario " + kSource +
                 "/sim/scenarios/default.toml --out " + (dir / "truth").string() + " >/dev/null"),
             0);
   const fs::path slave_intrinsics = dir / "truth" / "slave_intrinsics.yaml";
-  std::ofstream(dir / "placeholder.json") << "{}\n";
-  const fs::path session_config =
-      write_daemon_config(dir, "session", dir / "placeholder.json", slave_intrinsics);
+  const fs::path fitted = dir / "fit" / "calibration.json";
+  ASSERT_FALSE(fs::exists(fitted));
+  const fs::path session_config = write_daemon_config(dir, "session", fitted, slave_intrinsics);
 
   // ---- phase 1: pairs through the protocols, then fit
   {
@@ -133,7 +134,6 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
   const json pairs_report = json::parse(read_file(dir / "pairs" / "report.json"));
   std::printf("pairs report: %s\n", pairs_report.dump().c_str());
   EXPECT_GE(pairs_report["correspondences"].get<int>(), 12);
-  const fs::path fitted = dir / "fit" / "calibration.json";
   // Four surveyed landmarks sighted by both gimbals (computed through the simulator's true rig
   // with survey and sighting errors: tests/calibration/landmark_sightings.hpp) give the fit its
   // frame and the slave its absolute rays (docs/calibration.md, "Heading").
@@ -224,9 +224,8 @@ TEST(CalibrationRig, CheckThroughTheRealProtocolsSeesASlippedEncoder) {
   replace(&scenario_text, "pan_zero_deg = -1.1", "pan_zero_deg = -0.5270");
   const fs::path slipped_scenario = dir / "slipped.toml";
   std::ofstream(slipped_scenario) << scenario_text;
-  std::ofstream(dir / "placeholder.json") << "{}\n";
-  const fs::path plain_config = write_daemon_config(dir, "plain", dir / "placeholder.json",
-                                                    dir / "truth" / "slave_intrinsics.yaml");
+  const fs::path plain_config =
+      write_daemon_config(dir, "plain", fitted, dir / "truth" / "slave_intrinsics.yaml");
   // The survey in the configuration instead of --slave-base / --master-height.
   std::string config_text = read_file(plain_config);
   const std::string intrinsics_line =

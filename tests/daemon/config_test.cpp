@@ -152,6 +152,36 @@ TEST_F(ConfigTest, MissingKeyAndMissingCalibrationFile) {
                 "' does not exist or is not a file");
 }
 
+// A first calibration (ptztrack-calib pairs --config) runs before any calibration file exists;
+// the daemon on the same configuration refuses to start without one.
+TEST_F(ConfigTest, ACalibrationSessionNeedsNoCalibrationFiles) {
+  std::string text = sim_;
+  replace(&text, "file = \"cal/calibration.json\"", "file = \"cal/not_yet.json\"");
+  replace(&text, "slave_intrinsics = \"cal/slave_intrinsics.yaml\"",
+          "slave_intrinsics = \"cal/not_yet.yaml\"");
+  const std::string path = write(text);
+  EXPECT_THROW(load_config(path), ConfigError);
+  const Config c = load_config(path, ConfigUse::kCalibrationSession);
+  EXPECT_EQ(c.calibration_file, (dir_ / "cal" / "not_yet.json").string());
+  EXPECT_EQ(c.slave_intrinsics_file, (dir_ / "cal" / "not_yet.yaml").string());
+  EXPECT_EQ(c.master.camera.width, 1280);
+
+  // Without the keys at all: loads for the session (the files stay unnamed), not for the daemon.
+  text = sim_;
+  replace(&text, "file = \"cal/calibration.json\"", "");
+  replace(&text, "slave_intrinsics = \"cal/slave_intrinsics.yaml\"", "");
+  const std::string bare = write(text);
+  EXPECT_TRUE(load_config(bare, ConfigUse::kCalibrationSession).calibration_file.empty());
+  try {
+    load_config(bare);
+    FAIL() << "the daemon needs calibration.file";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("calibration.file: missing required key"),
+              std::string::npos)
+        << e.what();
+  }
+}
+
 TEST_F(ConfigTest, SyntaxErrorNamesLineAndColumn) {
   std::string text = sim_;
   replace(&text, "[control]", "[control");
