@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <sstream>
 #include <stdexcept>
 
@@ -299,6 +300,26 @@ void SelectionOptions::check() const {
   }
 }
 
+std::vector<int> cross_validation_folds(std::span<const Correspondence> data,
+                                        const core::LutGrid& grid, double node_tolerance_rad,
+                                        int folds, bool by_point) {
+  std::vector<int> fold(data.size(), 0);
+  const NodeAssignment a = assign_nodes(data, grid, node_tolerance_rad);
+  std::vector<int> seen(static_cast<size_t>(std::max(grid.node_count(), 1)), 0);
+  for (size_t k = 0; k < data.size(); ++k) {
+    const int node = a.error.empty() ? a.node_of[k] : 0;
+    fold[k] = seen[static_cast<size_t>(node)]++ % folds;
+  }
+  if (by_point) {
+    std::map<int, int> fold_of_point;
+    for (size_t k = 0; k < data.size(); ++k) {
+      if (data[k].point_id < 0) continue;
+      fold[k] = fold_of_point.try_emplace(data[k].point_id, fold[k]).first->second;
+    }
+  }
+  return fold;
+}
+
 const core::PointingMap* PointingCalibration::selected() const {
   switch (report.recommended) {
     case core::PointingModelKind::kHomographyLut: return homography_lut.get();
@@ -309,19 +330,6 @@ const core::PointingMap* PointingCalibration::selected() const {
 }
 
 namespace {
-
-// Fold f of k: within each node (or globally for the rig), every k-th correspondence.
-std::vector<int> fold_ids(std::span<const Correspondence> data, const core::LutGrid& grid,
-                          double tol, int folds) {
-  std::vector<int> fold(data.size(), 0);
-  const NodeAssignment a = assign_nodes(data, grid, tol);
-  std::vector<int> seen(static_cast<size_t>(std::max(grid.node_count(), 1)), 0);
-  for (size_t k = 0; k < data.size(); ++k) {
-    const int node = a.error.empty() ? a.node_of[k] : 0;
-    fold[k] = seen[static_cast<size_t>(node)]++ % folds;
-  }
-  return fold;
-}
 
 template <typename FitFn>
 void cross_validate(std::span<const Correspondence> data, const std::vector<int>& fold, int folds,
@@ -386,8 +394,10 @@ PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
   rep.correspondences = static_cast<int>(data.size());
   const double fpx = lut_options.slave_focal_px;
   const OffsetUse use = lut_options.offset_use;
-  const std::vector<int> fold =
-      fold_ids(data, lut_options.grid, lut_options.node_tolerance_rad, selection.folds);
+  const std::vector<int> node_folds = cross_validation_folds(
+      data, lut_options.grid, lut_options.node_tolerance_rad, selection.folds, false);
+  const std::vector<int> point_folds = cross_validation_folds(
+      data, lut_options.grid, lut_options.node_tolerance_rad, selection.folds, true);
 
   // The RigModel on all data first: with evaluate_with_range it measures every point's range.
   auto rm_fit = [&](std::span<const Correspondence> d) {
@@ -400,7 +410,8 @@ PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
     ranges = triangulated_ranges(data, *rm_full.map, fpx, use);
   }
 
-  auto fill = [&](ModelCandidate& cand, const auto& full, auto&& fit) {
+  auto fill = [&](ModelCandidate& cand, const auto& full, auto&& fit,
+                  const std::vector<int>& fold) {
     cand.fit_ms = full.fit_ms;
     if (!full.ok()) {
       cand.error = full.error;
@@ -419,19 +430,19 @@ PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
   auto hl_fit = [&](std::span<const Correspondence> d) { return fit_homography_lut(d, lut_options); };
   const auto hl_full = hl_fit(data);
   cal.homography_lut = hl_full.map;
-  fill(hl, hl_full, hl_fit);
+  fill(hl, hl_full, hl_fit, node_folds);
 
   ModelCandidate dl;
   dl.kind = core::PointingModelKind::kDirectionLut;
   auto dl_fit = [&](std::span<const Correspondence> d) { return fit_direction_lut(d, lut_options); };
   const auto dl_full = dl_fit(data);
   cal.direction_lut = dl_full.map;
-  fill(dl, dl_full, dl_fit);
+  fill(dl, dl_full, dl_fit, node_folds);
 
   ModelCandidate rm;
   rm.kind = core::PointingModelKind::kRigModel;
   cal.rig_model = rm_full.map;
-  fill(rm, rm_full, rm_fit);
+  fill(rm, rm_full, rm_fit, point_folds);
 
   rep.candidates = {hl, dl, rm};
   const ModelCandidate* best = nullptr;

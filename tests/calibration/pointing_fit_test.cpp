@@ -297,5 +297,34 @@ TEST_F(PointingFitTest, SelectionPicksSimplestWithinBudgetAndFileRoundTrips) {
   std::filesystem::remove(path);
 }
 
+// Folds: dealt round-robin within each node; by point, every observation of one world point (its
+// measured pair and the same feature found in other nodes' master images) in one fold.
+TEST(CrossValidationFolds, DealtWithinNodesAndKeptTogetherByPoint) {
+  core::LutGrid grid;
+  grid.pan_min_rad = 0.0;
+  grid.pan_step_rad = deg_to_rad(10);
+  grid.pan_count = 2;
+  grid.tilt_min_rad = 0.0;
+  grid.tilt_step_rad = deg_to_rad(5);
+  grid.tilt_count = 2;
+  std::vector<Correspondence> data;
+  auto add = [&](double pan_deg, int point_id) {
+    Correspondence c;
+    c.master = {deg_to_rad(pan_deg), 0.0};
+    c.point_id = point_id;
+    data.push_back(c);
+  };
+  // Node (0, 0): points 1..4 and one of its own; node (10, 0): point 1 again at its second place,
+  // point 3 at its first, then two of their own.
+  for (int id : {1, 2, 3, 4, -1}) add(0, id);
+  for (int id : {-1, 1, -1, 3}) add(10, id);
+  const double tol = deg_to_rad(0.05);
+  const std::vector<int> by_node = cross_validation_folds(data, grid, tol, 3, false);
+  EXPECT_EQ(by_node, (std::vector<int>{0, 1, 2, 0, 1, 0, 1, 2, 0}));
+  const std::vector<int> by_point = cross_validation_folds(data, grid, tol, 3, true);
+  // Point 1's second observation (node-dealt fold 1) joins its first (0); point 3's (0) joins 2.
+  EXPECT_EQ(by_point, (std::vector<int>{0, 1, 2, 0, 1, 0, 0, 2, 2}));
+}
+
 }  // namespace
 }  // namespace ptz::calibration
