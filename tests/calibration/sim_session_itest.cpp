@@ -1,5 +1,6 @@
 // Full calibration sessions against the simulator in process (default scenario, virtual clock):
-// `pairs` then `fit` recovers the scenario's true rig; `check` sees a drifted encoder; a rig that
+// `pairs` then `fit` (with four surveyed landmarks) recovers the scenario's true rig as far as far
+// features allow, and its pointing in ENU; `check` sees a drifted encoder; a rig that
 // does not answer ends the session with a message naming the device.
 #include <gtest/gtest.h>
 #include <sys/wait.h>
@@ -15,6 +16,7 @@
 #include "calibration/pairs_session.hpp"
 #include "calibration/session_common.hpp"
 #include "core/angles.hpp"
+#include "tests/calibration/landmark_sightings.hpp"
 #include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {
@@ -86,6 +88,10 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
   FitSessionOptions fo;
   fo.pairs_file = po.out_dir + "/pairs.json";
   fo.out_dir = temp_dir("fit");
+  // Four surveyed landmarks sighted by both gimbals, as in the protocol test: the fit's frame is
+  // ENU and the slave's rays absolute (docs/calibration.md, "Heading").
+  fo.landmarks = test_landmarks::surveyed(scenario, test_landmarks::kDefaultScenarioLandmarks);
+  ASSERT_EQ(fo.landmarks.size(), 4u);
   const FitSessionResult fr = run_fit_session(fo);
   ASSERT_TRUE(fr.calibration.rig_model) << fr.report.dump(1);
   EXPECT_TRUE(fr.scene_has_depth);
@@ -96,27 +102,41 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
   // goniometer plus the same features found again in other master images).
   EXPECT_LT(std::abs(t["master_focal_px"]["error_fraction_fx"].get<double>()), 0.002);
   EXPECT_LT(std::abs(t["master_focal_px"]["error_fraction_fy"].get<double>()), 0.002);
-  // Not met (docs/calibration.md, "Measured"): every textured feature of the default scene lies
-  // 100-900 m away, so each pair's depth is free along the 3 m baseline's epipolar direction and
-  // the slave's yaw, tilt zero and position trade against it. Printed, not asserted.
+  // Printed, not asserted (docs/calibration.md, "Encoder zeros: what they trade with"): the
+  // master's encoder zeros share their effect with its principal point and its base's level, the
+  // offsets with far features' free depths; the pointing they give together is within 0.1 mrad.
+  const nlohmann::json& w = t["world_frame"];
   auto report = [&](const char* what, double value, double goal) {
-    std::printf("%-34s %10.4f  goal %-7g %s\n", what, value, goal,
+    std::printf("%-40s %10.4f  goal %-7g %s\n", what, value, goal,
                 std::abs(value) <= goal ? "met" : "NOT MET");
   };
   report("master fx error (fraction)", t["master_focal_px"]["error_fraction_fx"].get<double>(),
          0.002);
+  report("master pan zero error, ENU (mrad)", w["master_pan_zero_error_mrad"].get<double>(), 0.1);
   report("master tilt zero error (mrad)",
          t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(), 0.1);
+  report("slave pan zero error, ENU (mrad)", w["slave_pan_zero_error_mrad"].get<double>(), 0.1);
   report("slave tilt zero error (mrad)",
          t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(), 0.1);
-  report("slave pan zero error (mrad)",
-         t["encoder_zeros_mrad"]["slave_pan_zero_error"].get<double>(), 0.1);
-  report("slave base position error (mm)", t["slave_base_position_error_norm_mm"].get<double>(),
+  report("slave base position error (mm)", w["slave_base_position_error_norm_mm"].get<double>(),
+         5.0);
+  report("slave camera centre error, max (mm)", w["slave_camera_centre_error_max_mm"].get<double>(),
          5.0);
   report("master camera offset error (mm)",
          t["camera_offsets_mm"]["master_error_norm_mm"].get<double>(), 5.0);
   report("slave camera offset error (mm)",
          t["camera_offsets_mm"]["slave_error_norm_mm"].get<double>(), 5.0);
+  report("master image-centre ray az error (mrad)",
+         w["master_centre_ray_az_el_error_mrad"][0].get<double>(), 0.1);
+  report("master image-centre ray el error (mrad)",
+         w["master_centre_ray_az_el_error_mrad"][1].get<double>(), 0.1);
+  report("slave boresight rms error (mrad)", w["slave_boresight_error_mrad"]["rms"].get<double>(),
+         0.1);
+  // What the landmarks do give: the pointing in ENU (the in-process session is deterministic).
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_LT(std::abs(w["master_centre_ray_az_el_error_mrad"][i].get<double>()), 0.1) << i;
+  }
+  EXPECT_LT(w["slave_boresight_error_mrad"]["rms"].get<double>(), 0.1);
 
   // check: the stored calibration on the same rig shows no drift; after the slave pan encoder
   // slips by 10 mrad it does.
