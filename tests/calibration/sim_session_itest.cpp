@@ -76,13 +76,15 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
   po.grid = session_grid();
   po.out_dir = temp_dir("pairs");
   const PairsResult pr = run_pairs_session(devices, nominal, po);
+  // pr.pairs holds the measured correspondences, then the linked observations.
+  const size_t measured = pr.pairs.size() - static_cast<size_t>(pr.linked);
   std::printf(
-      "pairs: %zu correspondences (%d features, %d rejected), %.3f s per correspondence "
-      "(virtual clock, slews included), compute %.1f s, iterations mean %.2f\n",
-      pr.pairs.size(), pr.features_tried, pr.features_rejected, pr.seconds_per_correspondence,
+      "pairs: %zu correspondences (%d features, %d rejected) and %d linked observations, %.3f s "
+      "per correspondence (virtual clock, slews included), compute %.1f s, iterations mean %.2f\n",
+      measured, pr.features_tried, pr.features_rejected, pr.linked, pr.seconds_per_correspondence,
       pr.compute_seconds, pr.report["iterations_mean"].get<double>());
   for (const auto& w : pr.warnings) std::printf("  warning: %s\n", w.c_str());
-  EXPECT_GE(pr.pairs.size(), 100u);
+  EXPECT_GE(measured, 100u);
   EXPECT_LE(pr.seconds_per_correspondence, 2.0);
 
   FitSessionOptions fo;
