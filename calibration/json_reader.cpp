@@ -83,6 +83,15 @@ core::JointAngles JsonReader::joints(const json& j, const std::string& key,
   return {num(v, "pan_rad", path + key + "."), num(v, "tilt_rad", path + key + ".")};
 }
 
+Correspondence JsonReader::correspondence(const json& j, const std::string& path) const {
+  Correspondence c;
+  c.master = joints(j, "master", path);
+  c.master_pixel = vec2(j, "master_pixel", path);
+  c.slave = joints(j, "slave", path);
+  c.slave_offset_px = vec2(j, "slave_offset_px", path);
+  return c;
+}
+
 core::LutGrid JsonReader::grid(const json& j, const std::string& path) const {
   core::LutGrid g;
   g.pan_min_rad = num(j, "pan_min_rad", path);

@@ -9,6 +9,7 @@
 #include <string>
 #include <utility>
 
+#include "calibration/correspondence.hpp"
 #include "core/gimbal.hpp"
 #include "core/pointing_map.hpp"
 
@@ -41,6 +42,9 @@ class JsonReader {
   // {"pan_rad": .., "tilt_rad": ..}
   core::JointAngles joints(const nlohmann::json& j, const std::string& key,
                            const std::string& path) const;
+  // What correspondence_json writes, zoom aside (optional in pairs.json, required in a
+  // calibration file's reference pairs: the callers read it).
+  Correspondence correspondence(const nlohmann::json& j, const std::string& path) const;
   // A master pan/tilt grid, checked.
   core::LutGrid grid(const nlohmann::json& j, const std::string& path) const;
 

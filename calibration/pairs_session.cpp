@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <thread>
+#include <utility>
 
 #include "calibration/json_reader.hpp"
 #include "calibration/plot.hpp"
@@ -753,19 +754,16 @@ nlohmann::json pairs_to_json(const std::vector<PairRecord>& pairs, const RigNomi
                              const std::vector<LandmarkSighting>& landmarks) {
   nlohmann::json list = nlohmann::json::array();
   for (const auto& p : pairs) {
-    list.push_back({{"node", p.node},
-                    {"master", joints_json(p.c.master)},
-                    {"master_pixel", {p.c.master_pixel.x(), p.c.master_pixel.y()}},
-                    {"slave", joints_json(p.c.slave)},
-                    {"slave_offset_px", {p.c.slave_offset_px.x(), p.c.slave_offset_px.y()}},
-                    {"zoom", p.c.zoom},
-                    {"quality", p.c.quality},
-                    {"point_id", p.c.point_id},
-                    {"iterations", p.iterations},
-                    {"warp", p.warp == TemplateWarp::kGroundPlane ? "ground_plane" : "rotation"},
-                    {"picked", p.operator_added ? "operator" : "detector"},
-                    {"first_offset_px", p.first_offset_px},
-                    {"seconds", p.seconds}});
+    nlohmann::json j = correspondence_json(p.c);
+    j.update({{"node", p.node},
+              {"quality", p.c.quality},
+              {"point_id", p.c.point_id},
+              {"iterations", p.iterations},
+              {"warp", p.warp == TemplateWarp::kGroundPlane ? "ground_plane" : "rotation"},
+              {"picked", p.operator_added ? "operator" : "detector"},
+              {"first_offset_px", p.first_offset_px},
+              {"seconds", p.seconds}});
+    list.push_back(std::move(j));
   }
   nlohmann::json sighted = nlohmann::json::array();
   for (const auto& l : landmarks) {
@@ -804,11 +802,8 @@ PairsFile read_pairs_file(const std::string& path) {
     const nlohmann::json& p = pairs[k];
     const std::string at = "pairs[" + std::to_string(k) + "].";
     PairRecord r;
+    r.c = rd.correspondence(p, at);
     r.node = rd.integer_or(p, "node", at, 0);
-    r.c.master = rd.joints(p, "master", at);
-    r.c.master_pixel = rd.vec2(p, "master_pixel", at);
-    r.c.slave = rd.joints(p, "slave", at);
-    r.c.slave_offset_px = rd.vec2(p, "slave_offset_px", at);
     r.c.zoom = rd.num_or(p, "zoom", at, 0.0);
     r.c.quality = rd.num_or(p, "quality", at, 1.0);
     r.c.point_id = rd.integer_or(p, "point_id", at, -1);

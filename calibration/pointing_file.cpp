@@ -249,11 +249,7 @@ json calibration_to_json(const PointingCalibration& cal) {
   }
   json references = json::array();
   for (const auto& c : cal.reference_pairs) {
-    references.push_back({{"master", joints_json(c.master)},
-                          {"master_pixel", {c.master_pixel.x(), c.master_pixel.y()}},
-                          {"slave", joints_json(c.slave)},
-                          {"slave_offset_px", {c.slave_offset_px.x(), c.slave_offset_px.y()}},
-                          {"zoom", c.zoom}});
+    references.push_back(correspondence_json(c));
   }
   json doc = {{"format", kPointingFileFormat},
               {"version", kPointingFileVersion},
@@ -298,11 +294,7 @@ LoadedPointing pointing_from_json(const json& doc, const std::string& where) {
     if (!refs.is_array()) rd.fail("reference_pairs", "not an array");
     for (size_t k = 0; k < refs.size(); ++k) {
       const std::string rp = "reference_pairs[" + std::to_string(k) + "].";
-      Correspondence c;
-      c.master = rd.joints(refs[k], "master", rp);
-      c.master_pixel = rd.vec2(refs[k], "master_pixel", rp);
-      c.slave = rd.joints(refs[k], "slave", rp);
-      c.slave_offset_px = rd.vec2(refs[k], "slave_offset_px", rp);
+      Correspondence c = rd.correspondence(refs[k], rp);
       c.zoom = rd.num(refs[k], "zoom", rp);
       out.reference_pairs.push_back(c);
     }

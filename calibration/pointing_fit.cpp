@@ -302,7 +302,7 @@ void SelectionOptions::check() const {
 
 std::vector<int> cross_validation_folds(std::span<const Correspondence> data,
                                         const core::LutGrid& grid, double node_tolerance_rad,
-                                        int folds, bool by_point) {
+                                        int folds) {
   std::vector<int> fold(data.size(), 0);
   const NodeAssignment a = assign_nodes(data, grid, node_tolerance_rad);
   std::vector<int> seen(static_cast<size_t>(std::max(grid.node_count(), 1)), 0);
@@ -310,14 +310,16 @@ std::vector<int> cross_validation_folds(std::span<const Correspondence> data,
     const int node = a.error.empty() ? a.node_of[k] : 0;
     fold[k] = seen[static_cast<size_t>(node)]++ % folds;
   }
-  if (by_point) {
-    std::map<int, int> fold_of_point;
-    for (size_t k = 0; k < data.size(); ++k) {
-      if (data[k].point_id < 0) continue;
-      fold[k] = fold_of_point.try_emplace(data[k].point_id, fold[k]).first->second;
-    }
-  }
   return fold;
+}
+
+std::vector<int> folds_by_point(std::span<const Correspondence> data, std::vector<int> folds) {
+  std::map<int, int> fold_of_point;
+  for (size_t k = 0; k < data.size(); ++k) {
+    if (data[k].point_id < 0) continue;
+    folds[k] = fold_of_point.try_emplace(data[k].point_id, folds[k]).first->second;
+  }
+  return folds;
 }
 
 const core::PointingMap* PointingCalibration::selected() const {
@@ -395,9 +397,8 @@ PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
   const double fpx = lut_options.slave_focal_px;
   const OffsetUse use = lut_options.offset_use;
   const std::vector<int> node_folds = cross_validation_folds(
-      data, lut_options.grid, lut_options.node_tolerance_rad, selection.folds, false);
-  const std::vector<int> point_folds = cross_validation_folds(
-      data, lut_options.grid, lut_options.node_tolerance_rad, selection.folds, true);
+      data, lut_options.grid, lut_options.node_tolerance_rad, selection.folds);
+  const std::vector<int> point_folds = folds_by_point(data, node_folds);
 
   // The RigModel on all data first: with evaluate_with_range it measures every point's range.
   auto rm_fit = [&](std::span<const Correspondence> d) {

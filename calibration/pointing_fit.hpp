@@ -249,17 +249,18 @@ struct PointingCalibration {
 };
 
 // Cross-validation folds (0..folds-1): correspondences dealt round-robin within each node of
-// `grid`, so every node keeps training points. With `by_point`, correspondences that see one world
-// point (point_id >= 0) then all take the fold of the first of them, so a held-out point has no
-// observation in training: the RigModel's folds (it fits one point per id). The LUTs fit each
-// node alone and use the node-dealt folds.
+// `grid`, so every node keeps training points. The LUTs fit each node alone and use these.
 std::vector<int> cross_validation_folds(std::span<const Correspondence> data,
                                         const core::LutGrid& grid, double node_tolerance_rad,
-                                        int folds, bool by_point);
+                                        int folds);
+// The RigModel's folds (it fits one point per id): `folds` with every correspondence that sees one
+// world point (point_id >= 0) in the fold of the first of them, so a held-out point has no
+// observation in training.
+std::vector<int> folds_by_point(std::span<const Correspondence> data, std::vector<int> folds);
 
 // Fits every model on all the data, cross-validates each with `folds` folds
-// (cross_validation_folds: by point for the RigModel), and recommends the simplest whose held-out
-// RMS is within budget (else the one with the lowest held-out RMS).
+// (cross_validation_folds; folds_by_point for the RigModel), and recommends the simplest whose
+// held-out RMS is within budget (else the one with the lowest held-out RMS).
 PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
                                        const LutFitOptions& lut_options,
                                        const RigFitOptions& rig_options,

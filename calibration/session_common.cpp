@@ -70,6 +70,14 @@ nlohmann::json joints_json(const core::JointAngles& j) {
   return {{"pan_rad", j.pan_rad}, {"tilt_rad", j.tilt_rad}};
 }
 
+nlohmann::json correspondence_json(const Correspondence& c) {
+  return {{"master", joints_json(c.master)},
+          {"master_pixel", {c.master_pixel.x(), c.master_pixel.y()}},
+          {"slave", joints_json(c.slave)},
+          {"slave_offset_px", {c.slave_offset_px.x(), c.slave_offset_px.y()}},
+          {"zoom", c.zoom}};
+}
+
 std::string utc_now_iso8601() {
   const std::time_t t = std::chrono::system_clock::to_time_t(std::chrono::system_clock::now());
   std::tm tm{};

@@ -7,6 +7,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "calibration/correspondence.hpp"
 #include "calibration/plot.hpp"
 #include "core/pointing_map.hpp"
 
@@ -29,6 +30,9 @@ void write_json_atomic(const std::string& path, const nlohmann::json& doc);
 nlohmann::json read_json_file(const std::string& path);
 // {"pan_rad": .., "tilt_rad": ..}: joint angles as every calibration document writes them.
 nlohmann::json joints_json(const core::JointAngles& j);
+// {"master", "master_pixel", "slave", "slave_offset_px", "zoom"}: a correspondence as pairs.json
+// and the calibration file's reference pairs hold it (JsonReader::correspondence reads it back).
+nlohmann::json correspondence_json(const Correspondence& c);
 // "2026-12-13T03:40:00Z"
 std::string utc_now_iso8601();
 

@@ -319,9 +319,9 @@ TEST(CrossValidationFolds, DealtWithinNodesAndKeptTogetherByPoint) {
   for (int id : {1, 2, 3, 4, -1}) add(0, id);
   for (int id : {-1, 1, -1, 3}) add(10, id);
   const double tol = deg_to_rad(0.05);
-  const std::vector<int> by_node = cross_validation_folds(data, grid, tol, 3, false);
+  const std::vector<int> by_node = cross_validation_folds(data, grid, tol, 3);
   EXPECT_EQ(by_node, (std::vector<int>{0, 1, 2, 0, 1, 0, 1, 2, 0}));
-  const std::vector<int> by_point = cross_validation_folds(data, grid, tol, 3, true);
+  const std::vector<int> by_point = folds_by_point(data, by_node);
   // Point 1's second observation (node-dealt fold 1) joins its first (0); point 3's (0) joins 2.
   EXPECT_EQ(by_point, (std::vector<int>{0, 1, 2, 0, 1, 0, 0, 2, 2}));
 }
