@@ -50,20 +50,56 @@ nlohmann::json millimetres(const Eigen::Vector3d& m) {
   return {m.x() * 1e3, m.y() * 1e3, m.z() * 1e3};
 }
 
-nlohmann::json gimbal_json(const core::GimbalKinematics& g) {
-  const auto& o = g.offsets();
-  const Eigen::Quaterniond q(g.world_from_base().linear());
-  const Eigen::Vector3d t = g.world_from_base().translation();
-  return {{"world_from_base",
-           {{"quaternion_wxyz", {q.w(), q.x(), q.y(), q.z()}},
-            {"translation_m", {t.x(), t.y(), t.z()}}}},
-          {"pan_zero_mrad", o.pan_zero_rad * 1e3},
+nlohmann::json offsets_json(const core::GimbalOffsets& o) {
+  return {{"pan_zero_mrad", o.pan_zero_rad * 1e3},
           {"tilt_zero_mrad", o.tilt_zero_rad * 1e3},
           {"pan_axis_tilt_mrad", {o.pan_axis_tilt_x_rad * 1e3, o.pan_axis_tilt_y_rad * 1e3}},
           {"tilt_axis_skew_mrad", o.tilt_axis_skew_rad * 1e3},
           {"camera_offset_mm", millimetres(o.camera_offset_m)},
           {"camera_yaw_pitch_roll_mrad",
            {o.camera_yaw_rad * 1e3, o.camera_pitch_rad * 1e3, o.camera_roll_rad * 1e3}}};
+}
+
+nlohmann::json gimbal_json(const core::GimbalKinematics& g) {
+  const Eigen::Quaterniond q(g.world_from_base().linear());
+  const Eigen::Vector3d t = g.world_from_base().translation();
+  nlohmann::json j = offsets_json(g.offsets());
+  j["world_from_base"] = {{"quaternion_wxyz", {q.w(), q.x(), q.y(), q.z()}},
+                          {"translation_m", {t.x(), t.y(), t.z()}}};
+  return j;
+}
+
+// report.json's rig_model_sigma: the 1-sigma of every fitted rig parameter.
+nlohmann::json sigmas_json(const RigParameterSigmas& s) {
+  if (!s.error.empty()) return {{"error", s.error}};
+  auto mrad = [](const Eigen::Vector3d& r) {
+    return nlohmann::json{1e3 * r.x(), 1e3 * r.y(), 1e3 * r.z()};
+  };
+  nlohmann::json slave = offsets_json(s.slave_offsets);
+  slave["base_position_mm"] = millimetres(s.slave_base_position_m);
+  slave["base_rotation_mrad"] = mrad(s.slave_base_rotation_rad);
+  const auto& k = s.master_pinhole;
+  const auto& d = s.master_distortion;
+  return {{"note",
+           "1-sigma from the Jacobian at the solution, priors included, scaled by "
+           "sqrt(variance_factor) when above 1; 0: fixed (gauge) or held"},
+          {"variance_factor", s.variance_factor},
+          {"master_camera",
+           {{"fx", k.fx},
+            {"fy", k.fy},
+            {"cx", k.cx},
+            {"cy", k.cy},
+            {"k1", d.k1},
+            {"k2", d.k2},
+            {"p1", d.p1},
+            {"p2", d.p2}}},
+          {"master", offsets_json(s.master_offsets)},
+          {"slave", slave},
+          {"world_rotation_mrad", mrad(s.world_rotation_rad)},
+          {"correlation",
+           {{"master_cy_tilt_zero", s.corr_cy_master_tilt_zero},
+            {"master_cx_camera_yaw", s.corr_cx_master_camera_yaw},
+            {"master_camera_yaw_heading", s.corr_master_camera_yaw_heading}}}};
 }
 
 double percentile(std::vector<double> v, double p) {
@@ -394,6 +430,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
                            {"slave", gimbal_json(m.rig().slave)},
                            {"baseline_m", m.rig().baseline_m()}};
   }
+  if (cal.report.rig_sigmas) report["rig_model_sigma"] = sigmas_json(*cal.report.rig_sigmas);
 
   ensure_directory(o.out_dir);
   {

@@ -405,7 +405,11 @@ PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
     RigFitResult r = fit_rig_model(d, rig_options);
     return static_cast<FitResult<core::RigModel>>(r);
   };
-  const auto rm_full = rm_fit(data);
+  RigFitOptions full_options = rig_options;
+  full_options.parameter_sigmas = true;
+  RigFitResult rm_full_result = fit_rig_model(data, full_options);
+  rep.rig_sigmas = rm_full_result.sigmas;
+  const auto rm_full = static_cast<FitResult<core::RigModel>>(std::move(rm_full_result));
   std::vector<double> ranges;
   if (selection.evaluate_with_range && rm_full.ok()) {
     ranges = triangulated_ranges(data, *rm_full.map, fpx, use);

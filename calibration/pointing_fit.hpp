@@ -14,6 +14,7 @@
 #include "calibration/correspondence.hpp"
 #include "calibration/homography_dlt.hpp"
 #include "core/camera.hpp"
+#include "core/gimbal.hpp"
 #include "core/pointing_map.hpp"
 
 namespace ptz::calibration {
@@ -163,7 +164,30 @@ struct RigFitOptions {
   // bases rotated by the fitted rotation); without, in the master base frame.
   std::vector<SurveyedPoint> surveyed_points;
   double survey_sigma_m = 0.005;
+  // Also compute RigFitResult::sigmas (one sparse QR of the Jacobian at the solution).
+  bool parameter_sigmas = false;
   void check() const;
+};
+
+// 1-sigma of the fitted rig parameters: Ceres' covariance of the solution (the inverse of
+// J^T J, priors included), scaled by the a-posteriori variance factor. Gauge-fixed and held
+// parameters are 0. Axes: the fit's frame; rotations in rad about its x, y, z (ENU with surveyed
+// points). See docs/calibration.md, "What the data determine".
+struct RigParameterSigmas {
+  std::string error;             // why they could not be computed; empty when computed
+  double variance_factor = 0.0;  // 2 x final cost / (residuals - free parameters)
+  core::Pinhole master_pinhole;  // fx, fy, cx, cy (skew not fitted: 0)
+  core::BrownConrady master_distortion;
+  core::GimbalOffsets master_offsets, slave_offsets;
+  Eigen::Vector3d slave_base_position_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d slave_base_rotation_rad = Eigen::Vector3d::Zero();  // of world_from_slave_base
+  // ENU from the fit's frame (surveyed points only): its z is the master's heading, the pan
+  // zero in ENU.
+  Eigen::Vector3d world_rotation_rad = Eigen::Vector3d::Zero();
+  // Correlation coefficients of the parameters that share an effect on the image.
+  double corr_cy_master_tilt_zero = 0.0;
+  double corr_cx_master_camera_yaw = 0.0;
+  double corr_master_camera_yaw_heading = 0.0;  // surveyed points only
 };
 
 struct RigFitResult : FitResult<core::RigModel> {
@@ -178,6 +202,7 @@ struct RigFitResult : FitResult<core::RigModel> {
   // distance from its fitted point (m).
   Eigen::Matrix3d world_from_fit = Eigen::Matrix3d::Identity();
   std::vector<double> survey_residuals_m;
+  std::optional<RigParameterSigmas> sigmas;  // with RigFitOptions::parameter_sigmas
 };
 
 RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOptions& options);
@@ -231,7 +256,8 @@ struct CalibrationReport {
   bool recommended_within_budget = false;
   double budget_rad = 0.0;
   int correspondences = 0;
-  std::string reason;  // why this model
+  std::string reason;                            // why this model
+  std::optional<RigParameterSigmas> rig_sigmas;  // of the RigModel fitted on all data
 };
 
 struct PointingCalibration {

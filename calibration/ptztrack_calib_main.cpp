@@ -334,6 +334,19 @@ int cmd_fit(const Args& a) {
                 c.contains("error") ? "  error: " : "",
                 c.contains("error") ? c["error"].get<std::string>().c_str() : "");
   }
+  if (r.report.contains("rig_model_sigma") && !r.report["rig_model_sigma"].contains("error")) {
+    const auto& s = r.report["rig_model_sigma"];
+    const auto& m = s["master"];
+    const auto& v = s["slave"];
+    const auto& b = v["base_position_mm"];
+    std::printf(
+        "  1-sigma: master fx %.2f, cx %.2f, cy %.2f px; master tilt zero %.3f, heading %.3f "
+        "mrad; slave tilt zero %.3f mrad, base %.1f %.1f %.1f mm (report.json rig_model_sigma)\n",
+        s["master_camera"]["fx"].get<double>(), s["master_camera"]["cx"].get<double>(),
+        s["master_camera"]["cy"].get<double>(), m["tilt_zero_mrad"].get<double>(),
+        s["world_rotation_mrad"][2].get<double>(), v["tilt_zero_mrad"].get<double>(),
+        b[0].get<double>(), b[1].get<double>(), b[2].get<double>());
+  }
   if (a.has("truth-scenario")) {
 #ifdef PTZ_CALIB_HAVE_SIM
     if (!r.calibration.rig_model)

@@ -312,11 +312,11 @@ struct FitProblem {
   }
 };
 
-// One Ceres solve of the whole problem from *s, with `held` parameters fixed; *s is updated.
-void solve(const FitProblem& fp, const HeldFixed& held, FitState* s) {
+// The whole problem on *s's parameter blocks, with `held` parameters fixed.
+void build_problem(const FitProblem& fp, const HeldFixed& held, FitState* s,
+                   ceres::Problem& problem) {
   const RigFitOptions& o = fp.o;
   const std::vector<size_t>& block_of = fp.block_of;
-  ceres::Problem problem;
   ceres::LossFunction* loss = new ceres::HuberLoss(o.huber_sigmas);  // owned by the problem
   for (size_t k = 0; k < fp.data.size(); ++k) {
     const auto& c = fp.data[k];
@@ -419,16 +419,119 @@ void solve(const FitProblem& fp, const HeldFixed& held, FitState* s) {
                                o.slave_base_guess_m, o.baseline_m, 1.0 / o.baseline_sigma_m,
                                1.0 / o.slave_base_sigma_m}),
                            nullptr, s->slave_t);
+}
 
+// One Ceres solve of the whole problem from *s, with `held` parameters fixed; *s is updated.
+void solve(const FitProblem& fp, const HeldFixed& held, FitState* s) {
+  ceres::Problem problem;
+  build_problem(fp, held, s, problem);
   ceres::Solver::Options so;
   so.linear_solver_type = ceres::DENSE_SCHUR;
-  so.max_num_iterations = o.max_iterations;
+  so.max_num_iterations = fp.o.max_iterations;
   so.num_threads = 1;
   so.function_tolerance = 1e-12;
   so.gradient_tolerance = 1e-14;
   so.parameter_tolerance = 1e-12;
   so.logging_type = ceres::SILENT;
   ceres::Solve(so, &problem, &s->summary);
+}
+
+// Ceres' covariance of the parameters at *s (each block in its ambient coordinates; the
+// quaternions turned into rotation angles), scaled by the a-posteriori variance factor.
+RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
+  RigParameterSigmas out;
+  ceres::Problem problem;
+  build_problem(fp, {}, &s, problem);
+  const bool surveyed = problem.HasParameterBlock(s.world_q);
+  std::vector<const double*> blocks = {s.intr, s.master_off, s.slave_off, s.slave_q, s.slave_t};
+  if (surveyed) blocks.push_back(s.world_q);
+  std::vector<std::pair<const double*, const double*>> pairs;
+  for (size_t i = 0; i < blocks.size(); ++i) {
+    for (size_t j = i; j < blocks.size(); ++j) pairs.emplace_back(blocks[i], blocks[j]);
+  }
+  ceres::Covariance::Options co;
+  co.algorithm_type = ceres::SPARSE_QR;
+  co.num_threads = 1;
+  ceres::Covariance covariance(co);
+  if (!covariance.Compute(pairs, &problem)) {
+    out.error =
+        "the Jacobian at the solution is rank deficient (a parameter the data and priors "
+        "leave free)";
+    return out;
+  }
+  // Variance factor: the weighted residuals' scatter against the sigmas they were weighted with.
+  double cost = 0.0;
+  problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr);
+  std::vector<double*> all;
+  problem.GetParameterBlocks(&all);
+  int free_parameters = 0;
+  for (double* b : all) {
+    if (!problem.IsParameterBlockConstant(b))
+      free_parameters += problem.ParameterBlockTangentSize(b);
+  }
+  const int dof = problem.NumResiduals() - free_parameters;
+  out.variance_factor = dof > 0 ? 2.0 * cost / dof : 1.0;
+  const double scale = std::sqrt(std::max(out.variance_factor, 1.0));
+
+  using Matrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  auto block = [&](const double* a, int na, const double* b, int nb) {
+    Matrix c(na, nb);
+    covariance.GetCovarianceBlock(a, b, c.data());
+    return Matrix(c * (scale * scale));
+  };
+  // Left-multiplied rotation angles from quaternion coordinates: theta = 2 J^T dq (J = Plus'
+  // Jacobian, orthonormal columns; Ceres' tangent vector is half the rotation angle).
+  auto rotation_from_quaternion = [](const double* q) {
+    Matrix j(4, 3);
+    ceres::EigenQuaternionManifold().PlusJacobian(q, j.data());
+    return Matrix(2.0 * j.transpose());
+  };
+  const Matrix intr = block(s.intr, kIntrinsics, s.intr, kIntrinsics);
+  const Matrix moff = block(s.master_off, kOffsets, s.master_off, kOffsets);
+  const Matrix soff = block(s.slave_off, kOffsets, s.slave_off, kOffsets);
+  const Matrix st = block(s.slave_t, 3, s.slave_t, 3);
+  const Matrix rs = rotation_from_quaternion(s.slave_q);
+  const Matrix sq = rs * block(s.slave_q, 4, s.slave_q, 4) * rs.transpose();
+  const Matrix intr_moff = block(s.intr, kIntrinsics, s.master_off, kOffsets);
+  auto sd = [](const Matrix& c, int i) { return std::sqrt(std::max(c(i, i), 0.0)); };
+  auto corr = [](double cov, double sa, double sb) {
+    return sa > 0 && sb > 0 ? cov / (sa * sb) : 0.0;
+  };
+
+  out.master_pinhole = {sd(intr, kFx), sd(intr, kFy), sd(intr, kCx), sd(intr, kCy), 0.0};
+  out.master_distortion.k1 = sd(intr, kK1), out.master_distortion.k2 = sd(intr, kK2);
+  out.master_distortion.p1 = sd(intr, kP1), out.master_distortion.p2 = sd(intr, kP2);
+  auto offsets = [&](const Matrix& c) {
+    core::GimbalOffsets g;
+    g.pan_zero_rad = sd(c, core::kPanZero);
+    g.tilt_zero_rad = sd(c, core::kTiltZero);
+    g.pan_axis_tilt_x_rad = sd(c, core::kPanAxisTiltX);
+    g.pan_axis_tilt_y_rad = sd(c, core::kPanAxisTiltY);
+    g.tilt_axis_skew_rad = sd(c, core::kTiltAxisSkew);
+    g.camera_offset_m = {sd(c, core::kCameraOffsetX), sd(c, core::kCameraOffsetY),
+                         sd(c, core::kCameraOffsetZ)};
+    g.camera_roll_rad = sd(c, core::kCameraRoll);
+    g.camera_pitch_rad = sd(c, core::kCameraPitch);
+    g.camera_yaw_rad = sd(c, core::kCameraYaw);
+    return g;
+  };
+  out.master_offsets = offsets(moff);
+  out.slave_offsets = offsets(soff);
+  out.slave_base_position_m = {sd(st, 0), sd(st, 1), sd(st, 2)};
+  out.slave_base_rotation_rad = {sd(sq, 0), sd(sq, 1), sd(sq, 2)};
+  out.corr_cy_master_tilt_zero =
+      corr(intr_moff(kCy, core::kTiltZero), sd(intr, kCy), sd(moff, core::kTiltZero));
+  out.corr_cx_master_camera_yaw =
+      corr(intr_moff(kCx, core::kCameraYaw), sd(intr, kCx), sd(moff, core::kCameraYaw));
+  if (surveyed) {
+    const Matrix rw = rotation_from_quaternion(s.world_q);
+    const Matrix wq = rw * block(s.world_q, 4, s.world_q, 4) * rw.transpose();
+    const Matrix moff_wq = block(s.master_off, kOffsets, s.world_q, 4) * rw.transpose();
+    out.world_rotation_rad = {sd(wq, 0), sd(wq, 1), sd(wq, 2)};
+    out.corr_master_camera_yaw_heading =
+        corr(moff_wq(core::kCameraYaw, 2), sd(moff, core::kCameraYaw), sd(wq, 2));
+  }
+  return out;
 }
 
 }  // namespace
@@ -621,6 +724,7 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
           .normalized()
           .toRotationMatrix();
   result.world_from_fit = world_from_fit;
+  if (o.parameter_sigmas) result.sigmas = parameter_sigmas(fp, best);
   const std::vector<size_t>& block_of = fp.block_of;
   const std::vector<char>& usable = fp.usable;
 
