@@ -190,11 +190,30 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   rig.master_width = n.master_width;
   rig.master_height = n.master_height;
   rig.master_pinhole_guess = n.master_pinhole;
+  nlohmann::json intrinsics_prior_json = "none: principal point loose (50 px), focal length free";
   if (!o.master_intrinsics.empty()) {
     const IntrinsicsFile f = read_intrinsics_yaml(o.master_intrinsics);
     IntrinsicsPrior prior;
     prior.pinhole = f.pinhole;
     prior.distortion = f.distortion;
+    // The chessboard session's own sigmas when the file has them (one per group: the larger).
+    if (f.sigma) {
+      const auto& sd = *f.sigma;
+      prior.focal_sigma_px = std::max(sd[0], sd[1]);
+      prior.principal_point_sigma_px = std::max(sd[2], sd[3]);
+      prior.distortion_sigma = std::max({sd[4], sd[5], sd[6], sd[7]});
+    }
+    constexpr double kMinimumPriorSigma = 1e-9;  // a zero sigma would be an infinite weight
+    prior.focal_sigma_px = std::max(prior.focal_sigma_px, kMinimumPriorSigma);
+    prior.principal_point_sigma_px = std::max(prior.principal_point_sigma_px, kMinimumPriorSigma);
+    prior.distortion_sigma = std::max(prior.distortion_sigma, kMinimumPriorSigma);
+    intrinsics_prior_json = {
+        {"file", o.master_intrinsics},
+        {"sigma_from", f.sigma ? "the file's std_deviations_intrinsics"
+                               : "defaults (the file has no std_deviations_intrinsics)"},
+        {"focal_sigma_px", prior.focal_sigma_px},
+        {"principal_point_sigma_px", prior.principal_point_sigma_px},
+        {"distortion_sigma", prior.distortion_sigma}};
     rig.intrinsics_prior = prior;
     rig.master_pinhole_guess = f.pinhole;
     lut.master_camera =
@@ -399,6 +418,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
         {"slave", millimetres(o.slave_camera_offset_m)},
         {"sigma", 1e3 * o.camera_offset_sigma_m}}},
       {"camera_yaw_prior_mrad", {{"mean", 0.0}, {"sigma", 1e3 * o.camera_yaw_sigma_rad}}},
+      {"master_intrinsics_prior", intrinsics_prior_json},
       {"huber_sigmas", {{"probe", o.probe_huber_sigmas}, {"models", o.huber_sigmas}}},
       {"outliers",
        {{"removed", outliers},

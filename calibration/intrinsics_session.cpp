@@ -99,11 +99,16 @@ bool detect_chessboard(const cv::Mat& gray, cv::Size pattern, cv::Size subpix_wi
 }
 
 void write_intrinsics_yaml(const std::string& path, const cv::Mat& camera_matrix,
-                           const cv::Mat& dist_coeffs, int width, int height) {
+                           const cv::Mat& dist_coeffs, int width, int height,
+                           const cv::Mat& std_deviations) {
   // FileStorage cannot write atomically itself: write to memory, then write_file_atomic.
   cv::FileStorage fs(".yaml", cv::FileStorage::WRITE | cv::FileStorage::MEMORY);
   fs << "image_width" << width << "image_height" << height << "camera_matrix" << camera_matrix
      << "distortion_coefficients" << dist_coeffs;
+  if (!std_deviations.empty()) {
+    cv::Mat row = std_deviations.reshape(1, 1);
+    fs << "std_deviations_intrinsics" << row(cv::Range::all(), cv::Range(0, std::min(9, row.cols)));
+  }
   write_file_atomic(path, fs.releaseAndGetString());
 }
 
@@ -132,6 +137,23 @@ IntrinsicsFile read_intrinsics_yaml(const std::string& path) {
   auto at = [&](int i) { return i < static_cast<int>(d.total()) ? d.at<double>(i) : 0.0; };
   f.distortion.k1 = at(0), f.distortion.k2 = at(1), f.distortion.p1 = at(2);
   f.distortion.p2 = at(3), f.distortion.k3 = at(4);
+  if (!fs["std_deviations_intrinsics"].empty()) {
+    cv::Mat s;
+    fs["std_deviations_intrinsics"] >> s;
+    s.convertTo(s, CV_64F);
+    if (s.total() < 4) {
+      throw SessionError(path + ": std_deviations_intrinsics: fewer than 4 values (fx fy cx cy)");
+    }
+    std::array<double, 9> sigma{};
+    for (int i = 0; i < 9; ++i) {
+      sigma[static_cast<size_t>(i)] = i < static_cast<int>(s.total()) ? s.at<double>(i) : 0.0;
+      if (!std::isfinite(sigma[static_cast<size_t>(i)]) || sigma[static_cast<size_t>(i)] < 0) {
+        throw SessionError(path + ": std_deviations_intrinsics[" + std::to_string(i) +
+                           "]: not a finite value >= 0");
+      }
+    }
+    f.sigma = sigma;
+  }
   return f;
 }
 
@@ -298,7 +320,7 @@ IntrinsicsResult run_intrinsics_session(const IntrinsicsOptions& o) {
 
   ensure_directory(o.out_dir);
   write_intrinsics_yaml(o.out_dir + "/intrinsics.yaml", r.camera_matrix, r.dist_coeffs, r.width,
-                        r.height);
+                        r.height, r.std_intrinsics);
   {
     Plot p;
     p.title = "Chessboard corners over the image (" + std::to_string(used) + " views)";

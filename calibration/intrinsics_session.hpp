@@ -5,8 +5,10 @@
 // image_width, image_height), report.json, coverage.png, per_view_error.png. docs/calibration.md.
 #pragma once
 
+#include <array>
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -63,14 +65,19 @@ IntrinsicsResult run_intrinsics_session(const IntrinsicsOptions& options);
 bool detect_chessboard(const cv::Mat& gray, cv::Size pattern, cv::Size subpix_window,
                        std::vector<cv::Point2f>* corners, std::string* reason);
 
-// OpenCV FileStorage YAML (camera_matrix, distortion_coefficients, image_width, image_height).
+// OpenCV FileStorage YAML (camera_matrix, distortion_coefficients, image_width, image_height),
+// and when given std_deviations_intrinsics: the 1-sigma of fx fy cx cy k1 k2 p1 p2 k3 (OpenCV's
+// stdDeviationsIntrinsics order), which `fit --master-intrinsics` takes as its prior's sigmas.
 void write_intrinsics_yaml(const std::string& path, const cv::Mat& camera_matrix,
-                           const cv::Mat& dist_coeffs, int width, int height);
-// Reads the same; throws SessionError naming the path and the missing key.
+                           const cv::Mat& dist_coeffs, int width, int height,
+                           const cv::Mat& std_deviations = cv::Mat());
+// Reads the same; throws SessionError naming the path and the missing or malformed key.
 struct IntrinsicsFile {
   int width = 0, height = 0;
   core::Pinhole pinhole;
   core::BrownConrady distortion;
+  // std_deviations_intrinsics, when the file has it: fx fy cx cy k1 k2 p1 p2 k3.
+  std::optional<std::array<double, 9>> sigma;
 };
 IntrinsicsFile read_intrinsics_yaml(const std::string& path);
 

@@ -11,6 +11,7 @@
 #include <random>
 #include <sstream>
 
+#include "calibration/intrinsics_session.hpp"
 #include "calibration/pairs_session.hpp"
 #include "calibration/pointing_file.hpp"
 #include "calibration/session_common.hpp"
@@ -87,6 +88,75 @@ TEST(FitSession, FitsSelectsAndWritesAVersionedCalibrationNamingTheRig) {
        {"report.json", "residuals.png", "error_vs_pan_tilt.png", "error_vs_range.png"}) {
     EXPECT_TRUE(fs::is_regular_file(o.out_dir + "/" + f)) << f;
   }
+}
+
+// An intrinsics.yaml as the intrinsics session writes it, of the synthetic rig's true master lens,
+// with `std` as its std_deviations_intrinsics (none when empty).
+std::string write_master_intrinsics(const std::string& path, const std::vector<double>& std) {
+  const SyntheticRig rig;
+  const core::Pinhole& k = rig.master_camera().pinhole();
+  const core::BrownConrady& d = rig.master_camera().distortion();
+  write_intrinsics_yaml(path, (cv::Mat_<double>(3, 3) << k.fx, 0, k.cx, 0, k.fy, k.cy, 0, 0, 1),
+                        (cv::Mat_<double>(1, 5) << d.k1, d.k2, d.p1, d.p2, d.k3),
+                        rig.options().master_width, rig.options().master_height,
+                        std.empty() ? cv::Mat() : cv::Mat(std, true).reshape(1, 1));
+  return path;
+}
+
+TEST(FitSession, TheChessboardSessionsSigmasBecomeTheIntrinsicsPrior) {
+  const Data d = synthetic();
+  const std::string dir = temp_dir("intrinsics_prior");
+  FitSessionOptions o;
+  o.pairs_file = write_pairs(d, dir);
+  o.scene = "plane";
+  o.folds = 2;
+  o.master_intrinsics = write_master_intrinsics(
+      dir + "/intrinsics.yaml", {0.5, 0.6, 0.02, 0.03, 1e-4, 2e-4, 1e-5, 1e-5, 0.0});
+  o.out_dir = dir + "/with_sigma";
+  const FitSessionResult r = run_fit_session(o);
+  const auto& prior = r.report["master_intrinsics_prior"];
+  EXPECT_EQ(prior["sigma_from"], "the file's std_deviations_intrinsics");
+  EXPECT_DOUBLE_EQ(prior["focal_sigma_px"].get<double>(), 0.6);
+  EXPECT_DOUBLE_EQ(prior["principal_point_sigma_px"].get<double>(), 0.03);
+  EXPECT_DOUBLE_EQ(prior["distortion_sigma"].get<double>(), 2e-4);
+  // The posterior cannot be less certain than the prior (before the variance-factor scaling,
+  // which is at most a few here).
+  const auto& sigma = r.report["rig_model_sigma"];
+  ASSERT_FALSE(sigma.contains("error")) << sigma.dump();
+  const double vf = std::max(1.0, sigma["variance_factor"].get<double>());
+  EXPECT_LE(sigma["master_camera"]["cy"].get<double>(), 0.03 * std::sqrt(vf) * 1.0001);
+  const core::Pinhole truth = SyntheticRig().master_camera().pinhole();
+  EXPECT_NEAR(r.report["rig_model"]["master_camera"]["cy"].get<double>(), truth.cy, 0.1);
+
+  // Without sigmas in the file: the defaults, and a principal point far less certain.
+  o.master_intrinsics = write_master_intrinsics(dir + "/plain.yaml", {});
+  o.out_dir = dir + "/defaults";
+  const FitSessionResult plain = run_fit_session(o);
+  EXPECT_EQ(plain.report["master_intrinsics_prior"]["sigma_from"],
+            "defaults (the file has no std_deviations_intrinsics)");
+  EXPECT_DOUBLE_EQ(
+      plain.report["master_intrinsics_prior"]["principal_point_sigma_px"].get<double>(), 1.0);
+  EXPECT_GT(plain.report["rig_model_sigma"]["master_camera"]["cy"].get<double>(),
+            3.0 * sigma["master_camera"]["cy"].get<double>());
+}
+
+TEST(FitSession, ABadSigmaInTheIntrinsicsFileIsNamedAndNothingIsWritten) {
+  const Data d = synthetic();
+  const std::string dir = temp_dir("bad_intrinsics_sigma");
+  FitSessionOptions o;
+  o.pairs_file = write_pairs(d, dir);
+  o.master_intrinsics =
+      write_master_intrinsics(dir + "/intrinsics.yaml", {0.5, 0.5, -0.1, 0.1, 0, 0, 0, 0, 0});
+  o.out_dir = dir + "/out";
+  o.calibration_file = dir + "/calibration.json";
+  try {
+    run_fit_session(o);
+    FAIL() << "expected SessionError";
+  } catch (const SessionError& e) {
+    EXPECT_EQ(std::string(e.what()),
+              o.master_intrinsics + ": std_deviations_intrinsics[2]: not a finite value >= 0");
+  }
+  EXPECT_FALSE(fs::exists(o.calibration_file));
 }
 
 TEST(FitSession, TooFewCorrespondencesLeaveTheCalibrationFileIntact) {

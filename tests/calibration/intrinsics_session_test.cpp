@@ -84,6 +84,10 @@ TEST(IntrinsicsSession, MatchesPlainOpenCvOnTheRealChessboardViews) {
   EXPECT_EQ(f.width, 640);
   EXPECT_EQ(f.height, 480);
   EXPECT_DOUBLE_EQ(f.pinhole.fx, j["fx"].get<double>());
+  // The sigmas go into the YAML too: `fit --master-intrinsics` takes them as its prior's.
+  ASSERT_TRUE(f.sigma.has_value());
+  EXPECT_DOUBLE_EQ((*f.sigma)[2], j["sigma"]["cx"].get<double>());
+  EXPECT_DOUBLE_EQ((*f.sigma)[3], j["sigma"]["cy"].get<double>());
   for (const char* out : {"report.json", "coverage.png", "per_view_error.png"}) {
     EXPECT_TRUE(fs::is_regular_file(o.out_dir + "/" + out)) << out;
   }
