@@ -107,33 +107,57 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
   // Printed, not asserted (docs/calibration.md, "Encoder zeros: what they trade with"): the
   // master's encoder zeros share their effect with its principal point and its base's level, the
   // offsets with far features' free depths; the pointing they give together is within 0.1 mrad.
+  // Beside each error: the fit's own 1-sigma (report.json rig_model_sigma, "What the data
+  // determine"); asserted: every error within 3 sigma, so the report does not claim more certainty
+  // than the session has.
   const nlohmann::json& w = t["world_frame"];
-  auto report = [&](const char* what, double value, double goal) {
-    std::printf("%-40s %10.4f  goal %-7g %s\n", what, value, goal,
-                std::abs(value) <= goal ? "met" : "NOT MET");
+  const nlohmann::json& sigma = fr.report["rig_model_sigma"];
+  ASSERT_FALSE(sigma.contains("error")) << sigma.dump();
+  auto norm = [](const nlohmann::json& v) {
+    double s2 = 0;
+    for (const auto& x : v) s2 += x.get<double>() * x.get<double>();
+    return std::sqrt(s2);
   };
+  auto report = [&](const char* what, double value, double sigma_value, double goal) {
+    char sd[32] = "-";
+    if (sigma_value > 0) std::snprintf(sd, sizeof sd, "%.4f", sigma_value);
+    std::printf("%-40s %10.4f  1-sigma %-8s goal %-7g %s\n", what, value, sd, goal,
+                std::abs(value) <= goal ? "met" : "NOT MET");
+    if (sigma_value > 0) EXPECT_LE(std::abs(value), 3.0 * sigma_value) << what;
+  };
+  const double fx_true = t["master_focal_px"]["true"].get<double>();
   report("master fx error (fraction)", t["master_focal_px"]["error_fraction_fx"].get<double>(),
-         0.002);
-  report("master pan zero error, ENU (mrad)", w["master_pan_zero_error_mrad"].get<double>(), 0.1);
+         sigma["master_camera"]["fx"].get<double>() / fx_true, 0.002);
+  report("master pan zero error, ENU (mrad)", w["master_pan_zero_error_mrad"].get<double>(),
+         sigma["world_rotation_mrad"][2].get<double>(), 0.1);
   report("master tilt zero error (mrad)",
-         t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(), 0.1);
-  report("slave pan zero error, ENU (mrad)", w["slave_pan_zero_error_mrad"].get<double>(), 0.1);
-  report("slave tilt zero error (mrad)",
-         t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(), 0.1);
-  report("slave base position error (mm)", w["slave_base_position_error_norm_mm"].get<double>(),
-         5.0);
-  report("slave camera centre error, max (mm)", w["slave_camera_centre_error_max_mm"].get<double>(),
-         5.0);
-  report("master camera offset error (mm)",
-         t["camera_offsets_mm"]["master_error_norm_mm"].get<double>(), 5.0);
-  report("slave camera offset error (mm)",
-         t["camera_offsets_mm"]["slave_error_norm_mm"].get<double>(), 5.0);
-  report("master image-centre ray az error (mrad)",
-         w["master_centre_ray_az_el_error_mrad"][0].get<double>(), 0.1);
-  report("master image-centre ray el error (mrad)",
-         w["master_centre_ray_az_el_error_mrad"][1].get<double>(), 0.1);
-  report("slave boresight rms error (mrad)", w["slave_boresight_error_mrad"]["rms"].get<double>(),
+         t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(),
+         sigma["master"]["tilt_zero_mrad"].get<double>(), 0.1);
+  report("slave pan zero error, ENU (mrad)", w["slave_pan_zero_error_mrad"].get<double>(), 0.0,
          0.1);
+  report("slave tilt zero error (mrad)",
+         t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(),
+         sigma["slave"]["tilt_zero_mrad"].get<double>(), 0.1);
+  report("slave base position error (mm)", w["slave_base_position_error_norm_mm"].get<double>(),
+         norm(sigma["slave"]["base_position_mm"]), 5.0);
+  report("slave camera centre error, max (mm)", w["slave_camera_centre_error_max_mm"].get<double>(),
+         0.0, 5.0);
+  report("master camera offset error (mm)",
+         t["camera_offsets_mm"]["master_error_norm_mm"].get<double>(),
+         norm(sigma["master"]["camera_offset_mm"]), 5.0);
+  report("slave camera offset error (mm)",
+         t["camera_offsets_mm"]["slave_error_norm_mm"].get<double>(),
+         norm(sigma["slave"]["camera_offset_mm"]), 5.0);
+  report("master cy error (px; 0.1 px = 0.09 mrad)",
+         t["master_principal_point_px"]["fitted"][1].get<double>() -
+             t["master_principal_point_px"]["true"][1].get<double>(),
+         sigma["master_camera"]["cy"].get<double>(), 0.1);
+  report("master image-centre ray az error (mrad)",
+         w["master_centre_ray_az_el_error_mrad"][0].get<double>(), 0.0, 0.1);
+  report("master image-centre ray el error (mrad)",
+         w["master_centre_ray_az_el_error_mrad"][1].get<double>(), 0.0, 0.1);
+  report("slave boresight rms error (mrad)", w["slave_boresight_error_mrad"]["rms"].get<double>(),
+         0.0, 0.1);
   // What the landmarks do give: the pointing in ENU (the in-process session is deterministic).
   for (int i = 0; i < 2; ++i) {
     EXPECT_LT(std::abs(w["master_centre_ray_az_el_error_mrad"][i].get<double>()), 0.1) << i;
