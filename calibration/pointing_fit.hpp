@@ -184,6 +184,8 @@ struct RigParameterSigmas {
   // ENU from the fit's frame (surveyed points only): its z is the master's heading, the pan
   // zero in ENU.
   Eigen::Vector3d world_rotation_rad = Eigen::Vector3d::Zero();
+  // The slave base's heading in ENU (surveyed points only): that rotation's z and the base's.
+  double slave_heading_rad = 0.0;
   // Correlation coefficients of the parameters that share an effect on the image.
   double corr_cy_master_tilt_zero = 0.0;
   double corr_cx_master_camera_yaw = 0.0;

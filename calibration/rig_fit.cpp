@@ -528,6 +528,10 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
     const Matrix wq = rw * block(s.world_q, 4, s.world_q, 4) * rw.transpose();
     const Matrix moff_wq = block(s.master_off, kOffsets, s.world_q, 4) * rw.transpose();
     out.world_rotation_rad = {sd(wq, 0), sd(wq, 1), sd(wq, 2)};
+    // ENU from the slave base = (ENU from the fit's frame) x (fit's frame from the slave base):
+    // for the small rotations between the two frames their z angles add.
+    const Matrix sq_wq = rs * block(s.slave_q, 4, s.world_q, 4) * rw.transpose();
+    out.slave_heading_rad = std::sqrt(std::max(wq(2, 2) + sq(2, 2) + 2.0 * sq_wq(2, 2), 0.0));
     out.corr_master_camera_yaw_heading =
         corr(moff_wq(core::kCameraYaw, 2), sd(moff, core::kCameraYaw), sd(wq, 2));
   }

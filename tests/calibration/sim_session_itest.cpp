@@ -133,8 +133,8 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
   report("master tilt zero error (mrad)",
          t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(),
          sigma["master"]["tilt_zero_mrad"].get<double>(), 0.1);
-  report("slave pan zero error, ENU (mrad)", w["slave_pan_zero_error_mrad"].get<double>(), 0.0,
-         0.1);
+  report("slave pan zero error, ENU (mrad)", w["slave_pan_zero_error_mrad"].get<double>(),
+         sigma["slave_heading_mrad"].get<double>(), 0.1);
   report("slave tilt zero error (mrad)",
          t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(),
          sigma["slave"]["tilt_zero_mrad"].get<double>(), 0.1);
