@@ -8,6 +8,7 @@
 // and is fixed. Scale comes from the baseline prior.
 #include <ceres/ceres.h>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/Geometry>
 #include <Eigen/SVD>
 #include <algorithm>
@@ -436,48 +437,176 @@ void solve(const FitProblem& fp, const HeldFixed& held, FitState* s) {
   ceres::Solve(so, &problem, &s->summary);
 }
 
-// Ceres' covariance of the parameters at *s (each block in its ambient coordinates; the
-// quaternions turned into rotation angles), scaled by the a-posteriori variance factor.
+// Names of a block's ambient coordinates, for the rank-deficiency message.
+std::vector<std::string> coordinate_names(const std::string& block, int size) {
+  static const char* const kIntrinsicNames[kIntrinsics] = {"fx", "fy", "cx", "cy",
+                                                           "k1", "k2", "p1", "p2"};
+  static const char* const kOffsetNames[kOffsets] = {
+      "pan zero",       "tilt zero",       "pan-axis tilt x", "pan-axis tilt y",
+      "tilt-axis skew", "camera offset x", "camera offset y", "camera offset z",
+      "camera roll",    "camera pitch",    "camera yaw"};
+  std::vector<std::string> out;
+  for (int i = 0; i < size; ++i) {
+    if (block == "master camera")
+      out.push_back(block + " " + kIntrinsicNames[i]);
+    else if (block == "master" || block == "slave")
+      out.push_back(block + " " + kOffsetNames[i]);
+    else
+      out.push_back(block + " " + "xyzw"[i]);
+  }
+  return out;
+}
+
+// The covariance of the rig parameters at *s: J^T J of the whole problem (Ceres' Jacobian in
+// each block's tangent space, the robust loss applied), the points eliminated by their Schur
+// complement (every residual touches at most one point), inverted after Jacobi scaling so that
+// the rank test does not depend on units; scaled by the a-posteriori variance factor.
 RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
   RigParameterSigmas out;
   ceres::Problem problem;
   build_problem(fp, {}, &s, problem);
   const bool surveyed = problem.HasParameterBlock(s.world_q);
-  std::vector<const double*> blocks = {s.intr, s.master_off, s.slave_off, s.slave_q, s.slave_t};
-  if (surveyed) blocks.push_back(s.world_q);
-  std::vector<std::pair<const double*, const double*>> pairs;
-  for (size_t i = 0; i < blocks.size(); ++i) {
-    for (size_t j = i; j < blocks.size(); ++j) pairs.emplace_back(blocks[i], blocks[j]);
+  struct Block {
+    const double* data;
+    int ambient;
+    std::string name;
+  };
+  std::vector<Block> rig = {{s.intr, kIntrinsics, "master camera"},
+                            {s.master_off, kOffsets, "master"},
+                            {s.slave_off, kOffsets, "slave"},
+                            {s.slave_q, 4, "slave base rotation"},
+                            {s.slave_t, 3, "slave base position"}};
+  if (surveyed) rig.push_back({s.world_q, 4, "ENU rotation"});
+  if (problem.HasParameterBlock(s.plane_w)) rig.push_back({s.plane_w, 3, "calibration plane"});
+  // Columns: the rig blocks (dense), then every point (3 each).
+  ceres::Problem::EvaluateOptions eo;
+  std::vector<int> offset;            // tangent column of each rig block
+  std::vector<Eigen::MatrixXd> lift;  // ambient x tangent (Plus' Jacobian)
+  std::vector<std::string> names;     // per dense column
+  int dense = 0;
+  for (const Block& b : rig) {
+    double* d = const_cast<double*>(b.data);
+    eo.parameter_blocks.push_back(d);
+    const int t = problem.ParameterBlockTangentSize(d);
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> l(b.ambient, t);
+    if (const ceres::Manifold* m = problem.GetManifold(d)) {
+      m->PlusJacobian(d, l.data());
+    } else {
+      l.setIdentity();
+    }
+    const std::vector<std::string> coords = coordinate_names(b.name, b.ambient);
+    for (int j = 0; j < t; ++j) {
+      int row = 0;
+      l.col(j).cwiseAbs().maxCoeff(&row);
+      names.push_back(b.ambient == 4 && b.name != "master camera" ? b.name + " " + "xyz"[j]
+                                                                  : coords[row]);
+    }
+    offset.push_back(dense);
+    lift.emplace_back(l);
+    dense += t;
   }
-  ceres::Covariance::Options co;
-  co.algorithm_type = ceres::SPARSE_QR;
-  co.num_threads = 1;
-  ceres::Covariance covariance(co);
-  if (!covariance.Compute(pairs, &problem)) {
-    out.error =
-        "the Jacobian at the solution is rank deficient (a parameter the data and priors "
-        "leave free)";
-    return out;
-  }
-  // Variance factor: the weighted residuals' scatter against the sigmas they were weighted with.
-  double cost = 0.0;
-  problem.Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr);
   std::vector<double*> all;
   problem.GetParameterBlocks(&all);
-  int free_parameters = 0;
+  std::map<const double*, int> point_of;  // first column of each point
   for (double* b : all) {
-    if (!problem.IsParameterBlockConstant(b))
-      free_parameters += problem.ParameterBlockTangentSize(b);
+    if (std::find(eo.parameter_blocks.begin(), eo.parameter_blocks.end(), b) !=
+        eo.parameter_blocks.end())
+      continue;
+    point_of[b] = static_cast<int>(point_of.size());
+    eo.parameter_blocks.push_back(b);
   }
+  double cost = 0.0;
+  ceres::CRSMatrix jac;
+  if (!problem.Evaluate(eo, &cost, nullptr, nullptr, &jac)) {
+    out.error = "the residuals could not be evaluated at the solution";
+    return out;
+  }
+  const int points = static_cast<int>(point_of.size());
+  Eigen::MatrixXd a = Eigen::MatrixXd::Zero(dense, dense);
+  std::vector<Eigen::MatrixXd> b(static_cast<size_t>(points), Eigen::MatrixXd::Zero(dense, 3));
+  std::vector<Eigen::Matrix3d> c(static_cast<size_t>(points), Eigen::Matrix3d::Zero());
+  for (int r = 0; r < jac.num_rows; ++r) {
+    Eigen::VectorXd row_dense = Eigen::VectorXd::Zero(dense);
+    Eigen::Vector3d row_point = Eigen::Vector3d::Zero();
+    int point = -1;
+    for (int k = jac.rows[r]; k < jac.rows[r + 1]; ++k) {
+      const int col = jac.cols[k];
+      if (col < dense) {
+        row_dense[col] = jac.values[k];
+      } else {
+        point = (col - dense) / 3;
+        row_point[(col - dense) % 3] = jac.values[k];
+      }
+    }
+    a.noalias() += row_dense * row_dense.transpose();
+    if (point >= 0) {
+      b[static_cast<size_t>(point)].noalias() += row_dense * row_point.transpose();
+      c[static_cast<size_t>(point)].noalias() += row_point * row_point.transpose();
+    }
+  }
+  // Schur complement of the points: the rig parameters' information with every point free. A
+  // point whose residuals all sit in the robust loss's linear part can lose a direction (Ceres'
+  // correction removes each residual's own direction); H >= 0 then makes B null along it too, so
+  // the pseudo-inverse of its block is exact.
+  for (int p = 0; p < points; ++p) {
+    const Eigen::Matrix3d& cp = c[static_cast<size_t>(p)];
+    const Eigen::Vector3d scale = cp.diagonal().cwiseMax(1e-300).cwiseSqrt().cwiseInverse();
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(scale.asDiagonal() * cp * scale.asDiagonal());
+    Eigen::Vector3d inverse = Eigen::Vector3d::Zero();
+    for (int i = 0; i < 3; ++i) {
+      if (es.eigenvalues()[i] > 1e-12 * es.eigenvalues()[2]) inverse[i] = 1.0 / es.eigenvalues()[i];
+    }
+    const Eigen::Matrix3d cinv = scale.asDiagonal() * es.eigenvectors() * inverse.asDiagonal() *
+                                 es.eigenvectors().transpose() * scale.asDiagonal();
+    a.noalias() -= b[static_cast<size_t>(p)] * cinv * b[static_cast<size_t>(p)].transpose();
+  }
+  const Eigen::VectorXd d = a.diagonal().cwiseMax(0.0).cwiseSqrt();
+  for (int i = 0; i < dense; ++i) {
+    if (!(d[i] > 0)) {
+      out.error = names[static_cast<size_t>(i)] + " is not seen by the data or any prior";
+      return out;
+    }
+  }
+  const Eigen::MatrixXd as = d.cwiseInverse().asDiagonal() * a * d.cwiseInverse().asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> es(as);
+  constexpr double kMinReciprocalCondition = 1e-12;
+  if (!(es.eigenvalues()[0] > kMinReciprocalCondition * es.eigenvalues()[dense - 1])) {
+    // Name the parameters of the free direction (its largest components).
+    const Eigen::VectorXd v = es.eigenvectors().col(0);
+    std::vector<int> order(static_cast<size_t>(dense));
+    for (int i = 0; i < dense; ++i) order[static_cast<size_t>(i)] = i;
+    std::sort(order.begin(), order.end(),
+              [&](int x, int y) { return std::abs(v[x]) > std::abs(v[y]); });
+    out.error = "the data and priors leave a combination of parameters free:";
+    for (size_t i = 0; i < 3 && i < order.size(); ++i) out.error += " " + names[order[i]] + ",";
+    out.error.back() = ' ';
+    out.error += "(Jacobian rank deficient at the solution)";
+    return out;
+  }
+  const Eigen::MatrixXd tangent_cov = d.cwiseInverse().asDiagonal() * es.eigenvectors() *
+                                      es.eigenvalues().cwiseInverse().asDiagonal() *
+                                      es.eigenvectors().transpose() * d.cwiseInverse().asDiagonal();
+
+  // Variance factor: the weighted residuals' scatter against the sigmas they were weighted with.
+  int free_parameters = 0;
+  for (double* blk : all) free_parameters += problem.ParameterBlockTangentSize(blk);
   const int dof = problem.NumResiduals() - free_parameters;
   out.variance_factor = dof > 0 ? 2.0 * cost / dof : 1.0;
   const double scale = std::sqrt(std::max(out.variance_factor, 1.0));
 
   using Matrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
-  auto block = [&](const double* a, int na, const double* b, int nb) {
-    Matrix c(na, nb);
-    covariance.GetCovarianceBlock(a, b, c.data());
-    return Matrix(c * (scale * scale));
+  auto index_of = [&](const double* data) {
+    for (size_t i = 0; i < rig.size(); ++i)
+      if (rig[i].data == data) return i;
+    return rig.size();
+  };
+  // Covariance of two rig blocks in their ambient coordinates.
+  auto block = [&](const double* x, const double* y) {
+    const size_t i = index_of(x), j = index_of(y);
+    const Eigen::MatrixXd& li = lift[i];
+    const Eigen::MatrixXd& lj = lift[j];
+    return Matrix(li * tangent_cov.block(offset[i], offset[j], li.cols(), lj.cols()) *
+                  lj.transpose() * (scale * scale));
   };
   // Left-multiplied rotation angles from quaternion coordinates: theta = 2 J^T dq (J = Plus'
   // Jacobian, orthonormal columns; Ceres' tangent vector is half the rotation angle).
@@ -486,13 +615,13 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
     ceres::EigenQuaternionManifold().PlusJacobian(q, j.data());
     return Matrix(2.0 * j.transpose());
   };
-  const Matrix intr = block(s.intr, kIntrinsics, s.intr, kIntrinsics);
-  const Matrix moff = block(s.master_off, kOffsets, s.master_off, kOffsets);
-  const Matrix soff = block(s.slave_off, kOffsets, s.slave_off, kOffsets);
-  const Matrix st = block(s.slave_t, 3, s.slave_t, 3);
+  const Matrix intr = block(s.intr, s.intr);
+  const Matrix moff = block(s.master_off, s.master_off);
+  const Matrix soff = block(s.slave_off, s.slave_off);
+  const Matrix st = block(s.slave_t, s.slave_t);
   const Matrix rs = rotation_from_quaternion(s.slave_q);
-  const Matrix sq = rs * block(s.slave_q, 4, s.slave_q, 4) * rs.transpose();
-  const Matrix intr_moff = block(s.intr, kIntrinsics, s.master_off, kOffsets);
+  const Matrix sq = rs * block(s.slave_q, s.slave_q) * rs.transpose();
+  const Matrix intr_moff = block(s.intr, s.master_off);
   auto sd = [](const Matrix& c, int i) { return std::sqrt(std::max(c(i, i), 0.0)); };
   auto corr = [](double cov, double sa, double sb) {
     return sa > 0 && sb > 0 ? cov / (sa * sb) : 0.0;
@@ -525,12 +654,12 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
       corr(intr_moff(kCx, core::kCameraYaw), sd(intr, kCx), sd(moff, core::kCameraYaw));
   if (surveyed) {
     const Matrix rw = rotation_from_quaternion(s.world_q);
-    const Matrix wq = rw * block(s.world_q, 4, s.world_q, 4) * rw.transpose();
-    const Matrix moff_wq = block(s.master_off, kOffsets, s.world_q, 4) * rw.transpose();
+    const Matrix wq = rw * block(s.world_q, s.world_q) * rw.transpose();
+    const Matrix moff_wq = block(s.master_off, s.world_q) * rw.transpose();
     out.world_rotation_rad = {sd(wq, 0), sd(wq, 1), sd(wq, 2)};
     // ENU from the slave base = (ENU from the fit's frame) x (fit's frame from the slave base):
     // for the small rotations between the two frames their z angles add.
-    const Matrix sq_wq = rs * block(s.slave_q, 4, s.world_q, 4) * rw.transpose();
+    const Matrix sq_wq = rs * block(s.slave_q, s.world_q) * rw.transpose();
     out.slave_heading_rad = std::sqrt(std::max(wq(2, 2) + sq(2, 2) + 2.0 * sq_wq(2, 2), 0.0));
     out.corr_master_camera_yaw_heading =
         corr(moff_wq(core::kCameraYaw, 2), sd(moff, core::kCameraYaw), sd(wq, 2));

@@ -54,6 +54,40 @@ const FitSessionResult& fit_without_landmarks() {
   return result;
 }
 
+// The fit's 1-sigmas (report.json rig_model_sigma) on these pairs, which leave much of the rig
+// weakly determined (two tilts, 6 deg apart): computed (Ceres' own covariance, which drops no
+// direction, called this Jacobian rank deficient; rig_fit.cpp scales before its rank test) and
+// covering the errors against the truth.
+TEST(HeadingSession, SigmasCoverTheErrorsOfAWeaklyDeterminedFit) {
+  const FitSessionResult& plain = fit_without_landmarks();
+  ASSERT_TRUE(plain.calibration.rig_model);
+  const nlohmann::json& sigma = plain.report["rig_model_sigma"];
+  ASSERT_FALSE(sigma.contains("error")) << sigma.dump();
+  const nlohmann::json t = compare_with_scenario(*plain.calibration.rig_model, scenario());
+  const auto& pp = t["master_principal_point_px"];
+  const struct {
+    const char* what;
+    double error, sigma;
+  } checks[] = {
+      {"master fx (px)",
+       t["master_focal_px"]["fitted_fx"].get<double>() - t["master_focal_px"]["true"].get<double>(),
+       sigma["master_camera"]["fx"].get<double>()},
+      {"master cx (px)", pp["fitted"][0].get<double>() - pp["true"][0].get<double>(),
+       sigma["master_camera"]["cx"].get<double>()},
+      {"master cy (px)", pp["fitted"][1].get<double>() - pp["true"][1].get<double>(),
+       sigma["master_camera"]["cy"].get<double>()},
+      {"master tilt zero (mrad)", t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(),
+       sigma["master"]["tilt_zero_mrad"].get<double>()},
+      {"slave tilt zero (mrad)", t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(),
+       sigma["slave"]["tilt_zero_mrad"].get<double>()},
+  };
+  for (const auto& c : checks) {
+    std::printf("%-24s error %8.3f  1-sigma %7.3f\n", c.what, c.error, c.sigma);
+    EXPECT_GT(c.sigma, 0.0) << c.what;
+    EXPECT_LE(std::abs(c.error), 3.0 * c.sigma) << c.what;
+  }
+}
+
 TEST(HeadingSession, TwoLandmarksPutTheFittedRigIntoEnu) {
   const sim::Scenario s = scenario();
   const FitSessionResult& plain = fit_without_landmarks();
@@ -69,9 +103,10 @@ TEST(HeadingSession, TwoLandmarksPutTheFittedRigIntoEnu) {
   ASSERT_TRUE(headed.calibration.rig_model);
   const nlohmann::json truth = compare_with_scenario(*headed.calibration.rig_model, s);
   const double with = world_ray_rms(truth);
-  std::printf("master rays against the truth in ENU: rms %.2f mrad without a heading, %.2f with "
-              "two landmarks; heading %s\n",
-              without, with, headed.report["heading"].dump().c_str());
+  std::printf(
+      "master rays against the truth in ENU: rms %.2f mrad without a heading, %.2f with "
+      "two landmarks; heading %s\n",
+      without, with, headed.report["heading"].dump().c_str());
   EXPECT_GT(without, 10.0);  // the master's pan zero (14 mrad) is in it
   EXPECT_LT(with, 3.0);      // the fit's own error (aligned: 1.3 mrad) and the sightings'
   EXPECT_EQ(headed.report["heading"]["mode"], "rotation");
