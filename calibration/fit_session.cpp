@@ -97,6 +97,7 @@ nlohmann::json sigmas_json(const RigParameterSigmas& s) {
           {"slave", slave},
           {"world_rotation_mrad", mrad(s.world_rotation_rad)},
           {"slave_heading_mrad", 1e3 * s.slave_heading_rad},
+          {"set_by_prior", s.set_by_prior},
           {"correlation",
            {{"master_cy_tilt_zero", s.corr_cy_master_tilt_zero},
             {"master_cx_camera_yaw", s.corr_cx_master_camera_yaw},

@@ -190,6 +190,8 @@ struct RigParameterSigmas {
   double corr_cy_master_tilt_zero = 0.0;
   double corr_cx_master_camera_yaw = 0.0;
   double corr_master_camera_yaw_heading = 0.0;  // surveyed points only
+  // Parameters whose sigma is >= 0.8 x their prior's: set by the prior, not by the data.
+  std::vector<std::string> set_by_prior;
 };
 
 struct RigFitResult : FitResult<core::RigModel> {

@@ -346,6 +346,12 @@ int cmd_fit(const Args& a) {
         s["master_camera"]["cy"].get<double>(), m["tilt_zero_mrad"].get<double>(),
         s["world_rotation_mrad"][2].get<double>(), v["tilt_zero_mrad"].get<double>(),
         b[0].get<double>(), b[1].get<double>(), b[2].get<double>());
+    std::string prior_set;
+    for (const auto& name : s["set_by_prior"]) prior_set += " " + name.get<std::string>() + ",";
+    if (!prior_set.empty()) {
+      prior_set.pop_back();
+      std::printf("  set by their priors, not by the data:%s\n", prior_set.c_str());
+    }
   }
   if (a.has("truth-scenario")) {
 #ifdef PTZ_CALIB_HAVE_SIM

@@ -647,6 +647,43 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
   out.master_offsets = offsets(moff);
   out.slave_offsets = offsets(soff);
   out.slave_base_position_m = {sd(st, 0), sd(st, 1), sd(st, 2)};
+  // Parameters whose sigma is still most of their prior's: the prior, not the data, set them.
+  const RigFitOptions& o = fp.o;
+  constexpr double kSetByPriorFraction = 0.8;
+  auto flag = [&](const std::string& name, double sigma, double prior_sigma) {
+    if (sigma > 0 && prior_sigma > 0 && sigma >= kSetByPriorFraction * prior_sigma)
+      out.set_by_prior.push_back(name);
+  };
+  for (const auto& [c, who] : {std::pair{&moff, "master"}, std::pair{&soff, "slave"}}) {
+    const std::vector<std::string> names = coordinate_names(who, kOffsets);
+    for (int i = 0; i < kOffsets; ++i) {
+      const bool position =
+          i == core::kCameraOffsetX || i == core::kCameraOffsetY || i == core::kCameraOffsetZ;
+      flag(names[static_cast<size_t>(i)], sd(*c, i),
+           position                ? o.offset_position_sigma_m
+           : i == core::kCameraYaw ? o.camera_yaw_sigma_rad
+                                   : o.offset_angle_sigma_rad);
+    }
+  }
+  for (int i = 0; i < 3; ++i) {
+    flag(coordinate_names("slave base position", 3)[static_cast<size_t>(i)], sd(st, i),
+         o.slave_base_sigma_m);
+  }
+  {
+    const std::vector<std::string> names = coordinate_names("master camera", kIntrinsics);
+    for (int i = 0; i < kIntrinsics; ++i) {
+      double prior = 0.0;  // no prior: fx, fy, distortion free without a chessboard
+      if (o.intrinsics_prior) {
+        const IntrinsicsPrior& p = *o.intrinsics_prior;
+        prior = i <= kFy   ? p.focal_sigma_px
+                : i <= kCy ? p.principal_point_sigma_px
+                           : p.distortion_sigma;
+      } else if (i == kCx || i == kCy) {
+        prior = kPrincipalPointLooseSigmaPx;
+      }
+      flag(names[static_cast<size_t>(i)], sd(intr, i), prior);
+    }
+  }
   out.slave_base_rotation_rad = {sd(sq, 0), sd(sq, 1), sd(sq, 2)};
   out.corr_cy_master_tilt_zero =
       corr(intr_moff(kCy, core::kTiltZero), sd(intr, kCy), sd(moff, core::kTiltZero));

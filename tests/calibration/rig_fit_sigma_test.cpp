@@ -3,6 +3,7 @@
 // and against what they must be by construction (gauge-fixed parameters 0, more data smaller).
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <random>
@@ -91,6 +92,29 @@ TEST(RigFitSigmas, GaugeParametersAreZeroAndMoreDataShrinkTheRest) {
   EXPECT_LT(f.master_pinhole.fx, 0.7 * c.master_pinhole.fx);
   EXPECT_LT(f.master_pinhole.cy, 0.7 * c.master_pinhole.cy);
   EXPECT_LT(f.master_offsets.tilt_zero_rad, c.master_offsets.tilt_zero_rad);
+}
+
+TEST(RigFitSigmas, ParametersThePriorDecidesAreListed) {
+  const SyntheticRig rig = make_rig();
+  std::mt19937_64 rng(3);
+  const auto data = rig.record(rig.grid(5.0), rng);
+  RigFitOptions o = rig.rig_fit_options(OffsetUse::kFold, /*chessboard_prior=*/false);
+  o.parameter_sigmas = true;
+  // A camera offset prior of 10 um: far tighter than anything 150 m away can show.
+  o.offset_position_sigma_m = 1e-5;
+  const RigFitResult r = fit_rig_model(data, o);
+  ASSERT_TRUE(r.ok() && r.sigmas && r.sigmas->error.empty()) << r.error;
+  const auto& listed = r.sigmas->set_by_prior;
+  auto has = [&](const std::string& name) {
+    return std::find(listed.begin(), listed.end(), name) != listed.end();
+  };
+  for (const char* name : {"master camera offset x", "master camera offset y",
+                           "master camera offset z", "slave camera offset x"}) {
+    EXPECT_TRUE(has(name)) << name;
+  }
+  // Without a chessboard the focal length has no prior: the data alone set it.
+  EXPECT_FALSE(has("master camera fx"));
+  EXPECT_FALSE(has("master tilt zero"));
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 #include <sys/wait.h>
 
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -158,6 +159,12 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
          w["master_centre_ray_az_el_error_mrad"][1].get<double>(), 0.0, 0.1);
   report("slave boresight rms error (mrad)", w["slave_boresight_error_mrad"]["rms"].get<double>(),
          0.0, 0.1);
+  // The slave's pan zero in ENU trades with its camera yaw (they turn the boresight alike): the
+  // camera-yaw prior sets the split, and the report says so.
+  std::printf("set by their priors: %s\n", sigma["set_by_prior"].dump().c_str());
+  EXPECT_NE(
+      std::find(sigma["set_by_prior"].begin(), sigma["set_by_prior"].end(), "slave camera yaw"),
+      sigma["set_by_prior"].end());
   // What the landmarks do give: the pointing in ENU (the in-process session is deterministic).
   for (int i = 0; i < 2; ++i) {
     EXPECT_LT(std::abs(w["master_centre_ray_az_el_error_mrad"][i].get<double>()), 0.1) << i;
