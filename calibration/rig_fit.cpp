@@ -470,14 +470,17 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
     const double* data;
     int ambient;
     std::string name;
+    bool rotation;  // a quaternion: its tangent columns are rotations about x, y, z
   };
-  std::vector<Block> rig = {{s.intr, kIntrinsics, "master camera"},
-                            {s.master_off, kOffsets, "master"},
-                            {s.slave_off, kOffsets, "slave"},
-                            {s.slave_q, 4, "slave base rotation"},
-                            {s.slave_t, 3, "slave base position"}};
-  if (surveyed) rig.push_back({s.world_q, 4, "ENU rotation"});
-  if (problem.HasParameterBlock(s.plane_w)) rig.push_back({s.plane_w, 3, "calibration plane"});
+  std::vector<Block> rig = {{s.intr, kIntrinsics, "master camera", false},
+                            {s.master_off, kOffsets, "master", false},
+                            {s.slave_off, kOffsets, "slave", false},
+                            {s.slave_q, 4, "slave base rotation", true},
+                            {s.slave_t, 3, "slave base position", false}};
+  if (surveyed) rig.push_back({s.world_q, 4, "ENU rotation", true});
+  if (problem.HasParameterBlock(s.plane_w)) {
+    rig.push_back({s.plane_w, 3, "calibration plane", false});
+  }
   // Columns: the rig blocks (dense), then every point (3 each).
   ceres::Problem::EvaluateOptions eo;
   std::vector<int> offset;            // tangent column of each rig block
@@ -498,8 +501,7 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
     for (int j = 0; j < t; ++j) {
       int row = 0;
       l.col(j).cwiseAbs().maxCoeff(&row);
-      names.push_back(b.ambient == 4 && b.name != "master camera" ? b.name + " " + "xyz"[j]
-                                                                  : coords[row]);
+      names.push_back(b.rotation ? b.name + " " + "xyz"[j] : coords[static_cast<size_t>(row)]);
     }
     offset.push_back(dense);
     lift.emplace_back(l);
@@ -507,12 +509,17 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
   }
   std::vector<double*> all;
   problem.GetParameterBlocks(&all);
-  std::map<const double*, int> point_of;  // first column of each point
+  int points = 0;  // every other block is a point (3 coordinates), in columns after the rig's
   for (double* b : all) {
     if (std::find(eo.parameter_blocks.begin(), eo.parameter_blocks.end(), b) !=
         eo.parameter_blocks.end())
       continue;
-    point_of[b] = static_cast<int>(point_of.size());
+    if (problem.ParameterBlockTangentSize(b) != 3) {
+      out.error = "an unexpected parameter block of size " +
+                  std::to_string(problem.ParameterBlockTangentSize(b));
+      return out;
+    }
+    ++points;
     eo.parameter_blocks.push_back(b);
   }
   double cost = 0.0;
@@ -521,7 +528,6 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
     out.error = "the residuals could not be evaluated at the solution";
     return out;
   }
-  const int points = static_cast<int>(point_of.size());
   Eigen::MatrixXd a = Eigen::MatrixXd::Zero(dense, dense);
   std::vector<Eigen::MatrixXd> b(static_cast<size_t>(points), Eigen::MatrixXd::Zero(dense, 3));
   std::vector<Eigen::Matrix3d> c(static_cast<size_t>(points), Eigen::Matrix3d::Zero());
