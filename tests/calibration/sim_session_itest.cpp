@@ -124,7 +124,9 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
     if (sigma_value > 0) std::snprintf(sd, sizeof sd, "%.4f", sigma_value);
     std::printf("%-40s %10.4f  1-sigma %-8s goal %-7g %s\n", what, value, sd, goal,
                 std::abs(value) <= goal ? "met" : "NOT MET");
-    if (sigma_value > 0) EXPECT_LE(std::abs(value), 3.0 * sigma_value) << what;
+    if (sigma_value > 0) {
+      EXPECT_LE(std::abs(value), 3.0 * sigma_value) << what;
+    }
   };
   const double fx_true = t["master_focal_px"]["true"].get<double>();
   report("master fx error (fraction)", t["master_focal_px"]["error_fraction_fx"].get<double>(),
