@@ -12,6 +12,7 @@
 
 #ifdef PTZ_CALIB_HAVE_HARDWARE  // the daemon's hardware back-end (and its truth scoring) is built
 
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -168,6 +169,35 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
   EXPECT_LE(selected_held_out, budget);
   EXPECT_GE(rig_held_out, 0.0);
   EXPECT_LE(rig_held_out, budget);
+  // The fit's 1-sigmas (report.json rig_model_sigma) cover its errors against the truth: the
+  // report claims no more certainty than the session has (docs/calibration.md, "What the data
+  // determine"; on these five-node pairs they are 0.1 % on fx and 1-2 mrad on the master zeros).
+  {
+    const json& sigma = fit["rig_model_sigma"];
+    ASSERT_FALSE(sigma.contains("error")) << sigma.dump();
+    const struct {
+      const char* what;
+      double error, sigma;
+    } checks[] = {
+        {"master fx (px)",
+         truth["master_focal_px"]["fitted_fx"].get<double>() -
+             truth["master_focal_px"]["true"].get<double>(),
+         sigma["master_camera"]["fx"].get<double>()},
+        {"master tilt zero (mrad)",
+         truth["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(),
+         sigma["master"]["tilt_zero_mrad"].get<double>()},
+        {"master heading (mrad)", truth["world_frame"]["master_pan_zero_error_mrad"].get<double>(),
+         sigma["world_rotation_mrad"][2].get<double>()},
+        {"slave tilt zero (mrad)",
+         truth["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(),
+         sigma["slave"]["tilt_zero_mrad"].get<double>()},
+    };
+    for (const auto& c : checks) {
+      std::printf("%-24s error %8.3f  1-sigma %7.3f\n", c.what, c.error, c.sigma);
+      EXPECT_GT(c.sigma, 0.0) << c.what;
+      EXPECT_LE(std::abs(c.error), 3.0 * c.sigma) << c.what;
+    }
+  }
   // Master focal length: the issue's 0.2 % (+0.05 to +0.14 % in loaded runs; docs/calibration.md).
   EXPECT_LE(std::abs(truth["master_focal_px"]["error_fraction_fx"].get<double>()), 0.002);
   EXPECT_LE(std::abs(truth["master_focal_px"]["error_fraction_fy"].get<double>()), 0.002);
