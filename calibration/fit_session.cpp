@@ -331,6 +331,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   sel.slave_half_fov_rad = 0.5 * std::min(n.slave_width, n.slave_height) / fpx;
   sel.evaluate_with_range = depth;
 
+  rig.parameter_sigmas = true;  // report.json rig_model_sigma (the fit on all pairs only)
   PointingCalibration cal = calibrate_pointing(data, lut, rig, sel);
   bool any = false;
   std::string errors;

@@ -401,13 +401,14 @@ PointingCalibration calibrate_pointing(std::span<const Correspondence> data,
   const std::vector<int> point_folds = folds_by_point(data, node_folds);
 
   // The RigModel on all data first: with evaluate_with_range it measures every point's range.
+  // Its sigmas when the caller asks (rig_options.parameter_sigmas); the folds' fits never.
+  RigFitOptions fold_options = rig_options;
+  fold_options.parameter_sigmas = false;
   auto rm_fit = [&](std::span<const Correspondence> d) {
-    RigFitResult r = fit_rig_model(d, rig_options);
+    RigFitResult r = fit_rig_model(d, fold_options);
     return static_cast<FitResult<core::RigModel>>(r);
   };
-  RigFitOptions full_options = rig_options;
-  full_options.parameter_sigmas = true;
-  RigFitResult rm_full_result = fit_rig_model(data, full_options);
+  RigFitResult rm_full_result = fit_rig_model(data, rig_options);
   rep.rig_sigmas = rm_full_result.sigmas;
   const auto rm_full = static_cast<FitResult<core::RigModel>>(std::move(rm_full_result));
   std::vector<double> ranges;

@@ -164,7 +164,8 @@ struct RigFitOptions {
   // bases rotated by the fitted rotation); without, in the master base frame.
   std::vector<SurveyedPoint> surveyed_points;
   double survey_sigma_m = 0.005;
-  // Also compute RigFitResult::sigmas (one sparse QR of the Jacobian at the solution).
+  // Also compute RigFitResult::sigmas (after the solve, not counted in fit_ms; calibrate_pointing
+  // computes them for its fit on all data only).
   bool parameter_sigmas = false;
   void check() const;
 };
@@ -261,7 +262,8 @@ struct CalibrationReport {
   double budget_rad = 0.0;
   int correspondences = 0;
   std::string reason;                            // why this model
-  std::optional<RigParameterSigmas> rig_sigmas;  // of the RigModel fitted on all data
+  // Of the RigModel fitted on all data, with RigFitOptions::parameter_sigmas.
+  std::optional<RigParameterSigmas> rig_sigmas;
 };
 
 struct PointingCalibration {

@@ -483,16 +483,20 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
   }
   // Columns: the rig blocks (dense), then every point (3 each).
   ceres::Problem::EvaluateOptions eo;
-  std::vector<int> offset;            // tangent column of each rig block
-  std::vector<Eigen::MatrixXd> lift;  // ambient x tangent (Plus' Jacobian)
-  std::vector<std::string> names;     // per dense column
+  std::vector<int> offset;  // tangent column of each rig block
+  // Reported coordinates from tangent columns: Plus' Jacobian (ambient x tangent); rotations:
+  // 2 I, as Ceres' quaternion tangent vector is half the rotation angle (about x, y, z).
+  std::vector<Eigen::MatrixXd> lift;
+  std::vector<std::string> names;  // per dense column
   int dense = 0;
   for (const Block& b : rig) {
     double* d = const_cast<double*>(b.data);
     eo.parameter_blocks.push_back(d);
     const int t = problem.ParameterBlockTangentSize(d);
     Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> l(b.ambient, t);
-    if (const ceres::Manifold* m = problem.GetManifold(d)) {
+    if (b.rotation) {
+      l = 2.0 * Eigen::MatrixXd::Identity(t, t);
+    } else if (const ceres::Manifold* m = problem.GetManifold(d)) {
       m->PlusJacobian(d, l.data());
     } else {
       l.setIdentity();
@@ -606,7 +610,7 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
       if (rig[i].data == data) return i;
     return rig.size();
   };
-  // Covariance of two rig blocks in their ambient coordinates.
+  // Covariance of two rig blocks in their reported coordinates (rotations: angles, rad).
   auto block = [&](const double* x, const double* y) {
     const size_t i = index_of(x), j = index_of(y);
     const Eigen::MatrixXd& li = lift[i];
@@ -614,19 +618,11 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
     return Matrix(li * tangent_cov.block(offset[i], offset[j], li.cols(), lj.cols()) *
                   lj.transpose() * (scale * scale));
   };
-  // Left-multiplied rotation angles from quaternion coordinates: theta = 2 J^T dq (J = Plus'
-  // Jacobian, orthonormal columns; Ceres' tangent vector is half the rotation angle).
-  auto rotation_from_quaternion = [](const double* q) {
-    Matrix j(4, 3);
-    ceres::EigenQuaternionManifold().PlusJacobian(q, j.data());
-    return Matrix(2.0 * j.transpose());
-  };
   const Matrix intr = block(s.intr, s.intr);
   const Matrix moff = block(s.master_off, s.master_off);
   const Matrix soff = block(s.slave_off, s.slave_off);
   const Matrix st = block(s.slave_t, s.slave_t);
-  const Matrix rs = rotation_from_quaternion(s.slave_q);
-  const Matrix sq = rs * block(s.slave_q, s.slave_q) * rs.transpose();
+  const Matrix sq = block(s.slave_q, s.slave_q);
   const Matrix intr_moff = block(s.intr, s.master_off);
   auto sd = [](const Matrix& c, int i) { return std::sqrt(std::max(c(i, i), 0.0)); };
   auto corr = [](double cov, double sa, double sb) {
@@ -696,13 +692,12 @@ RigParameterSigmas parameter_sigmas(const FitProblem& fp, FitState s) {
   out.corr_cx_master_camera_yaw =
       corr(intr_moff(kCx, core::kCameraYaw), sd(intr, kCx), sd(moff, core::kCameraYaw));
   if (surveyed) {
-    const Matrix rw = rotation_from_quaternion(s.world_q);
-    const Matrix wq = rw * block(s.world_q, s.world_q) * rw.transpose();
-    const Matrix moff_wq = block(s.master_off, s.world_q) * rw.transpose();
+    const Matrix wq = block(s.world_q, s.world_q);
+    const Matrix moff_wq = block(s.master_off, s.world_q);
     out.world_rotation_rad = {sd(wq, 0), sd(wq, 1), sd(wq, 2)};
     // ENU from the slave base = (ENU from the fit's frame) x (fit's frame from the slave base):
     // for the small rotations between the two frames their z angles add.
-    const Matrix sq_wq = rs * block(s.slave_q, s.world_q) * rw.transpose();
+    const Matrix sq_wq = block(s.slave_q, s.world_q);
     out.slave_heading_rad = std::sqrt(std::max(wq(2, 2) + sq(2, 2) + 2.0 * sq_wq(2, 2), 0.0));
     out.corr_master_camera_yaw_heading =
         corr(moff_wq(core::kCameraYaw, 2), sd(moff, core::kCameraYaw), sd(wq, 2));
@@ -900,7 +895,6 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
           .normalized()
           .toRotationMatrix();
   result.world_from_fit = world_from_fit;
-  if (o.parameter_sigmas) result.sigmas = parameter_sigmas(fp, best);
   const std::vector<size_t>& block_of = fp.block_of;
   const std::vector<char>& usable = fp.usable;
 
@@ -971,6 +965,7 @@ RigFitResult fit_rig_model(std::span<const Correspondence> data, const RigFitOpt
   result.map = std::make_shared<core::RigModel>(rig, camera, plane, em);
   result.fit_ms =
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  if (o.parameter_sigmas) result.sigmas = parameter_sigmas(fp, best);  // not in fit_ms
   return result;
 }
 
