@@ -119,37 +119,91 @@ IntrinsicsFile read_intrinsics_yaml(const std::string& path) {
   } catch (const cv::Exception& e) {
     throw SessionError(path + ": not OpenCV FileStorage: " + e.what());
   }
+  // Each key read on its own: OpenCV's own errors for a damaged node name neither file nor key.
+  auto node = [&](const char* key) {
+    cv::FileNode n;
+    try {
+      n = fs[key];
+    } catch (const cv::Exception& e) {
+      throw SessionError(path + ": " + key + ": not readable (" + e.err + ")");
+    }
+    if (n.empty()) throw SessionError(path + ": " + key + ": missing");
+    return n;
+  };
+  auto matrix = [&](const char* key) {
+    cv::Mat m;
+    try {
+      node(key) >> m;
+    } catch (const cv::Exception& e) {
+      throw SessionError(path + ": " + key + ": not a matrix (" + e.err + ")");
+    }
+    if (m.empty() || m.channels() != 1) throw SessionError(path + ": " + key + ": not a matrix");
+    m.convertTo(m, CV_64F);
+    for (int i = 0; i < static_cast<int>(m.total()); ++i) {
+      if (!std::isfinite(m.at<double>(i))) {
+        throw SessionError(path + ": " + key + "[" + std::to_string(i) + "]: not finite");
+      }
+    }
+    return m;
+  };
+  auto size = [&](const char* key) {
+    const cv::FileNode n = node(key);
+    if (!n.isInt() || static_cast<int>(n) <= 0) {
+      throw SessionError(path + ": " + key + ": not a positive integer");
+    }
+    return static_cast<int>(n);
+  };
   IntrinsicsFile f;
-  cv::Mat k, d;
-  for (const char* key :
-       {"camera_matrix", "distortion_coefficients", "image_width", "image_height"}) {
-    if (fs[key].empty()) throw SessionError(path + ": " + key + ": missing");
-  }
-  fs["camera_matrix"] >> k;
-  fs["distortion_coefficients"] >> d;
-  fs["image_width"] >> f.width;
-  fs["image_height"] >> f.height;
+  const cv::Mat k = matrix("camera_matrix");
+  const cv::Mat d = matrix("distortion_coefficients");
+  f.width = size("image_width");
+  f.height = size("image_height");
   if (k.rows != 3 || k.cols != 3) throw SessionError(path + ": camera_matrix: not 3x3");
-  k.convertTo(k, CV_64F);
-  d.convertTo(d, CV_64F);
+  if (f.width > 100000 || f.height > 100000) {
+    throw SessionError(path + ": image_width/image_height: beyond 100000 px");
+  }
+  // [fx s cx; 0 fy cy; 0 0 1] in the plausible ranges of every calibration document
+  // (calibration/json_reader.hpp): damage that leaves numbers is refused, not read.
+  if (k.at<double>(1, 0) != 0 || k.at<double>(2, 0) != 0 || k.at<double>(2, 1) != 0 ||
+      k.at<double>(2, 2) != 1) {
+    throw SessionError(path + ": camera_matrix: not [fx s cx; 0 fy cy; 0 0 1]");
+  }
   f.pinhole = {k.at<double>(0, 0), k.at<double>(1, 1), k.at<double>(0, 2), k.at<double>(1, 2),
                k.at<double>(0, 1)};
+  const core::Pinhole& ph = f.pinhole;
+  if (!(ph.fx > 0 && ph.fx <= 1e7 && ph.fy > 0 && ph.fy <= 1e7)) {
+    throw SessionError(path + ": camera_matrix: focal lengths outside (0, 1e7] px");
+  }
+  if (!(ph.cx >= -f.width && ph.cx <= 2.0 * f.width && ph.cy >= -f.height &&
+        ph.cy <= 2.0 * f.height)) {
+    throw SessionError(path +
+                       ": camera_matrix: principal point beyond one image size of the image");
+  }
+  if (!(std::abs(ph.skew) <= 1e7)) throw SessionError(path + ": camera_matrix: skew beyond 1e7 px");
+  // OpenCV's models have 4, 5, 8, 12 or 14 coefficients; ours reads the first five.
+  if (d.total() < 4) {
+    throw SessionError(path + ": distortion_coefficients: fewer than 4 values (k1 k2 p1 p2)");
+  }
+  for (int i = 0; i < static_cast<int>(d.total()); ++i) {
+    if (!(std::abs(d.at<double>(i)) <= 1e3)) {
+      throw SessionError(path + ": distortion_coefficients[" + std::to_string(i) +
+                         "]: beyond +-1000");
+    }
+  }
   auto at = [&](int i) { return i < static_cast<int>(d.total()) ? d.at<double>(i) : 0.0; };
   f.distortion.k1 = at(0), f.distortion.k2 = at(1), f.distortion.p1 = at(2);
   f.distortion.p2 = at(3), f.distortion.k3 = at(4);
-  if (!fs["std_deviations_intrinsics"].empty()) {
-    cv::Mat s;
-    fs["std_deviations_intrinsics"] >> s;
-    s.convertTo(s, CV_64F);
+  if (fs.root().isMap() && !fs["std_deviations_intrinsics"].empty()) {
+    const cv::Mat s = matrix("std_deviations_intrinsics");
     if (s.total() < 4) {
       throw SessionError(path + ": std_deviations_intrinsics: fewer than 4 values (fx fy cx cy)");
     }
     std::array<double, 9> sigma{};
     for (int i = 0; i < 9; ++i) {
       sigma[static_cast<size_t>(i)] = i < static_cast<int>(s.total()) ? s.at<double>(i) : 0.0;
-      if (!std::isfinite(sigma[static_cast<size_t>(i)]) || sigma[static_cast<size_t>(i)] < 0) {
+      if (!(sigma[static_cast<size_t>(i)] >= 0 && sigma[static_cast<size_t>(i)] <= 1e7)) {
         throw SessionError(path + ": std_deviations_intrinsics[" + std::to_string(i) +
-                           "]: not a finite value >= 0");
+                           "]: not a finite value in [0, 1e7]");
       }
     }
     f.sigma = sigma;

@@ -2,12 +2,15 @@
 
 #include <cmath>
 #include <exception>
+#include <sstream>
 
 #include "calibration/session_common.hpp"
 
 namespace ptz::calibration {
 
 using nlohmann::json;
+
+constexpr double kPi = 3.14159265358979323846;
 
 void JsonReader::fail(const std::string& key_path, const std::string& what) const {
   throw SessionError(where_ + ": " + (key_path.empty() ? "" : key_path + ": ") + what);
@@ -34,6 +37,17 @@ double JsonReader::num(const json& j, const std::string& key, const std::string&
   const json& v = at(j, key, path);
   if (!finite_number(v)) fail(path + key, "not a number");
   return v.get<double>();
+}
+
+double JsonReader::num_in(const json& j, const std::string& key, const std::string& path, double lo,
+                          double hi) const {
+  const double v = num(j, key, path);
+  if (!(v >= lo && v <= hi)) {
+    std::ostringstream why;
+    why << v << " is outside [" << lo << ", " << hi << "]";
+    fail(path + key, why.str());
+  }
+  return v;
 }
 
 int JsonReader::integer(const json& j, const std::string& key, const std::string& path) const {
@@ -80,25 +94,62 @@ Eigen::Vector3d JsonReader::vec3(const json& j, const std::string& key,
 core::JointAngles JsonReader::joints(const json& j, const std::string& key,
                                      const std::string& path) const {
   const json& v = at(j, key, path);
-  return {num(v, "pan_rad", path + key + "."), num(v, "tilt_rad", path + key + ".")};
+  return {num_in(v, "pan_rad", path + key + ".", -kMaxPanRad, kMaxPanRad),
+          num_in(v, "tilt_rad", path + key + ".", -kPi, kPi)};
 }
 
 Correspondence JsonReader::correspondence(const json& j, const std::string& path) const {
+  auto pixel = [&](const char* key) {
+    const Eigen::Vector2d v = vec2(j, key, path);
+    if (!(v.cwiseAbs().maxCoeff() <= kMaxPixel)) {
+      fail(path + key, "beyond +-" + std::to_string(static_cast<int>(kMaxPixel)) + " px");
+    }
+    return v;
+  };
   Correspondence c;
   c.master = joints(j, "master", path);
-  c.master_pixel = vec2(j, "master_pixel", path);
+  c.master_pixel = pixel("master_pixel");
   c.slave = joints(j, "slave", path);
-  c.slave_offset_px = vec2(j, "slave_offset_px", path);
+  c.slave_offset_px = pixel("slave_offset_px");
   return c;
+}
+
+core::Pinhole JsonReader::pinhole(const json& size_j, const json& pinhole_j,
+                                  const std::string& size_path, const std::string& pinhole_path,
+                                  int* width, int* height) const {
+  auto size = [&](const char* key) {
+    const int v = integer(size_j, key, size_path);
+    if (v < 1 || v > 100000) fail(size_path + key, std::to_string(v) + " is outside [1, 100000]");
+    return v;
+  };
+  *width = size("width");
+  *height = size("height");
+  const double w = *width, h = *height;
+  core::Pinhole p;
+  p.fx = num_in(pinhole_j, "fx", pinhole_path, 1e-6, 1e7);
+  p.fy = num_in(pinhole_j, "fy", pinhole_path, 1e-6, 1e7);
+  p.cx = num_in(pinhole_j, "cx", pinhole_path, -w, 2 * w);
+  p.cy = num_in(pinhole_j, "cy", pinhole_path, -h, 2 * h);
+  if (pinhole_j.is_object() && pinhole_j.contains("skew")) {
+    p.skew = num_in(pinhole_j, "skew", pinhole_path, -1e7, 1e7);
+  }
+  return p;
+}
+
+double JsonReader::coefficient(const json& j, const std::string& key, const std::string& path,
+                               bool optional) const {
+  if (optional && !(j.is_object() && j.contains(key))) return 0.0;
+  return num_in(j, key, path, -kMaxDistortion, kMaxDistortion);
 }
 
 core::LutGrid JsonReader::grid(const json& j, const std::string& path) const {
   core::LutGrid g;
-  g.pan_min_rad = num(j, "pan_min_rad", path);
-  g.pan_step_rad = num(j, "pan_step_rad", path);
+  // Master encoder angles: the same bounds as joints().
+  g.pan_min_rad = num_in(j, "pan_min_rad", path, -kMaxPanRad, kMaxPanRad);
+  g.pan_step_rad = num_in(j, "pan_step_rad", path, 0.0, 2 * kPi);
   g.pan_count = integer(j, "pan_count", path);
-  g.tilt_min_rad = num(j, "tilt_min_rad", path);
-  g.tilt_step_rad = num(j, "tilt_step_rad", path);
+  g.tilt_min_rad = num_in(j, "tilt_min_rad", path, -kPi, kPi);
+  g.tilt_step_rad = num_in(j, "tilt_step_rad", path, 0.0, 2 * kPi);
   g.tilt_count = integer(j, "tilt_count", path);
   try {
     g.check();

@@ -168,27 +168,29 @@ RigNominal RigNominal::from_json(const nlohmann::json& j, const std::string& whe
                     core::BrownConrady* distortion) {
     const std::string at = std::string("rig.") + key + ".";
     const nlohmann::json& c = rd.at(j, key, "rig.");
-    *width = rd.integer(c, "width", at);
-    *height = rd.integer(c, "height", at);
-    const nlohmann::json& p = rd.at(c, "pinhole", at);
-    const std::string pp = at + "pinhole.";
-    *pinhole = {rd.num(p, "fx", pp), rd.num(p, "fy", pp), rd.num(p, "cx", pp), rd.num(p, "cy", pp),
-                rd.num_or(p, "skew", pp, 0.0)};
+    *pinhole = rd.pinhole(c, rd.at(c, "pinhole", at), at, at + "pinhole.", width, height);
     const nlohmann::json& d = rd.at(c, "distortion", at);
     const std::string pd = at + "distortion.";
-    distortion->k1 = rd.num_or(d, "k1", pd, 0.0);
-    distortion->k2 = rd.num_or(d, "k2", pd, 0.0);
-    distortion->k3 = rd.num_or(d, "k3", pd, 0.0);
-    distortion->p1 = rd.num_or(d, "p1", pd, 0.0);
-    distortion->p2 = rd.num_or(d, "p2", pd, 0.0);
+    distortion->k1 = rd.coefficient(d, "k1", pd, true);
+    distortion->k2 = rd.coefficient(d, "k2", pd, true);
+    distortion->k3 = rd.coefficient(d, "k3", pd, true);
+    distortion->p1 = rd.coefficient(d, "p1", pd, true);
+    distortion->p2 = rd.coefficient(d, "p2", pd, true);
   };
   camera("master_camera", &n.master_width, &n.master_height, &n.master_pinhole,
          &n.master_distortion);
   camera("slave_camera", &n.slave_width, &n.slave_height, &n.slave_pinhole, &n.slave_distortion);
   n.slave_zoom = rd.num_or(rd.at(j, "slave_camera", "rig."), "zoom", "rig.slave_camera.", 0.0);
   n.slave_base_m = rd.vec3(j, "slave_base_m", "rig.");
+  if (!(n.slave_base_m.cwiseAbs().maxCoeff() <= 1e5)) {
+    rd.fail("rig.slave_base_m", "more than 100 km from the master");
+  }
   n.master_height_above_ground_m = rd.num_or(j, "master_height_above_ground_m", "rig.", 0.0);
+  if (!(std::abs(n.master_height_above_ground_m) <= 1e4)) {
+    rd.fail("rig.master_height_above_ground_m", "beyond +-10 km");
+  }
   n.default_range_m = rd.num_or(j, "default_range_m", "rig.", 300.0);
+  if (!(n.default_range_m <= 1e7)) rd.fail("rig.default_range_m", "beyond 1e7 m");
   try {
     n.check();
   } catch (const SessionError& e) {
@@ -804,10 +806,17 @@ PairsFile read_pairs_file(const std::string& path) {
     PairRecord r;
     r.c = rd.correspondence(p, at);
     r.node = rd.integer_or(p, "node", at, 0);
+    if (r.node < 0 || r.node >= f.grid.node_count()) {
+      rd.fail(at + "node", std::to_string(r.node) + " is not a node of the grid (0.." +
+                               std::to_string(f.grid.node_count() - 1) + ")");
+    }
     r.c.zoom = rd.num_or(p, "zoom", at, 0.0);
     r.c.quality = rd.num_or(p, "quality", at, 1.0);
+    if (!(r.c.quality > 0.0 && r.c.quality <= 1.0)) rd.fail(at + "quality", "not in (0, 1]");
     r.c.point_id = rd.integer_or(p, "point_id", at, -1);
+    if (r.c.point_id < -1) rd.fail(at + "point_id", "below -1");
     r.iterations = rd.integer_or(p, "iterations", at, 0);
+    if (r.iterations < 0) rd.fail(at + "iterations", "negative");
     const std::string warp = rd.string_or(p, "warp", at, "rotation");
     if (warp != "rotation" && warp != "ground_plane")
       rd.fail(at + "warp", "'" + warp + "' is not rotation or ground_plane");
@@ -817,7 +826,11 @@ PairsFile read_pairs_file(const std::string& path) {
       rd.fail(at + "picked", "'" + picked + "' is not detector or operator");
     r.operator_added = picked == "operator";
     r.first_offset_px = rd.num_or(p, "first_offset_px", at, 0.0);
+    if (!(r.first_offset_px >= 0.0 && r.first_offset_px <= JsonReader::kMaxPixel)) {
+      rd.fail(at + "first_offset_px", "not in [0, 1e6] px");
+    }
     r.seconds = rd.num_or(p, "seconds", at, 0.0);
+    if (!(r.seconds >= 0.0)) rd.fail(at + "seconds", "negative");
     f.pairs.push_back(r);
   }
   if (doc.contains("landmarks")) {
@@ -827,6 +840,7 @@ PairsFile read_pairs_file(const std::string& path) {
       const std::string at = "landmarks[" + std::to_string(k) + "].";
       LandmarkSighting s;
       s.enu_m = rd.vec3(l, "enu_m", at);
+      if (!(s.enu_m.cwiseAbs().maxCoeff() <= 1e6)) rd.fail(at + "enu_m", "beyond 1000 km");
       s.master = rd.joints(l, "master", at);
       s.pixel = rd.vec2(l, "master_pixel", at);
       if (l.contains("slave")) s.slave = rd.joints(l, "slave", at);

@@ -2,6 +2,7 @@
 
 #include <Eigen/Geometry>
 #include <algorithm>
+#include <cmath>
 #include <sstream>
 #include <stdexcept>
 
@@ -96,6 +97,10 @@ json stats_json(const ResidualStats& s) {
 
 // ---- reading, with errors naming the key path
 
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kMaxBaseOffsetM = 1e5;  // a gimbal base 100 km from the rig's origin
+constexpr double kMaxRangeM = 1e7;
+
 struct Reader : JsonReader {
   using JsonReader::JsonReader;
   std::vector<Eigen::Matrix3d> nodes(const json& j, const std::string& p, int count) const {
@@ -111,6 +116,10 @@ struct Reader : JsonReader {
       for (int e = 0; e < 9; ++e) {
         const json& v = a[k][static_cast<size_t>(e)];
         if (!v.is_number()) fail(p + "nodes[" + std::to_string(k) + "]", "not 9 numbers");
+        // Pixels to radians or unit directions: elements are far below 1e6 (h33 = 1 or |H| = 1).
+        if (!(std::abs(v.get<double>()) <= 1e6)) {
+          fail(p + "nodes[" + std::to_string(k) + "]", "an element beyond 1e6");
+        }
         out[k](e / 3, e % 3) = v.get<double>();
       }
     }
@@ -119,35 +128,31 @@ struct Reader : JsonReader {
   core::LutErrorModel lut_error(const json& j, const std::string& p) const {
     const json& e = at(j, "error", p);
     core::LutErrorModel m;
-    m.on_plane_rms_rad = num(e, "on_plane_rms_rad", p + "error.");
-    m.baseline_m = num(e, "baseline_m", p + "error.");
-    m.plane_range_m = num(e, "plane_range_m", p + "error.");
+    m.on_plane_rms_rad = num_in(e, "on_plane_rms_rad", p + "error.", 0.0, kPi);
+    m.baseline_m = num_in(e, "baseline_m", p + "error.", 0.0, kMaxBaseOffsetM);
+    m.plane_range_m = num_in(e, "plane_range_m", p + "error.", 0.0, kMaxRangeM);
     return m;
   }
   std::shared_ptr<const core::CameraModel> camera(const json& j, const std::string& p) const {
-    core::Pinhole ph;
-    ph.fx = num(j, "fx", p);
-    ph.fy = num(j, "fy", p);
-    ph.cx = num(j, "cx", p);
-    ph.cy = num(j, "cy", p);
-    ph.skew = num(j, "skew", p);
-    const int w = integer(j, "width", p), h = integer(j, "height", p);
+    int w = 0, h = 0;
+    at(j, "skew", p);  // required here (optional in pairs.json)
+    const core::Pinhole ph = pinhole(j, j, p, p, &w, &h);
     const json& model = at(j, "model", p);
     if (model == "brown_conrady") {
       core::BrownConrady d;
-      d.k1 = num(j, "k1", p);
-      d.k2 = num(j, "k2", p);
-      d.k3 = num(j, "k3", p);
-      d.p1 = num(j, "p1", p);
-      d.p2 = num(j, "p2", p);
+      d.k1 = coefficient(j, "k1", p, false);
+      d.k2 = coefficient(j, "k2", p, false);
+      d.k3 = coefficient(j, "k3", p, false);
+      d.p1 = coefficient(j, "p1", p, false);
+      d.p2 = coefficient(j, "p2", p, false);
       return std::make_shared<core::BrownConradyCamera>(w, h, ph, d);
     }
     if (model == "kannala_brandt") {
       core::KannalaBrandt d;
-      d.k1 = num(j, "k1", p);
-      d.k2 = num(j, "k2", p);
-      d.k3 = num(j, "k3", p);
-      d.k4 = num(j, "k4", p);
+      d.k1 = coefficient(j, "k1", p, false);
+      d.k2 = coefficient(j, "k2", p, false);
+      d.k3 = coefficient(j, "k3", p, false);
+      d.k4 = coefficient(j, "k4", p, false);
       return std::make_shared<core::KannalaBrandtCamera>(w, h, ph, d);
     }
     fail(p + "model", "unknown camera model (brown_conrady | kannala_brandt)");
@@ -158,31 +163,45 @@ struct Reader : JsonReader {
     if (!q.is_array() || q.size() != 4 ||
         !std::all_of(q.begin(), q.end(), [](const json& v) { return v.is_number(); }))
       fail(p + "world_from_base.quaternion_wxyz", "not 4 numbers");
+    const Eigen::Quaterniond quat(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
+                                  q[3].get<double>());
+    // Written as a unit quaternion: another norm is a damaged file, not a rotation.
+    if (!(std::abs(quat.norm() - 1.0) <= 1e-6)) {
+      fail(p + "world_from_base.quaternion_wxyz", "not a unit quaternion");
+    }
     Eigen::Isometry3d pose = Eigen::Isometry3d::Identity();
-    pose.linear() = Eigen::Quaterniond(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
-                                       q[3].get<double>())
-                        .normalized()
-                        .toRotationMatrix();
+    pose.linear() = quat.normalized().toRotationMatrix();
     pose.translation() = vec3(wb, "translation_m", p + "world_from_base.");
+    if (!(pose.translation().cwiseAbs().maxCoeff() <= kMaxBaseOffsetM)) {
+      fail(p + "world_from_base.translation_m", "farther than 100 km from the rig's origin");
+    }
     const json& o = at(j, "offsets", p);
     const std::string po = p + "offsets.";
+    // Mounting offsets are small angles and centimetres; an angle beyond pi or a camera 10 m
+    // from its axes is damage.
+    auto angle = [&](const char* key) { return num_in(o, key, po, -kPi, kPi); };
     core::GimbalOffsets off;
-    off.pan_zero_rad = num(o, "pan_zero_rad", po);
-    off.tilt_zero_rad = num(o, "tilt_zero_rad", po);
-    off.pan_axis_tilt_x_rad = num(o, "pan_axis_tilt_x_rad", po);
-    off.pan_axis_tilt_y_rad = num(o, "pan_axis_tilt_y_rad", po);
-    off.tilt_axis_skew_rad = num(o, "tilt_axis_skew_rad", po);
+    off.pan_zero_rad = angle("pan_zero_rad");
+    off.tilt_zero_rad = angle("tilt_zero_rad");
+    off.pan_axis_tilt_x_rad = angle("pan_axis_tilt_x_rad");
+    off.pan_axis_tilt_y_rad = angle("pan_axis_tilt_y_rad");
+    off.tilt_axis_skew_rad = angle("tilt_axis_skew_rad");
     off.camera_offset_m = vec3(o, "camera_offset_m", po);
-    off.camera_roll_rad = num(o, "camera_roll_rad", po);
-    off.camera_pitch_rad = num(o, "camera_pitch_rad", po);
-    off.camera_yaw_rad = num(o, "camera_yaw_rad", po);
+    if (!(off.camera_offset_m.cwiseAbs().maxCoeff() <= 10.0)) {
+      fail(po + "camera_offset_m", "more than 10 m from the gimbal's axes");
+    }
+    off.camera_roll_rad = angle("camera_roll_rad");
+    off.camera_pitch_rad = angle("camera_pitch_rad");
+    off.camera_yaw_rad = angle("camera_yaw_rad");
     const json& l = at(j, "limits", p);
     const std::string pl = p + "limits.";
     core::JointLimits lim;
     lim.pan_min_rad = num(l, "pan_min_rad", pl);
     lim.pan_max_rad = num(l, "pan_max_rad", pl);
-    lim.tilt_min_rad = num(l, "tilt_min_rad", pl);
-    lim.tilt_max_rad = num(l, "tilt_max_rad", pl);
+    lim.tilt_min_rad = num_in(l, "tilt_min_rad", pl, -kPi, kPi);
+    lim.tilt_max_rad = num_in(l, "tilt_max_rad", pl, -kPi, kPi);
+    if (!(lim.pan_min_rad < lim.pan_max_rad)) fail(pl + "pan_max_rad", "not above pan_min_rad");
+    if (!(lim.tilt_min_rad < lim.tilt_max_rad)) fail(pl + "tilt_max_rad", "not above tilt_min_rad");
     const json& cont = at(l, "pan_continuous", pl);
     if (!cont.is_boolean()) fail(pl + "pan_continuous", "not a boolean");
     lim.pan_continuous = cont.get<bool>();
@@ -267,6 +286,51 @@ void save_pointing_calibration(const PointingCalibration& cal, const std::string
   write_json_atomic(path, calibration_to_json(cal));
 }
 
+namespace {
+
+// One model of the "models" object; core's constructors throw std::invalid_argument.
+std::shared_ptr<const core::PointingMap> build_model(const Reader& rd, core::PointingModelKind kind,
+                                                     const json& m, const std::string& p) {
+  switch (kind) {
+    case core::PointingModelKind::kHomographyLut: {
+      const core::LutGrid g = rd.grid(rd.at(m, "grid", p), p + "grid.");
+      return std::make_shared<core::HomographyLut>(g, rd.nodes(m, p, g.node_count()),
+                                                   rd.lut_error(m, p));
+    }
+    case core::PointingModelKind::kDirectionLut: {
+      const core::LutGrid g = rd.grid(rd.at(m, "grid", p), p + "grid.");
+      const json& interp = rd.at(m, "interpolation", p);
+      if (interp != "direction" && interp != "elements") {
+        rd.fail(p + "interpolation", "must be \"direction\" or \"elements\"");
+      }
+      const json& cam = rd.at(m, "master_camera", p);
+      return std::make_shared<core::DirectionLut>(
+          g, rd.nodes(m, p, g.node_count()), rd.lut_error(m, p),
+          interp == "direction" ? core::DirectionLut::Interpolation::kDirection
+                                : core::DirectionLut::Interpolation::kElements,
+          cam.is_null() ? nullptr : rd.camera(cam, p + "master_camera."));
+    }
+    case core::PointingModelKind::kRigModel: {
+      core::Rig rig;
+      rig.master = rd.gimbal(rd.at(m, "master", p), p + "master.");
+      rig.slave = rd.gimbal(rd.at(m, "slave", p), p + "slave.");
+      const json& pl = rd.at(m, "plane", p);
+      core::Plane plane;
+      plane.normal = rd.vec3(pl, "normal", p + "plane.");
+      plane.offset_m = rd.num_in(pl, "offset_m", p + "plane.", -kMaxRangeM, kMaxRangeM);
+      const json& e = rd.at(m, "error", p);
+      core::RigErrorModel em;
+      em.on_plane_rms_rad = rd.num_in(e, "on_plane_rms_rad", p + "error.", 0.0, kPi);
+      em.off_plane_rms_rad = rd.num_in(e, "off_plane_rms_rad", p + "error.", 0.0, kPi);
+      return std::make_shared<core::RigModel>(
+          rig, rd.camera(rd.at(m, "master_camera", p), p + "master_camera."), plane, em);
+    }
+  }
+  rd.fail(p, "unknown model");
+}
+
+}  // namespace
+
 LoadedPointing pointing_from_json(const json& doc, const std::string& where) {
   const Reader rd{where};
   if (!doc.is_object() || !doc.contains("format") || doc["format"] != kPointingFileFormat) {
@@ -283,9 +347,8 @@ LoadedPointing pointing_from_json(const json& doc, const std::string& where) {
                         : std::nullopt;
   if (!kind) rd.fail("model", "must be HomographyLut, DirectionLut or RigModel");
   const json& models = rd.at(doc, "models", "");
-  const std::string name = core::to_string(*kind);
-  const json& m = rd.at(models, name, "models.");
-  const std::string p = "models." + name + ".";
+  if (!models.is_object()) rd.fail("models", "not an object");
+  rd.at(models, core::to_string(*kind), "models.");  // the model the file selects is there
   LoadedPointing out;
   out.kind = *kind;
   if (doc.contains("report")) out.report = doc["report"];
@@ -299,47 +362,19 @@ LoadedPointing pointing_from_json(const json& doc, const std::string& where) {
       out.reference_pairs.push_back(c);
     }
   }
-  try {
-    switch (*kind) {
-      case core::PointingModelKind::kHomographyLut: {
-        const core::LutGrid g = rd.grid(rd.at(m, "grid", p), p + "grid.");
-        out.map = std::make_shared<core::HomographyLut>(g, rd.nodes(m, p, g.node_count()),
-                                                        rd.lut_error(m, p));
-        break;
-      }
-      case core::PointingModelKind::kDirectionLut: {
-        const core::LutGrid g = rd.grid(rd.at(m, "grid", p), p + "grid.");
-        const json& interp = rd.at(m, "interpolation", p);
-        if (interp != "direction" && interp != "elements") {
-          rd.fail(p + "interpolation", "must be \"direction\" or \"elements\"");
-        }
-        const json& cam = rd.at(m, "master_camera", p);
-        out.map = std::make_shared<core::DirectionLut>(
-            g, rd.nodes(m, p, g.node_count()), rd.lut_error(m, p),
-            interp == "direction" ? core::DirectionLut::Interpolation::kDirection
-                                  : core::DirectionLut::Interpolation::kElements,
-            cam.is_null() ? nullptr : rd.camera(cam, p + "master_camera."));
-        break;
-      }
-      case core::PointingModelKind::kRigModel: {
-        core::Rig rig;
-        rig.master = rd.gimbal(rd.at(m, "master", p), p + "master.");
-        rig.slave = rd.gimbal(rd.at(m, "slave", p), p + "slave.");
-        const json& pl = rd.at(m, "plane", p);
-        core::Plane plane;
-        plane.normal = rd.vec3(pl, "normal", p + "plane.");
-        plane.offset_m = rd.num(pl, "offset_m", p + "plane.");
-        const json& e = rd.at(m, "error", p);
-        core::RigErrorModel em;
-        em.on_plane_rms_rad = rd.num(e, "on_plane_rms_rad", p + "error.");
-        em.off_plane_rms_rad = rd.num(e, "off_plane_rms_rad", p + "error.");
-        out.map = std::make_shared<core::RigModel>(
-            rig, rd.camera(rd.at(m, "master_camera", p), p + "master_camera."), plane, em);
-        break;
-      }
+  // Every model in the file is built, the selected one kept: damage in any part of the document
+  // refuses it, not only in the part the daemon uses today.
+  for (const auto& [name, m] : models.items()) {
+    const auto model_kind = core::pointing_model_kind_from_string(name);
+    if (!model_kind) rd.fail("models." + name, "not HomographyLut, DirectionLut or RigModel");
+    const std::string p = "models." + name + ".";
+    std::shared_ptr<const core::PointingMap> map;
+    try {
+      map = build_model(rd, *model_kind, m, p);
+    } catch (const std::invalid_argument& e) {
+      rd.fail(p, e.what());
     }
-  } catch (const std::invalid_argument& e) {
-    rd.fail(p, e.what());
+    if (*model_kind == *kind) out.map = map;
   }
   return out;
 }

@@ -1,5 +1,7 @@
 #include "calibration/zoom_lens_file.hpp"
 
+#include <limits>
+#include <sstream>
 #include <stdexcept>
 #include <vector>
 
@@ -45,34 +47,48 @@ std::shared_ptr<const core::ZoomLens> load_zoom_lens(const std::string& file) {
   }
   for (const char* k : {"width", "height"}) {
     if (!doc.contains(k) || !doc[k].is_number_integer()) fail(k, "expected an integer");
+    if (doc[k].get<long long>() < 1 || doc[k].get<long long>() > 100000) {
+      fail(k, "outside [1, 100000] px");
+    }
   }
+  const double w = doc["width"].get<double>(), h = doc["height"].get<double>();
   if (!doc.contains("steps") || !doc["steps"].is_array()) fail("steps", "expected an array");
   std::vector<core::ZoomStep> steps;
   for (size_t i = 0; i < doc["steps"].size(); ++i) {
     const nlohmann::json& j = doc["steps"][i];
     const std::string where = "steps[" + std::to_string(i) + "]";
-    auto num = [&](const char* k, bool required) {
+    // In its plausible range (the same as a calibration file's camera): damage that leaves a
+    // number (1e308, a lost digit's sign) is refused, not read.
+    auto num = [&](const char* k, bool required, double lo, double hi) {
       if (!j.is_object() || !j.contains(k)) {
         if (required) fail(where + "." + k, "missing");
         return 0.0;
       }
       if (!j[k].is_number()) fail(where + "." + k, "expected a number");
-      return j[k].get<double>();
+      const double v = j[k].get<double>();
+      if (!(v >= lo && v <= hi)) {
+        std::ostringstream why;
+        why << v << " is outside [" << lo << ", " << hi << "]";
+        fail(where + "." + k, why.str());
+      }
+      return v;
     };
+    constexpr double kAny = std::numeric_limits<double>::max();
+    constexpr double kCoefficient = 1e3;
     core::ZoomStep z;
-    z.zoom_encoder = num("zoom_encoder", true);
-    z.pinhole.fx = num("fx", true);
-    z.pinhole.fy = num("fy", true);
-    z.pinhole.cx = num("cx", true);
-    z.pinhole.cy = num("cy", true);
-    z.pinhole.skew = num("skew", false);
-    z.distortion.k1 = num("k1", false);
-    z.distortion.k2 = num("k2", false);
-    z.distortion.k3 = num("k3", false);
-    z.distortion.p1 = num("p1", false);
-    z.distortion.p2 = num("p2", false);
-    z.focus_encoder = num("focus_encoder", false);
-    z.focal_per_focus = num("focal_per_focus", false);
+    z.zoom_encoder = num("zoom_encoder", true, -kAny, kAny);
+    z.pinhole.fx = num("fx", true, 1e-6, 1e7);
+    z.pinhole.fy = num("fy", true, 1e-6, 1e7);
+    z.pinhole.cx = num("cx", true, -w, 2 * w);
+    z.pinhole.cy = num("cy", true, -h, 2 * h);
+    z.pinhole.skew = num("skew", false, -1e7, 1e7);
+    z.distortion.k1 = num("k1", false, -kCoefficient, kCoefficient);
+    z.distortion.k2 = num("k2", false, -kCoefficient, kCoefficient);
+    z.distortion.k3 = num("k3", false, -kCoefficient, kCoefficient);
+    z.distortion.p1 = num("p1", false, -kCoefficient, kCoefficient);
+    z.distortion.p2 = num("p2", false, -kCoefficient, kCoefficient);
+    z.focus_encoder = num("focus_encoder", false, -kAny, kAny);
+    z.focal_per_focus = num("focal_per_focus", false, -kCoefficient, kCoefficient);
     steps.push_back(z);
   }
   try {

@@ -22,6 +22,21 @@ core::GimbalKinematics make_kinematics(const GimbalSpec& g) {
 int gi(GimbalRole g) { return g == GimbalRole::kMaster ? 0 : 1; }
 int ji(Joint j) { return j == Joint::kPan ? 0 : j == Joint::kTilt ? 1 : 2; }
 
+// Joint angles at t, linear between the samples around it (held before the first, after the
+// last); `h` is non-empty and ordered by time (the rig's deque or a copied history).
+template <class Samples>
+core::JointAngles interpolate_samples(const Samples& h, double t) {
+  if (t <= h.front().t_s) return h.front().joints;
+  if (t >= h.back().t_s) return h.back().joints;
+  auto it = std::lower_bound(h.begin(), h.end(), t,
+                             [](const JointSample& s, double v) { return s.t_s < v; });
+  const JointSample& b = *it;
+  const JointSample& a = *(it - 1);
+  const double w = (t - a.t_s) / std::max(b.t_s - a.t_s, 1e-12);
+  return {a.joints.pan_rad + w * (b.joints.pan_rad - a.joints.pan_rad),
+          a.joints.tilt_rad + w * (b.joints.tilt_rad - a.joints.tilt_rad)};
+}
+
 }  // namespace
 
 RigSim::RigSim(const Scenario& scenario, RenderOptions options)
@@ -135,16 +150,7 @@ core::JointAngles RigSim::joints_at(GimbalRole g, double t) const {
     return {pan ? pan->true_position_rad() : spec.initial_pan_rad,
             tilt ? tilt->true_position_rad() : spec.initial_tilt_rad};
   }
-  if (t <= h.front().t_s) return h.front().joints;
-  if (t >= h.back().t_s) return h.back().joints;
-  // Uniform steps: index directly, then correct.
-  auto it = std::lower_bound(h.begin(), h.end(), t,
-                             [](const JointSample& s, double v) { return s.t_s < v; });
-  const JointSample& b = *it;
-  const JointSample& a = *(it - 1);
-  const double w = (t - a.t_s) / std::max(b.t_s - a.t_s, 1e-12);
-  return {a.joints.pan_rad + w * (b.joints.pan_rad - a.joints.pan_rad),
-          a.joints.tilt_rad + w * (b.joints.tilt_rad - a.joints.tilt_rad)};
+  return interpolate_samples(h, t);
 }
 
 std::vector<JointSample> RigSim::history(GimbalRole g, double t0, double t1) const {
@@ -160,15 +166,7 @@ std::vector<JointSample> RigSim::history(GimbalRole g, double t0, double t1) con
 }
 
 core::JointAngles RigSim::interpolate(const std::vector<JointSample>& h, double t) {
-  if (t <= h.front().t_s) return h.front().joints;
-  if (t >= h.back().t_s) return h.back().joints;
-  auto it = std::lower_bound(h.begin(), h.end(), t,
-                             [](const JointSample& s, double v) { return s.t_s < v; });
-  const JointSample& b = *it;
-  const JointSample& a = *(it - 1);
-  const double w = (t - a.t_s) / std::max(b.t_s - a.t_s, 1e-12);
-  return {a.joints.pan_rad + w * (b.joints.pan_rad - a.joints.pan_rad),
-          a.joints.tilt_rad + w * (b.joints.tilt_rad - a.joints.tilt_rad)};
+  return interpolate_samples(h, t);
 }
 
 namespace {

@@ -153,8 +153,9 @@ TEST(FitSession, ABadSigmaInTheIntrinsicsFileIsNamedAndNothingIsWritten) {
     run_fit_session(o);
     FAIL() << "expected SessionError";
   } catch (const SessionError& e) {
-    EXPECT_EQ(std::string(e.what()),
-              o.master_intrinsics + ": std_deviations_intrinsics[2]: not a finite value >= 0");
+    EXPECT_EQ(
+        std::string(e.what()),
+        o.master_intrinsics + ": std_deviations_intrinsics[2]: not a finite value in [0, 1e7]");
   }
   EXPECT_FALSE(fs::exists(o.calibration_file));
 }

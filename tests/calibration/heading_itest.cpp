@@ -19,6 +19,7 @@
 #include "core/angles.hpp"
 #include "tests/calibration/landmark_sightings.hpp"
 #include "tests/calibration/quiet_ceres.hpp"
+#include "tests/calibration/sigma_checks.hpp"
 #include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {
@@ -65,10 +66,7 @@ TEST(HeadingSession, SigmasCoverTheErrorsOfAWeaklyDeterminedFit) {
   ASSERT_FALSE(sigma.contains("error")) << sigma.dump();
   const nlohmann::json t = compare_with_scenario(*plain.calibration.rig_model, scenario());
   const auto& pp = t["master_principal_point_px"];
-  const struct {
-    const char* what;
-    double error, sigma;
-  } checks[] = {
+  expect_errors_within_3_sigma({
       {"master fx (px)",
        t["master_focal_px"]["fitted_fx"].get<double>() - t["master_focal_px"]["true"].get<double>(),
        sigma["master_camera"]["fx"].get<double>()},
@@ -80,12 +78,7 @@ TEST(HeadingSession, SigmasCoverTheErrorsOfAWeaklyDeterminedFit) {
        sigma["master"]["tilt_zero_mrad"].get<double>()},
       {"slave tilt zero (mrad)", t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(),
        sigma["slave"]["tilt_zero_mrad"].get<double>()},
-  };
-  for (const auto& c : checks) {
-    std::printf("%-24s error %8.3f  1-sigma %7.3f\n", c.what, c.error, c.sigma);
-    EXPECT_GT(c.sigma, 0.0) << c.what;
-    EXPECT_LE(std::abs(c.error), 3.0 * c.sigma) << c.what;
-  }
+  });
 }
 
 TEST(HeadingSession, TwoLandmarksPutTheFittedRigIntoEnu) {

@@ -24,6 +24,7 @@
 #include "daemon/truth_compare.hpp"
 #include "sim/scenario.hpp"
 #include "tests/calibration/landmark_sightings.hpp"
+#include "tests/calibration/sigma_checks.hpp"
 #include "tests/daemon/e2e_support.hpp"
 
 namespace {
@@ -175,10 +176,7 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
   {
     const json& sigma = fit["rig_model_sigma"];
     ASSERT_FALSE(sigma.contains("error")) << sigma.dump();
-    const struct {
-      const char* what;
-      double error, sigma;
-    } checks[] = {
+    ptz::calibration::expect_errors_within_3_sigma({
         {"master fx (px)",
          truth["master_focal_px"]["fitted_fx"].get<double>() -
              truth["master_focal_px"]["true"].get<double>(),
@@ -191,12 +189,7 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
         {"slave tilt zero (mrad)",
          truth["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(),
          sigma["slave"]["tilt_zero_mrad"].get<double>()},
-    };
-    for (const auto& c : checks) {
-      std::printf("%-24s error %8.3f  1-sigma %7.3f\n", c.what, c.error, c.sigma);
-      EXPECT_GT(c.sigma, 0.0) << c.what;
-      EXPECT_LE(std::abs(c.error), 3.0 * c.sigma) << c.what;
-    }
+    });
   }
   // Master focal length: the 0.2 % (+0.05 to +0.14 % in loaded runs; docs/calibration.md).
   EXPECT_LE(std::abs(truth["master_focal_px"]["error_fraction_fx"].get<double>()), 0.002);

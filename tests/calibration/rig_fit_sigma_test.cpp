@@ -117,5 +117,33 @@ TEST(RigFitSigmas, ParametersThePriorDecidesAreListed) {
   EXPECT_FALSE(has("master tilt zero"));
 }
 
+// Without a survey, a rangefinder, a drawing or the plane tie nothing fixes the scale: the
+// baseline, the camera offsets and the points scaled together leave every ray as it is. The
+// sigmas then refuse, naming the free combination, instead of reporting a huge or meaningless
+// number.
+TEST(RigFitSigmas, AFreeCombinationIsNamedNotReported) {
+  const SyntheticRig rig = make_rig();
+  std::mt19937_64 rng(3);
+  const auto data = rig.record(rig.grid(5.0), rng);
+  RigFitOptions o = rig.rig_fit_options(OffsetUse::kFold, /*chessboard_prior=*/false);
+  o.parameter_sigmas = true;
+  constexpr double kNoPrior = 1e9;  // metres: a prior that says nothing
+  o.baseline_sigma_m = o.slave_base_sigma_m = o.offset_position_sigma_m = kNoPrior;
+  o.plane_distance_sigma_m = o.plane_sigma_m = kNoPrior;
+  const RigFitResult r = fit_rig_model(data, o);
+  ASSERT_TRUE(r.ok()) << r.error;
+  ASSERT_TRUE(r.sigmas.has_value());
+  std::printf("[ free     ] %s\n", r.sigmas->error.c_str());
+  EXPECT_NE(r.sigmas->error.find("leave a combination of parameters free"), std::string::npos)
+      << r.sigmas->error;
+  // The scale's largest components, among them the slave base along the baseline (east).
+  EXPECT_NE(r.sigmas->error.find("slave base position x"), std::string::npos) << r.sigmas->error;
+  // The same data with the survey's baseline: determined.
+  o.baseline_sigma_m = 0.01;
+  const RigFitResult surveyed = fit_rig_model(data, o);
+  ASSERT_TRUE(surveyed.ok() && surveyed.sigmas) << surveyed.error;
+  EXPECT_TRUE(surveyed.sigmas->error.empty()) << surveyed.sigmas->error;
+}
+
 }  // namespace
 }  // namespace ptz::calibration

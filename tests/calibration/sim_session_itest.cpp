@@ -18,6 +18,7 @@
 #include "calibration/session_common.hpp"
 #include "core/angles.hpp"
 #include "tests/calibration/landmark_sightings.hpp"
+#include "tests/calibration/sigma_checks.hpp"
 #include "tests/calibration/temp_dir.hpp"
 
 namespace ptz::calibration {
@@ -114,53 +115,41 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
   const nlohmann::json& w = t["world_frame"];
   const nlohmann::json& sigma = fr.report["rig_model_sigma"];
   ASSERT_FALSE(sigma.contains("error")) << sigma.dump();
-  auto norm = [](const nlohmann::json& v) {
-    double s2 = 0;
-    for (const auto& x : v) s2 += x.get<double>() * x.get<double>();
-    return std::sqrt(s2);
-  };
-  auto report = [&](const char* what, double value, double sigma_value, double goal) {
-    char sd[32] = "-";
-    if (sigma_value > 0) std::snprintf(sd, sizeof sd, "%.4f", sigma_value);
-    std::printf("%-40s %10.4f  1-sigma %-8s goal %-7g %s\n", what, value, sd, goal,
-                std::abs(value) <= goal ? "met" : "NOT MET");
-    if (sigma_value > 0) {
-      EXPECT_LE(std::abs(value), 3.0 * sigma_value) << what;
-    }
-  };
   const double fx_true = t["master_focal_px"]["true"].get<double>();
-  report("master fx error (fraction)", t["master_focal_px"]["error_fraction_fx"].get<double>(),
-         sigma["master_camera"]["fx"].get<double>() / fx_true, 0.002);
-  report("master pan zero error, ENU (mrad)", w["master_pan_zero_error_mrad"].get<double>(),
-         sigma["world_rotation_mrad"][2].get<double>(), 0.1);
-  report("master tilt zero error (mrad)",
-         t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(),
-         sigma["master"]["tilt_zero_mrad"].get<double>(), 0.1);
-  report("slave pan zero error, ENU (mrad)", w["slave_pan_zero_error_mrad"].get<double>(),
-         sigma["slave_heading_mrad"].get<double>(), 0.1);
-  report("slave tilt zero error (mrad)",
-         t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(),
-         sigma["slave"]["tilt_zero_mrad"].get<double>(), 0.1);
-  report("slave base position error (mm)", w["slave_base_position_error_norm_mm"].get<double>(),
-         norm(sigma["slave"]["base_position_mm"]), 5.0);
-  report("slave camera centre error, max (mm)", w["slave_camera_centre_error_max_mm"].get<double>(),
-         0.0, 5.0);
-  report("master camera offset error (mm)",
-         t["camera_offsets_mm"]["master_error_norm_mm"].get<double>(),
-         norm(sigma["master"]["camera_offset_mm"]), 5.0);
-  report("slave camera offset error (mm)",
-         t["camera_offsets_mm"]["slave_error_norm_mm"].get<double>(),
-         norm(sigma["slave"]["camera_offset_mm"]), 5.0);
-  report("master cy error (px; 0.1 px = 0.09 mrad)",
-         t["master_principal_point_px"]["fitted"][1].get<double>() -
-             t["master_principal_point_px"]["true"][1].get<double>(),
-         sigma["master_camera"]["cy"].get<double>(), 0.1);
-  report("master image-centre ray az error (mrad)",
-         w["master_centre_ray_az_el_error_mrad"][0].get<double>(), 0.0, 0.1);
-  report("master image-centre ray el error (mrad)",
-         w["master_centre_ray_az_el_error_mrad"][1].get<double>(), 0.0, 0.1);
-  report("slave boresight rms error (mrad)", w["slave_boresight_error_mrad"]["rms"].get<double>(),
-         0.0, 0.1);
+  const auto& pp = t["master_principal_point_px"];
+  expect_errors_within_3_sigma({
+      {"master fx error (fraction)", t["master_focal_px"]["error_fraction_fx"].get<double>(),
+       sigma["master_camera"]["fx"].get<double>() / fx_true, 0.002},
+      {"master pan zero error, ENU (mrad)", w["master_pan_zero_error_mrad"].get<double>(),
+       sigma["world_rotation_mrad"][2].get<double>(), 0.1},
+      {"master tilt zero error (mrad)",
+       t["encoder_zeros_mrad"]["master_tilt_zero_error"].get<double>(),
+       sigma["master"]["tilt_zero_mrad"].get<double>(), 0.1},
+      {"slave pan zero error, ENU (mrad)", w["slave_pan_zero_error_mrad"].get<double>(),
+       sigma["slave_heading_mrad"].get<double>(), 0.1},
+      {"slave tilt zero error (mrad)",
+       t["encoder_zeros_mrad"]["slave_tilt_zero_error"].get<double>(),
+       sigma["slave"]["tilt_zero_mrad"].get<double>(), 0.1},
+      {"slave base position error (mm)", w["slave_base_position_error_norm_mm"].get<double>(),
+       json_norm(sigma["slave"]["base_position_mm"]), 5.0},
+      {"slave camera centre error, max (mm)", w["slave_camera_centre_error_max_mm"].get<double>(),
+       std::nullopt, 5.0},
+      {"master camera offset error (mm)",
+       t["camera_offsets_mm"]["master_error_norm_mm"].get<double>(),
+       json_norm(sigma["master"]["camera_offset_mm"]), 5.0},
+      {"slave camera offset error (mm)",
+       t["camera_offsets_mm"]["slave_error_norm_mm"].get<double>(),
+       json_norm(sigma["slave"]["camera_offset_mm"]), 5.0},
+      {"master cy error (px; 0.1 px = 0.09 mrad)",
+       pp["fitted"][1].get<double>() - pp["true"][1].get<double>(),
+       sigma["master_camera"]["cy"].get<double>(), 0.1},
+      {"master image-centre ray az error (mrad)",
+       w["master_centre_ray_az_el_error_mrad"][0].get<double>(), std::nullopt, 0.1},
+      {"master image-centre ray el error (mrad)",
+       w["master_centre_ray_az_el_error_mrad"][1].get<double>(), std::nullopt, 0.1},
+      {"slave boresight rms error (mrad)", w["slave_boresight_error_mrad"]["rms"].get<double>(),
+       std::nullopt, 0.1},
+  });
   // The slave's pan zero in ENU trades with its camera yaw (they turn the boresight alike): the
   // camera-yaw prior sets the split, and the report says so.
   std::printf("set by their priors: %s\n", sigma["set_by_prior"].dump().c_str());

@@ -1,0 +1,85 @@
+// Damaged daemon inputs (tests/support/file_mutations.hpp): the shipped configurations, damaged
+// 300 ways each, load or are refused with a message naming the file; client request lines,
+// damaged the same ways, are parsed or refused with a reason and never throw, and what is
+// accepted is in range.
+#include <gtest/gtest.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <variant>
+
+#include "daemon/config.hpp"
+#include "daemon/protocol.hpp"
+#include "tests/support/file_mutations.hpp"
+
+namespace ptz::daemon {
+namespace {
+
+namespace fs = std::filesystem;
+
+TEST(DamagedFiles, DaemonConfigurations) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("ptz_mutation_config_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  int files = 0;
+  for (const char* name : {"sim", "rig.example"}) {
+    const fs::path valid = fs::path(PTZ_SOURCE_DIR) / "config" / (std::string(name) + ".toml");
+    // A calibration session's view: the calibration files need not exist yet.
+    ASSERT_NO_THROW(load_config(valid.string(), ConfigUse::kCalibrationSession)) << valid;
+    std::ifstream in(valid);
+    std::stringstream text;
+    text << in.rdbuf();
+    const auto o = test::check_every_mutation(
+        text.str(), 300, 71 + files, dir, name, ".toml",
+        [](const std::string& p) { load_config(p, ConfigUse::kCalibrationSession); });
+    EXPECT_GE(o.refused, o.accepted / 2) << name;
+    ++files;
+  }
+  fs::remove_all(dir);
+}
+
+TEST(DamagedInput, RequestLines) {
+  const std::string token = "0123456789abcdef";
+  const std::string requests[] = {
+      R"({"class":"WATCH","enable":true})",
+      R"({"class":"POLL"})",
+      R"({"class":"SELECT","token":")" + token + R"(","id":3})",
+      R"({"class":"SLEW","token":")" + token + R"(","pan_deg":10.5,"tilt_deg":-5})",
+      R"({"class":"PARK","token":")" + token + R"("})",
+      R"({"class":"TRACKING","token":")" + token + R"(","enable":false})",
+      R"({"class":"RECORD","token":")" + token + R"(","enable":true,"name":"run-1"})",
+  };
+  int accepted = 0, refused = 0;
+  std::uint64_t seed = 81;
+  for (const std::string& valid : requests) {
+    for (const std::string& line : test::mutations_of(valid, 300, seed++)) {
+      ParsedRequest r;
+      ASSERT_NO_THROW(r = parse_request(line, token)) << line;
+      if (!r.request) {
+        EXPECT_FALSE(r.error.empty()) << line;
+        ++refused;
+        continue;
+      }
+      ++accepted;
+      if (const auto* slew = std::get_if<SlewRequest>(&*r.request)) {
+        EXPECT_TRUE(std::isfinite(slew->pan_rad) && std::isfinite(slew->tilt_rad)) << line;
+        EXPECT_LE(std::abs(slew->tilt_rad), M_PI / 2 + 1e-12) << line;
+      }
+      if (const auto* rec = std::get_if<RecordRequest>(&*r.request)) {
+        if (rec->enable) {
+          EXPECT_TRUE(valid_recording_name(rec->name)) << line;
+        }
+      }
+    }
+  }
+  std::printf("[ mutated  ] request lines: %d accepted, %d refused\n", accepted, refused);
+  EXPECT_GT(refused, accepted);
+}
+
+}  // namespace
+}  // namespace ptz::daemon
