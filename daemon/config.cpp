@@ -4,6 +4,8 @@
 #include <cmath>
 #include <filesystem>
 
+#include "daemon/cot.hpp"
+
 namespace ptz::daemon {
 namespace {
 
@@ -224,6 +226,10 @@ Config load_config(const std::string& file, ConfigUse use) {
   c.outputs.metrics = read_server(outputs.table("metrics"), 9948);
   c.outputs.token_file = resolve(outputs.string("token_file", ""), file);
   c.outputs.cot_address = outputs.string("cot_address", "");
+  if (!c.outputs.cot_address.empty() && !valid_cot_address(c.outputs.cot_address)) {
+    outputs.fail("cot_address", "'" + c.outputs.cot_address +
+                                    "' is not IPV4:PORT (a dotted-quad address, port 1..65535)");
+  }
   outputs.finish();
 
   if (auto service = root.optional_table("service")) {

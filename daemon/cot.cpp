@@ -64,17 +64,37 @@ std::string cot_event_xml(const CotTrack& track) {
          "<remarks>ptztrack</remarks></detail></event>";
 }
 
-CotSender::CotSender(const std::string& address) : address_(address) {
+namespace {
+
+// "IPV4:PORT" into `addr`; the port's digits only, 1..65535.
+bool parse_ipv4_host_port(const std::string& address, sockaddr_in* addr) {
   const size_t colon = address.rfind(':');
+  if (colon == std::string::npos || colon == 0) return false;
+  const std::string digits = address.substr(colon + 1);
+  if (digits.empty() || digits.size() > 5 ||
+      digits.find_first_not_of("0123456789") != std::string::npos) {
+    return false;
+  }
+  const int port = std::stoi(digits);
+  if (port < 1 || port > 65535) return false;
+  *addr = sockaddr_in{};
+  addr->sin_family = AF_INET;
+  addr->sin_port = htons(static_cast<std::uint16_t>(port));
+  return ::inet_pton(AF_INET, address.substr(0, colon).c_str(), &addr->sin_addr) == 1;
+}
+
+}  // namespace
+
+bool valid_cot_address(const std::string& address) {
   sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  const std::string host = colon == std::string::npos ? "" : address.substr(0, colon);
-  const int port = colon == std::string::npos ? -1 : std::atoi(address.c_str() + colon + 1);
-  if (host.empty() || port <= 0 || port > 65535 ||
-      ::inet_pton(AF_INET, host.c_str(), &addr.sin_addr) != 1) {
+  return parse_ipv4_host_port(address, &addr);
+}
+
+CotSender::CotSender(const std::string& address) : address_(address) {
+  sockaddr_in addr{};
+  if (!parse_ipv4_host_port(address, &addr)) {
     throw std::invalid_argument("cot_address '" + address + "': expected IPv4HOST:PORT");
   }
-  addr.sin_port = htons(static_cast<std::uint16_t>(port));
   static_assert(sizeof(addr) <= sizeof(sockaddr_));
   std::memcpy(sockaddr_, &addr, sizeof addr);
   fd_ = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);

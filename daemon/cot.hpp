@@ -26,6 +26,10 @@ std::string cot_event_xml(const CotTrack& track);
 // UTC ISO-8601 with milliseconds, "2026-12-13T00:45:57.123Z".
 std::string iso8601_utc(std::int64_t unix_ns);
 
+// True when `address` is "IPV4:PORT" with a dotted-quad host and a port 1..65535 (nothing
+// else on the line): what CotSender accepts, checked when the configuration is loaded.
+bool valid_cot_address(const std::string& address);
+
 class CotSender {
  public:
   // `address` is "HOST:PORT" (IPv4, unicast or multicast). Throws std::invalid_argument naming it.

@@ -775,8 +775,7 @@ struct RealtimeDaemon::Impl {
     std::int64_t next_health = now_ns() + kNsPerS;
     std::uint64_t last_mf = 0, last_sf = 0;
     std::int64_t last_rate_ns = now_ns();
-    std::optional<CotSender> cot;
-    if (!config.outputs.cot_address.empty()) cot.emplace(config.outputs.cot_address);
+    std::optional<CotSender>& cot = cot_sender;  // made in start()
     while (!stopping.load()) {
       monitor.check_in(slot, now_ns());
       TrackSample s;
@@ -958,6 +957,8 @@ struct RealtimeDaemon::Impl {
 
   void start() {
     if (!config.outputs.token_file.empty()) token = read_token_file(config.outputs.token_file);
+    // Before any thread: a socket error is a start-up error, not an exception in the io loop.
+    if (!config.outputs.cot_address.empty()) cot_sender.emplace(config.outputs.cot_address);
     if (!options.track_log.empty()) {
       track_log = std::make_unique<std::ofstream>(options.track_log, std::ios::trunc);
       if (!*track_log) throw std::runtime_error(options.track_log + ": cannot open the track log");
@@ -1199,6 +1200,7 @@ struct RealtimeDaemon::Impl {
   bool have_last_position = false, velocity_valid = false;
   double fps_master = 0.0, fps_slave = 0.0;
   std::unique_ptr<std::ofstream> track_log;
+  std::optional<CotSender> cot_sender;  // made in start(), used by the io thread only
   // Recordings (--record, RECORD requests): producers use the live one through the atomic;
   // every one made stays alive until the run ends, so a producer never holds a dangling pointer.
   std::atomic<sim::recording::Recorder*> live_recorder{nullptr};

@@ -182,6 +182,16 @@ TEST_F(ConfigTest, ACalibrationSessionNeedsNoCalibrationFiles) {
   }
 }
 
+// Checked when loaded: the CoT sender starts after the rig moves, where an exception would end the
+// daemon.
+TEST_F(ConfigTest, CotAddressIsCheckedWhenLoaded) {
+  EXPECT_EQ(error_with("cot_address = \"127.0.0.1:6969\"", "cot_address = \"127.0.0.1:-1\""),
+            "outputs.cot_address: '127.0.0.1:-1' is not IPV4:PORT (a dotted-quad address, port "
+            "1..65535)");
+  EXPECT_NE(error_with("cot_address = \"127.0.0.1:6969\"", "cot_address = \"gw.local:6969\""), "");
+  EXPECT_EQ(error_with("cot_address = \"127.0.0.1:6969\"", "cot_address = \"239.2.3.1:6969\""), "");
+}
+
 TEST_F(ConfigTest, SyntaxErrorNamesLineAndColumn) {
   std::string text = sim_;
   replace(&text, "[control]", "[control");

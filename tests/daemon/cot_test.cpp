@@ -61,6 +61,13 @@ TEST(Cot, RejectsBadAddress) {
   EXPECT_THROW(CotSender("localhost"), std::invalid_argument);
   EXPECT_THROW(CotSender("host.example:6969"), std::invalid_argument);
   EXPECT_THROW(CotSender("127.0.0.1:70000"), std::invalid_argument);
+  // Damage a configuration can carry: each refused at load (valid_cot_address) and here.
+  for (const char* bad : {"127.0.0.1:-1", "127.0.0.1:6969x", "127.0.0.1:", ":6969", "-inf:6969",
+                          "127.0.0.1:0", "127.0.0.1:1e308"}) {
+    EXPECT_FALSE(valid_cot_address(bad)) << bad;
+    EXPECT_THROW(CotSender{bad}, std::invalid_argument) << bad;
+  }
+  EXPECT_TRUE(valid_cot_address("239.2.3.1:6969"));
 }
 
 }  // namespace
