@@ -1,5 +1,9 @@
 #include "sim/scenario.hpp"
 
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <toml++/toml.h>
+
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -8,7 +12,6 @@
 #include <map>
 #include <set>
 #include <sstream>
-#include <toml++/toml.h>
 
 #include "core/angles.hpp"
 
@@ -246,7 +249,7 @@ class Reader {
 GimbalSpec read_gimbal(Reader r, GimbalRole role) {
   GimbalSpec g;
   g.role = role;
-  g.position_m = r.vector3("position_m", std::nullopt);
+  g.position_m = r.vector3("position_m", std::nullopt, {-1e5, 1e5});
   g.base_yaw_rad = r.angle_deg("base_yaw_deg", 0.0, kAngleDeg);
   auto& o = g.offsets;
   o.pan_zero_rad = r.angle_deg("pan_zero_deg", 0.0, kAngleDeg);
@@ -337,7 +340,7 @@ NoiseSpec read_noise(std::optional<Reader> r) {
   NoiseSpec n;
   if (!r) return n;
   n.electrons_per_dn = r->number("electrons_per_dn", n.electrons_per_dn, {0.01, 1e4, false});
-  n.read_noise_e = r->number("read_noise_e", n.read_noise_e, kNonNegative);
+  n.read_noise_e = r->number("read_noise_e", n.read_noise_e, {0.0, 1e4, false});
   n.adc_bits = static_cast<int>(r->integer("adc_bits", n.adc_bits, 1, 8));
   n.shot = r->boolean("shot", n.shot);
   r->done();
@@ -372,6 +375,9 @@ CameraSpec read_camera(const std::string& name, Reader r, int index) {
   c.motion_blur = r.boolean("motion_blur", true);
   c.brightness_gain = r.number("brightness_gain", 1.0, {0.05, 20.0, false});
   c.address = r.string("address", "127.0.0." + std::to_string(2 + index));
+  if (in_addr a{}; ::inet_pton(AF_INET, c.address.c_str(), &a) != 1) {
+    r.fail("address", "'" + c.address + "' is not a dotted-quad IPv4 address");
+  }
   c.serial = r.string("serial", "PTZSIM-" + name);
   if (c.serial.empty() || c.serial.size() > 15) r.fail("serial", "must be 1 to 15 characters");
   c.lens = read_lens(*r.table("lens", true), c.width, c.height);
