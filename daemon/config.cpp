@@ -5,6 +5,8 @@
 #include <filesystem>
 
 #include "daemon/cot.hpp"
+#include "daemon/hardware.hpp"
+#include "drivers/modbus/modbus_link.hpp"
 
 namespace ptz::daemon {
 namespace {
@@ -34,17 +36,37 @@ CameraConfig read_camera(TomlReader t) {
   return c;
 }
 
+// Device addresses checked when the file is read, by the parsers the hardware set-up uses: a
+// damaged address is a configuration error before anything connects or moves.
+void check_modbus_address(TomlReader& t, const std::string& address) {
+  drivers::modbus::LinkOptions o;
+  if (std::string why; !drivers::modbus::parse_link_address(address, &o, &why)) {
+    t.fail("address", "'" + address + "': " + why);
+  }
+}
+
+void check_can_interface(TomlReader& t, const std::string& interface) {
+  if (interface.rfind("udp:", 0) == 0) {
+    UdpAddress a;
+    if (std::string why; !parse_udp_interface(interface, &a, &why)) t.fail("interface", why);
+  } else if (interface.empty() || interface.size() > 15 ||
+             interface.find_first_of("/: \t") != std::string::npos) {
+    t.fail("interface", "'" + interface +
+                            "': not a SocketCAN interface name (1 to 15 characters) or "
+                            "udp:HOST:PORT");
+  }
+}
+
 AxisConfig read_axis(TomlReader t, double range_lo_deg, double range_hi_deg) {
   AxisConfig a;
   a.protocol = t.choice("protocol", {"canopen", "modbus"});
   if (a.protocol == "canopen") {
     a.node_id = static_cast<int>(t.integer("node_id", 1, 127));
     a.can_interface = t.string("interface");
+    check_can_interface(t, a.can_interface);
   } else {
     a.modbus_address = t.string("address");
-    if (a.modbus_address.rfind("tcp:", 0) != 0 && a.modbus_address.rfind("rtu:", 0) != 0) {
-      t.fail("address", "must start with tcp: or rtu:");
-    }
+    check_modbus_address(t, a.modbus_address);
     a.unit_id = static_cast<int>(t.integer("unit_id", 0, 247, 1));
     a.profile = t.string("profile");
   }
@@ -70,9 +92,7 @@ AxisConfig read_zoom_axis(TomlReader t) {
            "supported in this version)");
   }
   a.modbus_address = t.string("address");
-  if (a.modbus_address.rfind("tcp:", 0) != 0 && a.modbus_address.rfind("rtu:", 0) != 0) {
-    t.fail("address", "must start with tcp: or rtu:");
-  }
+  check_modbus_address(t, a.modbus_address);
   a.unit_id = static_cast<int>(t.integer("unit_id", 0, 247, 1));
   a.profile = t.string("profile");
   constexpr double kMaxCounts = 2147483647.0;  // a signed 32-bit position register

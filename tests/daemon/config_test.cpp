@@ -192,6 +192,25 @@ TEST_F(ConfigTest, CotAddressIsCheckedWhenLoaded) {
   EXPECT_EQ(error_with("cot_address = \"127.0.0.1:6969\"", "cot_address = \"239.2.3.1:6969\""), "");
 }
 
+// Device addresses are parsed when the file is read (the hardware set-up's parsers), so that a
+// damaged one stops the daemon before anything connects.
+TEST_F(ConfigTest, DeviceAddressesAreParsedWhenLoaded) {
+  const std::string can = "interface = \"udp:127.0.0.1:11898\"  # the simulator's";
+  EXPECT_EQ(error_with(can, "interface = \"udp:127.0.0.1:inf\"  # the simulator's"),
+            "master.pan.interface: 'udp:127.0.0.1:inf': port must be 1..65535");
+  EXPECT_EQ(error_with(can, "interface = \"can/0\"  # the simulator's"),
+            "master.pan.interface: 'can/0': not a SocketCAN interface name (1 to 15 characters) "
+            "or udp:HOST:PORT");
+  EXPECT_EQ(error_with(can, "interface = \"can0\"  # the simulator's"), "");
+  const std::string modbus = "address = \"tcp:127.0.0.1:1502\"";
+  EXPECT_EQ(error_with(modbus, "address = \"tcp::1502\""),
+            "slave.pan.address: 'tcp::1502': expected tcp:HOST:PORT");
+  EXPECT_EQ(error_with(modbus, "address = \"rtu:/dev/ttyUSB0:0\""),
+            "slave.pan.address: 'rtu:/dev/ttyUSB0:0': expected rtu:/dev/DEVICE:BAUD");
+  EXPECT_EQ(error_with(modbus, "address = \"udp:127.0.0.1:1502\""),
+            "slave.pan.address: 'udp:127.0.0.1:1502': expected tcp:HOST:PORT or rtu:DEVICE:BAUD");
+}
+
 TEST_F(ConfigTest, SyntaxErrorNamesLineAndColumn) {
   std::string text = sim_;
   replace(&text, "[control]", "[control");
