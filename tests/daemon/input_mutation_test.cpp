@@ -1,7 +1,7 @@
 // Damaged daemon inputs (tests/support/file_mutations.hpp): the shipped configurations, damaged
-// 300 ways each, load or are refused with a message naming the file; client request lines,
-// damaged the same ways, are parsed or refused with a reason and never throw, and what is
-// accepted is in range.
+// 300 ways each, load or are refused with a message naming the file; client request lines and
+// metrics request heads, damaged the same ways, are answered or refused and never throw, and
+// what is accepted is in range.
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -13,6 +13,8 @@
 #include <variant>
 
 #include "daemon/config.hpp"
+#include "daemon/http_metrics.hpp"
+#include "daemon/metrics.hpp"
 #include "daemon/protocol.hpp"
 #include "tests/support/file_mutations.hpp"
 
@@ -79,6 +81,28 @@ TEST(DamagedInput, RequestLines) {
   }
   std::printf("[ mutated  ] request lines: %d accepted, %d refused\n", accepted, refused);
   EXPECT_GT(refused, accepted);
+}
+
+// The metrics endpoint's request heads, damaged: always an HTTP status line, never a throw, and
+// the exposition only for the one request that asks for it.
+TEST(DamagedInput, MetricsRequests) {
+  MetricsRegistry registry;
+  registry.gauge("ptztrack_test", "a gauge").set(1);
+  const std::string valid = "GET /metrics HTTP/1.1\r\nHost: rig:9948\r\nAccept: */*";
+  int ok = 0, refused = 0;
+  for (const std::string& head : test::mutations_of(valid, 500, 91)) {
+    std::string reply;
+    ASSERT_NO_THROW(reply = MetricsHttpServer::respond(head, registry)) << head;
+    ASSERT_GE(reply.size(), 12u) << head;
+    EXPECT_EQ(reply.rfind("HTTP/1.1 ", 0), 0u) << head;
+    const bool served = reply.rfind("HTTP/1.1 200", 0) == 0;
+    served ? ++ok : ++refused;
+    if (served) {
+      EXPECT_EQ(head.rfind("GET /metrics", 0), 0u) << head;
+    }
+  }
+  std::printf("[ mutated  ] metrics requests: %d served, %d refused\n", ok, refused);
+  EXPECT_GT(refused, 0);
 }
 
 }  // namespace
