@@ -17,7 +17,6 @@
 #include "calibration/synthetic_rig.hpp"
 #include "calibration/zoom_lens_file.hpp"
 #include "core/zoom_lens.hpp"
-#include "tests/calibration/temp_dir.hpp"
 #include "tests/support/file_mutations.hpp"
 
 namespace ptz::calibration {
@@ -25,11 +24,23 @@ namespace {
 
 constexpr int kCopies = 300;
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
+// A calibration of a synthetic rig holding two models (a fitted HomographyLut and the true
+// RigModel) and two reference pairs.
+PointingCalibration synthetic_calibration() {
+  SyntheticRigOptions ro;
+  ro.seed = 5;
+  const SyntheticRig rig(ro);
+  const core::LutGrid grid = rig.grid(10.0);
+  std::mt19937_64 rng(1);
+  const auto data = rig.record(grid, rng);
+  PointingCalibration cal;
+  cal.homography_lut = fit_homography_lut(data, rig.lut_fit_options(grid, OffsetUse::kFold)).map;
+  core::Plane plane;
+  plane.normal = Eigen::Vector3d::UnitY();
+  plane.offset_m = 150.0;
+  cal.rig_model = std::make_shared<core::RigModel>(rig.truth(), rig.master_camera_ptr(), plane);
+  cal.reference_pairs = {data[0], data[3]};
+  return cal;
 }
 
 // At least this share of the damaged copies refused: a loader that reads nothing back fails.
@@ -39,28 +50,16 @@ void expect_mostly_refused(const test::MutationOutcome& o, double share) {
 }
 
 TEST(DamagedFiles, PointingCalibration) {
-  const std::string dir = fresh_temp_dir("ptz_mutation_", "pointing");
-  SyntheticRigOptions ro;
-  ro.seed = 5;
-  const SyntheticRig rig(ro);
-  const core::LutGrid grid = rig.grid(10.0);
-  std::mt19937_64 rng(1);
-  const auto data = rig.record(grid, rng);
-  PointingCalibration cal;
-  cal.homography_lut = fit_homography_lut(data, rig.lut_fit_options(grid, OffsetUse::kFold)).map;
+  const std::string dir = test::fresh_mutation_dir("pointing");
+  PointingCalibration cal = synthetic_calibration();
   ASSERT_TRUE(cal.homography_lut);
-  core::Plane plane;
-  plane.normal = Eigen::Vector3d::UnitY();
-  plane.offset_m = 150.0;
-  cal.rig_model = std::make_shared<core::RigModel>(rig.truth(), rig.master_camera_ptr(), plane);
-  cal.reference_pairs = {data[0], data[3]};
   for (auto kind : {core::PointingModelKind::kRigModel, core::PointingModelKind::kHomographyLut}) {
     cal.report.recommended = kind;
     const std::string valid = dir + "/valid.json";
     save_pointing_calibration(cal, valid);
     ASSERT_NO_THROW(load_pointing_calibration(valid));
     const auto outcome = test::check_every_mutation(
-        read_text(valid), kCopies, 11 + static_cast<int>(kind), dir,
+        test::read_text_file(valid), kCopies, 11 + static_cast<int>(kind), dir,
         std::string("calibration_") + core::to_string(kind), ".json",
         [](const std::string& path) { load_pointing_calibration(path); });
     expect_mostly_refused(outcome, 0.5);
@@ -70,19 +69,8 @@ TEST(DamagedFiles, PointingCalibration) {
 // Damage that leaves a number where one belongs: refused by its plausible range, naming the key,
 // in every model of the file (not only the one the daemon uses).
 TEST(DamagedFiles, ImplausibleNumbersAreRefusedNamingTheKey) {
-  SyntheticRigOptions ro;
-  ro.seed = 5;
-  const SyntheticRig rig(ro);
-  const core::LutGrid grid = rig.grid(10.0);
-  std::mt19937_64 rng(1);
-  const auto data = rig.record(grid, rng);
-  PointingCalibration cal;
-  cal.homography_lut = fit_homography_lut(data, rig.lut_fit_options(grid, OffsetUse::kFold)).map;
+  PointingCalibration cal = synthetic_calibration();
   ASSERT_TRUE(cal.homography_lut);
-  core::Plane plane;
-  plane.normal = Eigen::Vector3d::UnitY();
-  plane.offset_m = 150.0;
-  cal.rig_model = std::make_shared<core::RigModel>(rig.truth(), rig.master_camera_ptr(), plane);
   cal.report.recommended = core::PointingModelKind::kHomographyLut;
   const nlohmann::json valid = calibration_to_json(cal);
   ASSERT_NO_THROW(pointing_from_json(valid, "cal.json"));
@@ -118,32 +106,32 @@ TEST(DamagedFiles, ImplausibleNumbersAreRefusedNamingTheKey) {
 }
 
 TEST(DamagedFiles, PairsFile) {
-  const std::string dir = fresh_temp_dir("ptz_mutation_", "pairs");
+  const std::string dir = test::fresh_mutation_dir("pairs");
   const std::string valid =
       std::string(PTZ_SOURCE_DIR) + "/tests/calibration/data/false_minimum_pairs.json";
   ASSERT_NO_THROW(read_pairs_file(valid));
   const auto outcome =
-      test::check_every_mutation(read_text(valid), kCopies, 21, dir, "pairs", ".json",
+      test::check_every_mutation(test::read_text_file(valid), kCopies, 21, dir, "pairs", ".json",
                                  [](const std::string& path) { read_pairs_file(path); });
   expect_mostly_refused(outcome, 0.5);
 }
 
 TEST(DamagedFiles, IntrinsicsYaml) {
-  const std::string dir = fresh_temp_dir("ptz_mutation_", "intrinsics");
+  const std::string dir = test::fresh_mutation_dir("intrinsics");
   const std::string valid = dir + "/valid.yaml";
   write_intrinsics_yaml(valid, (cv::Mat_<double>(3, 3) << 1108, 0, 639.5, 0, 1108, 399.5, 0, 0, 1),
                         (cv::Mat_<double>(1, 5) << -0.12, 0.05, 1e-4, -2e-4, 0.0), 1280, 800,
                         (cv::Mat_<double>(1, 9) << 0.5, 0.5, 0.3, 0.3, 1e-3, 1e-3, 1e-5, 1e-5, 0));
   ASSERT_NO_THROW(read_intrinsics_yaml(valid));
-  const auto outcome =
-      test::check_every_mutation(read_text(valid), kCopies, 31, dir, "intrinsics", ".yaml",
-                                 [](const std::string& path) { read_intrinsics_yaml(path); });
+  const auto outcome = test::check_every_mutation(
+      test::read_text_file(valid), kCopies, 31, dir, "intrinsics", ".yaml",
+      [](const std::string& path) { read_intrinsics_yaml(path); });
   // YAML shrugs off more damage than JSON (a changed byte in a comment, a deleted "---").
   expect_mostly_refused(outcome, 0.3);
 }
 
 TEST(DamagedFiles, ZoomLens) {
-  const std::string dir = fresh_temp_dir("ptz_mutation_", "zoom");
+  const std::string dir = test::fresh_mutation_dir("zoom");
   std::vector<core::ZoomStep> steps;
   for (int i = 0; i < 5; ++i) {
     core::ZoomStep s;
@@ -157,8 +145,8 @@ TEST(DamagedFiles, ZoomLens) {
   std::ofstream(valid) << zoom_lens_to_json(lens).dump(2);
   ASSERT_NO_THROW(load_zoom_lens(valid));
   const auto outcome =
-      test::check_every_mutation(read_text(valid), kCopies, 41, dir, "zoom_lens", ".json",
-                                 [](const std::string& path) { load_zoom_lens(path); });
+      test::check_every_mutation(test::read_text_file(valid), kCopies, 41, dir, "zoom_lens",
+                                 ".json", [](const std::string& path) { load_zoom_lens(path); });
   expect_mostly_refused(outcome, 0.5);
 }
 

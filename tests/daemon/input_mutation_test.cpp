@@ -3,12 +3,9 @@
 // metrics request heads, damaged the same ways, are answered or refused and never throw, and
 // what is accepted is in range.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <cmath>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 #include <string>
 #include <variant>
 
@@ -24,23 +21,16 @@ namespace {
 namespace fs = std::filesystem;
 
 TEST(DamagedFiles, DaemonConfigurations) {
-  const fs::path dir =
-      fs::temp_directory_path() / ("ptz_mutation_config_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
-  int files = 0;
+  const fs::path dir = test::fresh_mutation_dir("config");
+  std::uint64_t seed = 71;
   for (const char* name : {"sim", "rig.example"}) {
     const fs::path valid = fs::path(PTZ_SOURCE_DIR) / "config" / (std::string(name) + ".toml");
     // A calibration session's view: the calibration files need not exist yet.
     ASSERT_NO_THROW(load_config(valid.string(), ConfigUse::kCalibrationSession)) << valid;
-    std::ifstream in(valid);
-    std::stringstream text;
-    text << in.rdbuf();
     const auto o = test::check_every_mutation(
-        text.str(), 300, 71 + files, dir, name, ".toml",
+        test::read_text_file(valid), 300, seed++, dir, name, ".toml",
         [](const std::string& p) { load_config(p, ConfigUse::kCalibrationSession); });
     EXPECT_GE(o.refused, o.accepted / 2) << name;
-    ++files;
   }
   fs::remove_all(dir);
 }

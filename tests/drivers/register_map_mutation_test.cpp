@@ -16,21 +16,15 @@ namespace ptz::drivers::modbus {
 namespace {
 
 TEST(DamagedFiles, RegisterMaps) {
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
-                                    ("ptz_mutation_regmap_" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  int files = 0;
+  const std::filesystem::path dir = test::fresh_mutation_dir("regmap");
+  std::uint64_t seed = 61;
   for (const char* name : {"leadshine_pr", "plain_position"}) {
     const std::string valid = profile_path(name);
     ASSERT_NO_THROW(load_register_map(valid)) << valid;
-    std::ifstream in(valid);
-    std::stringstream text;
-    text << in.rdbuf();
-    const auto o = test::check_every_mutation(text.str(), 300, 61 + files, dir, name, ".regmap",
-                                              [](const std::string& p) { load_register_map(p); });
+    const auto o =
+        test::check_every_mutation(test::read_text_file(valid), 300, seed++, dir, name, ".regmap",
+                                   [](const std::string& p) { load_register_map(p); });
     EXPECT_GE(o.refused, o.accepted / 2) << name;
-    ++files;
   }
   std::filesystem::remove_all(dir);
 }

@@ -16,22 +16,16 @@ namespace ptz::sim {
 namespace {
 
 TEST(DamagedFiles, Scenarios) {
-  const std::filesystem::path dir = std::filesystem::temp_directory_path() /
-                                    ("ptz_mutation_scenario_" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
-  std::filesystem::create_directories(dir);
-  int files = 0;
+  const std::filesystem::path dir = test::fresh_mutation_dir("scenario");
+  std::uint64_t seed = 51;
   for (const char* name : {"default", "distractors", "zoom"}) {
     const std::string valid = std::string(PTZ_SIM_SCENARIO_DIR) + "/" + name + ".toml";
     ASSERT_NO_THROW(load_scenario(valid)) << valid;
-    std::ifstream in(valid);
-    std::stringstream text;
-    text << in.rdbuf();
-    const auto o = test::check_every_mutation(text.str(), 300, 51 + files, dir, name, ".toml",
-                                              [](const std::string& p) { load_scenario(p); });
+    const auto o =
+        test::check_every_mutation(test::read_text_file(valid), 300, seed++, dir, name, ".toml",
+                                   [](const std::string& p) { load_scenario(p); });
     // A scenario has many optional keys and comments: a third of the damage may be harmless.
     EXPECT_GE(o.refused, o.accepted / 2) << name;
-    ++files;
   }
   std::filesystem::remove_all(dir);
 }
