@@ -106,8 +106,10 @@ class Connection {
 std::string format_track(const json& t, const std::optional<ptz::daemon::ScoredTrack>& truth) {
   char range[64] = "  (none)          ";
   if (t.contains("range_m")) {
-    std::snprintf(range, sizeof range, "%7.1f +- %5.1f m", t["range_m"].get<double>(),
-                  t["range_sigma_m"].get<double>());
+    // at(): a TRACK line with a range but no sigma throws (json::out_of_range) instead of
+    // reading past the object.
+    std::snprintf(range, sizeof range, "%7.1f +- %5.1f m", t.at("range_m").get<double>(),
+                  t.at("range_sigma_m").get<double>());
   }
   char line[256];
   std::snprintf(line, sizeof line, "TRACK %s id=%llu az=%8.3f el=%7.3f range=%s",
@@ -124,6 +126,31 @@ std::string format_track(const json& t, const std::optional<ptz::daemon::ScoredT
     out += "  true=  (no target within 10 mrad)";
   }
   return out;
+}
+
+// A line from the daemon as a JSON object; anything else is reported on stderr and skipped.
+std::optional<json> object_line(const std::string& line) {
+  try {
+    json j = json::parse(line);
+    if (j.is_object()) return j;
+  } catch (const json::exception&) {
+  }
+  std::fprintf(stderr, "ptztrack-ctl: not a JSON object from the daemon, skipped: %.80s\n",
+               line.c_str());
+  return std::nullopt;
+}
+
+std::string class_of(const json& j) {
+  const auto c = j.find("class");
+  return c != j.end() && c->is_string() ? c->get<std::string>() : "";
+}
+
+// The HEALTH fields the summary prints: absent or numbers.
+bool health_fields_ok(const json& j) {
+  for (const char* k : {"latency_p50_ms", "latency_p99_ms", "fps_master", "fps_slave"}) {
+    if (j.contains(k) && !j[k].is_number()) return false;
+  }
+  return !j.contains("drops") || j["drops"].is_number_unsigned();
 }
 
 int watch(Connection& c, double duration_s, bool raw_json, const std::string& truth_path,
@@ -149,20 +176,32 @@ int watch(Connection& c, double duration_s, bool raw_json, const std::string& tr
       }
       continue;
     }
-    json j;
-    try {
-      j = json::parse(*line);
-    } catch (const json::exception&) {
-      std::fprintf(stderr, "ptztrack-ctl: not JSON from the daemon: %.80s\n", line->c_str());
-      continue;
-    }
-    const std::string cls = j.value("class", "");
+    const std::optional<json> parsed = object_line(*line);
+    if (!parsed) continue;
+    const json& j = *parsed;
+    const std::string cls = class_of(j);
     if (raw_json) {
       std::printf("%s\n", line->c_str());
       std::fflush(stdout);
     }
-    if (cls == "HEALTH") last_health = j;
+    if (cls == "HEALTH") {
+      if (health_fields_ok(j)) {
+        last_health = j;
+      } else {
+        std::fprintf(stderr, "ptztrack-ctl: HEALTH line with fields of the wrong type, skipped\n");
+      }
+    }
     if (cls != "TRACK") continue;
+    // Formatted and scored once here: a field of the wrong type is reported and the line
+    // skipped, so printing and the summary later cannot meet it.
+    try {
+      (void)format_track(j, std::nullopt);
+      if (truth) (void)truth->score(j);
+    } catch (const json::exception& e) {
+      std::fprintf(stderr, "ptztrack-ctl: TRACK line skipped (%s): %.80s\n", e.what(),
+                   line->c_str());
+      continue;
+    }
     tracks.push_back(j);
     if (raw_json) continue;
     // Two lines a second. The truth file trails the daemon (the simulator writes it in blocks):
@@ -318,13 +357,9 @@ int main(int argc, char** argv) {
       std::fprintf(stderr, "ptztrack-ctl: no reply\n");
       return kExitUnavailable;
     }
-    json j;
-    try {
-      j = json::parse(*line);
-    } catch (const json::exception&) {
-      continue;
-    }
-    const std::string cls = j.value("class", "");
+    const std::optional<json> j = object_line(*line);
+    if (!j) continue;
+    const std::string cls = class_of(*j);
     if (cls == "TRACK" || cls == "RIG") continue;  // not ours
     std::printf("%s\n", line->c_str());
     return cls == "ERROR" ? kExitRefused : 0;
