@@ -71,6 +71,46 @@ struct Args {
 
 const std::vector<std::string> kFlags = {"charuco", "help", "manual"};
 
+// The options each session reads (docs/calibration.md). Any other --KEY is refused before the
+// session starts: a mistyped option is an error, never silently ignored.
+const std::vector<std::string> kGridOptions = {"grid",         "features",     "tolerance-px",
+                                               "max-nodes",    "slew-timeout", "frame-timeout",
+                                               "axis-timeout", "out"};
+const std::vector<std::string> kRigOptions = {"sim",
+                                              "config",
+                                              "master-focal-guess",
+                                              "rt-priority",
+                                              "master-intrinsics",
+                                              "slave-intrinsics",
+                                              "slave-base",
+                                              "master-height"};
+std::vector<std::string> joined(std::initializer_list<std::vector<std::string>> parts) {
+  std::vector<std::string> out = {"help"};
+  for (const auto& p : parts) out.insert(out.end(), p.begin(), p.end());
+  return out;
+}
+const std::map<std::string, std::vector<std::string>> kSessionOptions = {
+    {"intrinsics",
+     joined({{"images", "board", "square", "out", "charuco", "dictionary", "marker"}})},
+    {"zoom", joined({{"board", "square", "out", "step", "holdout"}})},
+    {"pairs", joined({kGridOptions, kRigOptions, {"landmark", "manual"}})},
+    {"fit", joined({{"pairs", "out", "calibration", "master-intrinsics", "budget-mrad", "folds",
+                     "scene", "landmark", "camera-offset-sigma-mm", "camera-yaw-sigma-mrad",
+                     "master-camera-offset-mm", "slave-camera-offset-mm", "truth-scenario"}})},
+    {"check", joined({kGridOptions, kRigOptions, {"calibration", "nodes", "threshold-mrad"}})},
+};
+
+void refuse_unknown_options(const std::string& session, const Args& a) {
+  const auto it = kSessionOptions.find(session);
+  if (it == kSessionOptions.end()) return;  // an unknown session is reported by main
+  for (const auto& [key, value] : a.values) {
+    if (std::find(it->second.begin(), it->second.end(), key) == it->second.end()) {
+      throw SessionError("unknown option --" + key + " (docs/calibration.md lists " + session +
+                         "'s options)");
+    }
+  }
+}
+
 Args parse(int argc, char** argv, int first) {
   Args a;
   for (int i = first; i < argc; ++i) {
@@ -407,6 +447,7 @@ int main(int argc, char** argv) {
   FLAGS_minloglevel = google::GLOG_ERROR;
   try {
     const Args a = parse(argc, argv, 2);
+    refuse_unknown_options(cmd, a);
     if (cmd == "intrinsics") return cmd_intrinsics(a);
     if (cmd == "zoom") return cmd_zoom(a);
     if (cmd == "pairs") return cmd_pairs(a);

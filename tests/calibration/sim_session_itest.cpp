@@ -319,6 +319,16 @@ TEST(CalibCli, BadInputExitsNonZeroWithAMessage) {
       run("fit --pairs p.json --out " + temp_dir("cli_fit") + " --camera-yaw-sigma-mrad -1", &out),
       2);
   EXPECT_NE(out.find("--camera-yaw-sigma-mrad must be > 0"), std::string::npos) << out;
+  // A mistyped option is refused before anything runs, not ignored.
+  EXPECT_EQ(
+      run("fit --pairs p.json --out " + temp_dir("cli_fit") + " --camera-yaw-sigma-mrd 1", &out),
+      2);
+  EXPECT_NE(out.find("unknown option --camera-yaw-sigma-mrd (docs/calibration.md lists fit's "
+                     "options)"),
+            std::string::npos)
+      << out;
+  EXPECT_EQ(run("pairs --sim x.toml --out " + temp_dir("cli_p") + " --folds 3", &out), 2);
+  EXPECT_NE(out.find("unknown option --folds"), std::string::npos) << out;
   EXPECT_EQ(run("intrinsics --images /nonexistent --out " + temp_dir("cli_i"), &out), 2);
   EXPECT_NE(out.find("--images /nonexistent: not a folder"), std::string::npos) << out;
   EXPECT_EQ(run("zoom --step 0=/x --out " + temp_dir("cli_z"), &out), 2);
