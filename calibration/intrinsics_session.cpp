@@ -148,10 +148,12 @@ IntrinsicsFile read_intrinsics_yaml(const std::string& path) {
   };
   auto size = [&](const char* key) {
     const cv::FileNode n = node(key);
-    if (!n.isInt() || static_cast<int>(n) <= 0) {
-      throw SessionError(path + ": " + key + ": not a positive integer");
+    // An integer, or a real with an integral value (another tool's "1280.").
+    const double v = n.isInt() || n.isReal() ? static_cast<double>(n) : 0.0;
+    if (!(v >= 1 && v <= 100000 && v == std::floor(v))) {
+      throw SessionError(path + ": " + key + ": not an integer in [1, 100000]");
     }
-    return static_cast<int>(n);
+    return static_cast<int>(v);
   };
   IntrinsicsFile f;
   const cv::Mat k = matrix("camera_matrix");
@@ -159,9 +161,6 @@ IntrinsicsFile read_intrinsics_yaml(const std::string& path) {
   f.width = size("image_width");
   f.height = size("image_height");
   if (k.rows != 3 || k.cols != 3) throw SessionError(path + ": camera_matrix: not 3x3");
-  if (f.width > 100000 || f.height > 100000) {
-    throw SessionError(path + ": image_width/image_height: beyond 100000 px");
-  }
   // [fx s cx; 0 fy cy; 0 0 1] in the plausible ranges of every calibration document
   // (calibration/json_reader.hpp): damage that leaves numbers is refused, not read.
   if (k.at<double>(1, 0) != 0 || k.at<double>(2, 0) != 0 || k.at<double>(2, 1) != 0 ||
