@@ -42,7 +42,8 @@ RecordingReader::RecordingReader(const std::string& dir) : dir_(dir) {
   if (manifest_.is_discarded() || !manifest_.is_object()) {
     throw std::runtime_error(manifest_path.string() + ": not valid JSON");
   }
-  if (manifest_.value("format", "") != "ptztrack-recording") {
+  const auto format = manifest_.find("format");
+  if (format == manifest_.end() || *format != "ptztrack-recording") {
     throw std::runtime_error(manifest_path.string() + ": \"format\" is not ptztrack-recording");
   }
   const auto version = manifest_.find("version");

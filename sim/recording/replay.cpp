@@ -60,6 +60,15 @@ nlohmann::json sim_manifest(const Scenario& s, const std::string& scenario_toml,
 }
 
 ReplaySource::ReplaySource(const std::string& dir) : reader_(dir) {
+  try {
+    read_manifest(dir);
+  } catch (const nlohmann::json::exception& e) {
+    // A key of the wrong type (json's own message names neither file nor key): name the file.
+    throw std::runtime_error(dir + "/manifest.json: " + e.what());
+  }
+}
+
+void ReplaySource::read_manifest(const std::string& dir) {
   const auto& m = reader_.manifest();
   const auto start = m.find("start_ns");
   source_ = m.value("source", "");

@@ -73,6 +73,7 @@ class ReplaySource {
   std::vector<std::uint64_t> frames_read() const;
 
  private:
+  void read_manifest(const std::string& dir);
   struct Stream {
     std::deque<std::shared_ptr<const Record>> pending;  // read, not yet due
     std::shared_ptr<const Record> current;              // last served
