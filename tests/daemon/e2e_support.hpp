@@ -168,7 +168,9 @@ struct Rig {
     truth = dir / "truth.jsonl";
   }
   ~Rig() {
-    if (!::testing::Test::HasFailure()) fs::remove_all(dir);
+    // Kept when the test failed, or on PTZ_KEEP_TEST_DIR=1 (to study a passing run's output).
+    const char* keep = std::getenv("PTZ_KEEP_TEST_DIR");
+    if (!::testing::Test::HasFailure() && !(keep && std::string(keep) == "1")) fs::remove_all(dir);
   }
   // The simulator's true rig as calibration files (the loop's own error, apart from calibration's).
   void write_config() {

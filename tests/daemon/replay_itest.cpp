@@ -5,8 +5,12 @@
 //   2. ptztrack-sim --replay R serves the recorded frames and encoder samples through the same fake
 //      cameras and drives to a second, fresh ptztrackd;
 //   3. the two TRACK outputs agree: aligned in time by the target's azimuth, for the samples ranged
-//      in both runs the directions agree within 2 mrad and the ranges within their combined
-//      2 sigma, in >= 90 % of them (and >= half of the first run's ranged samples ranged again);
+//      in both runs the median direction difference is <= 0.5 mrad and the median range difference
+//      <= 1 combined sigma (a systematic fault, such as frames against the wrong encoder samples,
+//      moves the medians), and the directions agree within 2 mrad and the ranges within their
+//      combined 2 sigma in >= 85 % of them (two real-time runs pair some slave frames with
+//      different master frames: docs/recording.md); >= half of the first run's ranged samples
+//      ranged again;
 //   4. the daemon's own recording D (a rig recording: no scenario, the devices come from the
 //      configuration in its manifest) replayed into a third ptztrackd reproduces the TRACK output
 //      recorded in D, by the same measure.
@@ -15,6 +19,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include "sim/recording/reader.hpp"
 #include "tests/daemon/e2e_support.hpp"
@@ -90,6 +95,7 @@ void compare_tracks(const char* what, const std::vector<json>& first,
   // Compared: the ranged TRACK samples (the daemon's output of record). Unranged samples carry the
   // track's prediction, and which tentative track is selected may differ between runs.
   int compared = 0, ranged_first = 0, direction_ok = 0, range_ok = 0;
+  std::vector<double> direction_rad, range_sigmas;  // differences; range ones in combined sigmas
   for (const auto& s : a) {
     if (!s.ranged) continue;
     ++ranged_first;
@@ -97,17 +103,29 @@ void compare_tracks(const char* what, const std::vector<json>& first,
     if (r == nullptr || !r->ranged) continue;
     ++compared;
     const double d = std::hypot((r->az_rad - s.az_rad) * std::cos(s.el_rad), r->el_rad - s.el_rad);
+    const double z = std::abs(r->range_m - s.range_m) / std::hypot(r->sigma_m, s.sigma_m);
+    direction_rad.push_back(d);
+    range_sigmas.push_back(z);
     direction_ok += d <= 2e-3;
-    range_ok += std::abs(r->range_m - s.range_m) <= 2.0 * std::hypot(r->sigma_m, s.sigma_m);
+    range_ok += z <= 2.0;
   }
-  std::printf("replay compare (%s): offset %.3f s, %d of %d ranged samples ranged on replay too, "
-              "direction within 2 mrad %.1f %%, range within combined 2 sigma %.1f %%\n",
-              what, offset, compared, ranged_first, 100.0 * direction_ok / std::max(1, compared),
-              100.0 * range_ok / std::max(1, compared));
   ASSERT_GT(compared, 100);
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  const double direction_median = median(direction_rad), range_median = median(range_sigmas);
+  std::printf(
+      "replay compare (%s): offset %.3f s, %d of %d ranged samples ranged on replay too; "
+      "direction difference median %.3f mrad, within 2 mrad %.1f %%; range difference "
+      "median %.2f combined sigma, within 2 sigma %.1f %%\n",
+      what, offset, compared, ranged_first, 1e3 * direction_median, 100.0 * direction_ok / compared,
+      range_median, 100.0 * range_ok / compared);
   EXPECT_GE(double(compared) / ranged_first, 0.5);
-  EXPECT_GE(double(direction_ok) / compared, 0.9);
-  EXPECT_GE(double(range_ok) / compared, 0.9);
+  EXPECT_LE(direction_median, 0.5e-3);
+  EXPECT_LE(range_median, 1.0);
+  EXPECT_GE(double(direction_ok) / compared, 0.85);
+  EXPECT_GE(double(range_ok) / compared, 0.85);
 }
 
 // `ptztrack-sim --replay recording` serving a fresh ptztrackd for `seconds`; its TRACK lines go
