@@ -5,12 +5,13 @@
 #include <sstream>
 
 #include "calibration/session_common.hpp"
+#include "core/angles.hpp"
 
 namespace ptz::calibration {
 
 using nlohmann::json;
 
-constexpr double kPi = 3.14159265358979323846;
+using core::kPi;
 
 void JsonReader::fail(const std::string& key_path, const std::string& what) const {
   throw SessionError(where_ + ": " + (key_path.empty() ? "" : key_path + ": ") + what);

@@ -8,6 +8,7 @@
 
 #include "calibration/json_reader.hpp"
 #include "calibration/session_common.hpp"
+#include "core/angles.hpp"
 
 namespace ptz::calibration {
 namespace {
@@ -97,7 +98,7 @@ json stats_json(const ResidualStats& s) {
 
 // ---- reading, with errors naming the key path
 
-constexpr double kPi = 3.14159265358979323846;
+using core::kPi;
 constexpr double kMaxBaseOffsetM = 1e5;  // a gimbal base 100 km from the rig's origin
 constexpr double kMaxRangeM = 1e7;
 

@@ -10,6 +10,9 @@
 #include <cstring>
 #include <ctime>
 #include <stdexcept>
+#include <string_view>
+
+#include "daemon/net_address.hpp"
 
 namespace ptz::daemon {
 namespace {
@@ -70,16 +73,11 @@ namespace {
 bool parse_ipv4_host_port(const std::string& address, sockaddr_in* addr) {
   const size_t colon = address.rfind(':');
   if (colon == std::string::npos || colon == 0) return false;
-  const std::string digits = address.substr(colon + 1);
-  if (digits.empty() || digits.size() > 5 ||
-      digits.find_first_not_of("0123456789") != std::string::npos) {
-    return false;
-  }
-  const int port = std::stoi(digits);
-  if (port < 1 || port > 65535) return false;
+  std::uint16_t port = 0;
+  if (!parse_port(std::string_view(address).substr(colon + 1), &port)) return false;
   *addr = sockaddr_in{};
   addr->sin_family = AF_INET;
-  addr->sin_port = htons(static_cast<std::uint16_t>(port));
+  addr->sin_port = htons(port);
   return ::inet_pton(AF_INET, address.substr(0, colon).c_str(), &addr->sin_addr) == 1;
 }
 

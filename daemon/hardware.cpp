@@ -4,12 +4,13 @@
 #include <cmath>
 #include <stdexcept>
 
+#include "daemon/net_address.hpp"
 #include "drivers/aravis/aravis_camera.hpp"
+#include "drivers/async_axis.hpp"
 #include "drivers/canopen/canopen_axis.hpp"
 #include "drivers/canopen/canopen_bus.hpp"
 #include "drivers/canopen/socketcan_transport.hpp"
 #include "drivers/canopen/udp_transport.hpp"
-#include "drivers/async_axis.hpp"
 #include "drivers/modbus/modbus_axis.hpp"
 #include "drivers/modbus/modbus_link.hpp"
 #include "drivers/modbus/register_map.hpp"
@@ -23,18 +24,6 @@ namespace modbus = drivers::modbus;
 
 [[noreturn]] void fail(const Config& config, const std::string& key, const std::string& reason) {
   throw std::runtime_error(config.file + ": " + key + ": " + reason);
-}
-
-bool parse_port(const std::string& text, std::uint16_t* port) {
-  if (text.empty() || text.size() > 5) return false;
-  long v = 0;
-  for (char c : text) {
-    if (c < '0' || c > '9') return false;
-    v = v * 10 + (c - '0');
-  }
-  if (v < 1 || v > 65535) return false;
-  *port = static_cast<std::uint16_t>(v);
-  return true;
 }
 
 std::unique_ptr<drivers::Camera> make_camera(const Config& config, const std::string& role,

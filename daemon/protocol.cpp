@@ -7,13 +7,14 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "core/angles.hpp"
+
 namespace ptz::daemon {
 namespace {
 
 using nlohmann::json;
 
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDegToRad = kPi / 180.0;
+constexpr double kDegToRad = core::kPi / 180.0;
 
 // Field readers that report the field name on failure.
 bool read_bool(const json& obj, const char* key, bool fallback, bool* out, std::string* error) {
