@@ -7,7 +7,9 @@
 #include <opencv2/calib3d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <sstream>
 
+#include "calibration/json_reader.hpp"
 #include "calibration/plot.hpp"
 #include "calibration/session_common.hpp"
 
@@ -113,6 +115,11 @@ void write_intrinsics_yaml(const std::string& path, const cv::Mat& camera_matrix
 }
 
 IntrinsicsFile read_intrinsics_yaml(const std::string& path) {
+  auto shortest = [](double v) {  // 1e+07, 1e-06: the bound as the reader states it
+    std::ostringstream o;
+    o << v;
+    return o.str();
+  };
   cv::FileStorage fs;
   try {
     if (!fs.open(path, cv::FileStorage::READ)) throw SessionError(path + ": cannot open");
@@ -150,8 +157,9 @@ IntrinsicsFile read_intrinsics_yaml(const std::string& path) {
     const cv::FileNode n = node(key);
     // An integer, or a real with an integral value (another tool's "1280.").
     const double v = n.isInt() || n.isReal() ? static_cast<double>(n) : 0.0;
-    if (!(v >= 1 && v <= 100000 && v == std::floor(v))) {
-      throw SessionError(path + ": " + key + ": not an integer in [1, 100000]");
+    if (!(v >= 1 && v <= JsonReader::kMaxImageSide && v == std::floor(v))) {
+      throw SessionError(path + ": " + key + ": not an integer in [1, " +
+                         std::to_string(JsonReader::kMaxImageSide) + "]");
     }
     return static_cast<int>(v);
   };
@@ -170,23 +178,28 @@ IntrinsicsFile read_intrinsics_yaml(const std::string& path) {
   f.pinhole = {k.at<double>(0, 0), k.at<double>(1, 1), k.at<double>(0, 2), k.at<double>(1, 2),
                k.at<double>(0, 1)};
   const core::Pinhole& ph = f.pinhole;
-  if (!(ph.fx > 0 && ph.fx <= 1e7 && ph.fy > 0 && ph.fy <= 1e7)) {
-    throw SessionError(path + ": camera_matrix: focal lengths outside (0, 1e7] px");
+  constexpr double kMinF = JsonReader::kMinFocalPx, kMaxF = JsonReader::kMaxFocalPx;
+  if (!(ph.fx >= kMinF && ph.fx <= kMaxF && ph.fy >= kMinF && ph.fy <= kMaxF)) {
+    throw SessionError(path + ": camera_matrix: focal lengths outside [" + shortest(kMinF) + ", " +
+                       shortest(kMaxF) + "] px");
   }
   if (!(ph.cx >= -f.width && ph.cx <= 2.0 * f.width && ph.cy >= -f.height &&
         ph.cy <= 2.0 * f.height)) {
     throw SessionError(path +
                        ": camera_matrix: principal point beyond one image size of the image");
   }
-  if (!(std::abs(ph.skew) <= 1e7)) throw SessionError(path + ": camera_matrix: skew beyond 1e7 px");
+  if (!(std::abs(ph.skew) <= JsonReader::kMaxSkewPx)) {
+    throw SessionError(path + ": camera_matrix: skew beyond " + shortest(JsonReader::kMaxSkewPx) +
+                       " px");
+  }
   // OpenCV's models have 4, 5, 8, 12 or 14 coefficients; ours reads the first five.
   if (d.total() < 4) {
     throw SessionError(path + ": distortion_coefficients: fewer than 4 values (k1 k2 p1 p2)");
   }
   for (int i = 0; i < static_cast<int>(d.total()); ++i) {
-    if (!(std::abs(d.at<double>(i)) <= 1e3)) {
-      throw SessionError(path + ": distortion_coefficients[" + std::to_string(i) +
-                         "]: beyond +-1000");
+    if (!(std::abs(d.at<double>(i)) <= JsonReader::kMaxDistortion)) {
+      throw SessionError(path + ": distortion_coefficients[" + std::to_string(i) + "]: beyond +-" +
+                         shortest(JsonReader::kMaxDistortion));
     }
   }
   auto at = [&](int i) { return i < static_cast<int>(d.total()) ? d.at<double>(i) : 0.0; };

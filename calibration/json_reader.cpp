@@ -120,19 +120,22 @@ core::Pinhole JsonReader::pinhole(const json& size_j, const json& pinhole_j,
                                   int* width, int* height) const {
   auto size = [&](const char* key) {
     const int v = integer(size_j, key, size_path);
-    if (v < 1 || v > 100000) fail(size_path + key, std::to_string(v) + " is outside [1, 100000]");
+    if (v < 1 || v > kMaxImageSide) {
+      fail(size_path + key,
+           std::to_string(v) + " is outside [1, " + std::to_string(kMaxImageSide) + "]");
+    }
     return v;
   };
   *width = size("width");
   *height = size("height");
   const double w = *width, h = *height;
   core::Pinhole p;
-  p.fx = num_in(pinhole_j, "fx", pinhole_path, 1e-6, 1e7);
-  p.fy = num_in(pinhole_j, "fy", pinhole_path, 1e-6, 1e7);
+  p.fx = num_in(pinhole_j, "fx", pinhole_path, kMinFocalPx, kMaxFocalPx);
+  p.fy = num_in(pinhole_j, "fy", pinhole_path, kMinFocalPx, kMaxFocalPx);
   p.cx = num_in(pinhole_j, "cx", pinhole_path, -w, 2 * w);
   p.cy = num_in(pinhole_j, "cy", pinhole_path, -h, 2 * h);
   if (pinhole_j.is_object() && pinhole_j.contains("skew")) {
-    p.skew = num_in(pinhole_j, "skew", pinhole_path, -1e7, 1e7);
+    p.skew = num_in(pinhole_j, "skew", pinhole_path, -kMaxSkewPx, kMaxSkewPx);
   }
   return p;
 }

@@ -19,6 +19,12 @@ class JsonReader {
  public:
   static constexpr double kMaxPanRad = 1000.0;  // ~160 turns of an unwrapped continuous pan
   static constexpr double kMaxPixel = 1e6;
+  // Plausible intrinsics in every calibration document (JSON here, OpenCV YAML in
+  // intrinsics_session.cpp): image sides, focal lengths and skew in px, distortion coefficients;
+  // the principal point within one image size of the image.
+  static constexpr int kMaxImageSide = 100000;
+  static constexpr double kMinFocalPx = 1e-6, kMaxFocalPx = 1e7, kMaxSkewPx = 1e7;
+  static constexpr double kMaxDistortion = 1e3;
   explicit JsonReader(std::string where) : where_(std::move(where)) {}
 
   [[noreturn]] void fail(const std::string& key_path, const std::string& what) const;
@@ -55,15 +61,13 @@ class JsonReader {
   Correspondence correspondence(const nlohmann::json& j, const std::string& path) const;
   // Image size and pinhole intrinsics read from `j` (keys width, height, fx, fy, cx, cy and
   // optionally skew; `pinhole_j` holds the last five when they sit in an object of their own) in
-  // their plausible ranges: 1..100000 px, focal lengths in (0, 1e7] px, the principal point
-  // within one image size of the image, |skew| <= 1e7 px.
+  // their plausible ranges (kMaxImageSide and the others above).
   core::Pinhole pinhole(const nlohmann::json& size_j, const nlohmann::json& pinhole_j,
                         const std::string& size_path, const std::string& pinhole_path, int* width,
                         int* height) const;
   // A lens distortion coefficient: |k| <= kMaxDistortion; absent keys are 0 when `optional`.
   double coefficient(const nlohmann::json& j, const std::string& key, const std::string& path,
                      bool optional) const;
-  static constexpr double kMaxDistortion = 1e3;
   // A master pan/tilt grid, checked.
   core::LutGrid grid(const nlohmann::json& j, const std::string& path) const;
 

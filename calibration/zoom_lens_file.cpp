@@ -1,10 +1,9 @@
 #include "calibration/zoom_lens_file.hpp"
 
-#include <limits>
-#include <sstream>
 #include <stdexcept>
 #include <vector>
 
+#include "calibration/json_reader.hpp"
 #include "calibration/session_common.hpp"
 
 namespace ptz::calibration {
@@ -45,55 +44,31 @@ std::shared_ptr<const core::ZoomLens> load_zoom_lens(const std::string& file) {
   if (!doc.contains("version") || !doc["version"].is_number_integer() || doc["version"] != 1) {
     fail("version", "expected 1");
   }
-  for (const char* k : {"width", "height"}) {
-    if (!doc.contains(k) || !doc[k].is_number_integer()) fail(k, "expected an integer");
-    if (doc[k].get<long long>() < 1 || doc[k].get<long long>() > 100000) {
-      fail(k, "outside [1, 100000] px");
-    }
-  }
-  const double w = doc["width"].get<double>(), h = doc["height"].get<double>();
-  if (!doc.contains("steps") || !doc["steps"].is_array()) fail("steps", "expected an array");
+  const JsonReader rd(file);
+  const int width = rd.integer(doc, "width", ""), height = rd.integer(doc, "height", "");
+  const nlohmann::json& steps_j = rd.array(doc, "steps", "");
   std::vector<core::ZoomStep> steps;
-  for (size_t i = 0; i < doc["steps"].size(); ++i) {
-    const nlohmann::json& j = doc["steps"][i];
-    const std::string where = "steps[" + std::to_string(i) + "]";
-    // In its plausible range (the same as a calibration file's camera): damage that leaves a
-    // number (1e308, a lost digit's sign) is refused, not read.
-    auto num = [&](const char* k, bool required, double lo, double hi) {
-      if (!j.is_object() || !j.contains(k)) {
-        if (required) fail(where + "." + k, "missing");
-        return 0.0;
-      }
-      if (!j[k].is_number()) fail(where + "." + k, "expected a number");
-      const double v = j[k].get<double>();
-      if (!(v >= lo && v <= hi)) {
-        std::ostringstream why;
-        why << v << " is outside [" << lo << ", " << hi << "]";
-        fail(where + "." + k, why.str());
-      }
-      return v;
-    };
-    constexpr double kAny = std::numeric_limits<double>::max();
-    constexpr double kCoefficient = 1e3;
+  for (size_t i = 0; i < steps_j.size(); ++i) {
+    const nlohmann::json& j = steps_j[i];
+    const std::string where = "steps[" + std::to_string(i) + "].";
+    // In the plausible ranges of a calibration file's camera: damage that leaves a number
+    // (1e308, a lost digit's sign) is refused, not read.
     core::ZoomStep z;
-    z.zoom_encoder = num("zoom_encoder", true, -kAny, kAny);
-    z.pinhole.fx = num("fx", true, 1e-6, 1e7);
-    z.pinhole.fy = num("fy", true, 1e-6, 1e7);
-    z.pinhole.cx = num("cx", true, -w, 2 * w);
-    z.pinhole.cy = num("cy", true, -h, 2 * h);
-    z.pinhole.skew = num("skew", false, -1e7, 1e7);
-    z.distortion.k1 = num("k1", false, -kCoefficient, kCoefficient);
-    z.distortion.k2 = num("k2", false, -kCoefficient, kCoefficient);
-    z.distortion.k3 = num("k3", false, -kCoefficient, kCoefficient);
-    z.distortion.p1 = num("p1", false, -kCoefficient, kCoefficient);
-    z.distortion.p2 = num("p2", false, -kCoefficient, kCoefficient);
-    z.focus_encoder = num("focus_encoder", false, -kAny, kAny);
-    z.focal_per_focus = num("focal_per_focus", false, -kCoefficient, kCoefficient);
+    int step_width = 0, step_height = 0;  // the file's, range-checked with the intrinsics
+    z.zoom_encoder = rd.num(j, "zoom_encoder", where);
+    z.pinhole = rd.pinhole(doc, j, "", where, &step_width, &step_height);
+    z.distortion.k1 = rd.coefficient(j, "k1", where, true);
+    z.distortion.k2 = rd.coefficient(j, "k2", where, true);
+    z.distortion.k3 = rd.coefficient(j, "k3", where, true);
+    z.distortion.p1 = rd.coefficient(j, "p1", where, true);
+    z.distortion.p2 = rd.coefficient(j, "p2", where, true);
+    z.focus_encoder = rd.num_or(j, "focus_encoder", where, 0.0);
+    // Focal change per focus count: a coefficient's range.
+    z.focal_per_focus = rd.coefficient(j, "focal_per_focus", where, true);
     steps.push_back(z);
   }
   try {
-    return std::make_shared<const core::ZoomLens>(doc["width"].get<int>(), doc["height"].get<int>(),
-                                                  std::move(steps));
+    return std::make_shared<const core::ZoomLens>(width, height, std::move(steps));
   } catch (const std::invalid_argument& e) {
     throw std::runtime_error(file + ": " + e.what());
   }

@@ -151,7 +151,13 @@ TEST_F(ZoomConfigTest, ZoomLensFileLoadsAndErrorsNameTheKey) {
   EXPECT_EQ(error_of(no_fx), p + "steps[1].fx: missing");
   std::string text_fx = good;
   text_fx.replace(text_fx.find("\"fx\": 2200"), 10, "\"fx\": \"big\"");
-  EXPECT_EQ(error_of(text_fx), p + "steps[0].fx: expected a number");
+  EXPECT_EQ(error_of(text_fx), p + "steps[0].fx: not a number");
+  std::string far_cx = good;
+  far_cx.replace(far_cx.find("\"cx\": 650.5"), 11, "\"cx\": 4000");
+  EXPECT_EQ(error_of(far_cx), p + "steps[1].cx: 4000 is outside [-1280, 2560]");
+  std::string no_width = good;
+  no_width.replace(no_width.find("\"width\": 1280,"), 14, "");
+  EXPECT_EQ(error_of(no_width), p + "width: missing");
   EXPECT_NE(error_of("not json").find(p + "not valid JSON"), std::string::npos);
 }
 
