@@ -103,7 +103,8 @@ TrackingPipeline::TrackingPipeline(PipelineModels models, const PipelineOptions&
       controller_(options.pointing),
       aim_(std::make_unique<Aim>(*this)),
       tracker_(options.tracker),
-      selector_(options.selection) {
+      selector_(options.selection),
+      range_gate_(options.range_gate) {
   if (!models_.master_camera || !models_.slave_camera || !models_.pointing_map) {
     throw std::invalid_argument("pipeline: master camera, slave camera and pointing map are required");
   }
@@ -494,7 +495,9 @@ void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot, bool 
   if (!rejected && (matched || options_.range_without_match)) {
     t = core::triangulate(master_ray, pending_.ray, options_.triangulation);
   }
-  if (!t.valid()) {
+  const bool gated = t.valid() && !range_gate_.accepts(track->id, pending_.exposure_ns, t.range_m,
+                                                       t.range_sigma_m);
+  if (!t.valid() || gated) {
     // No range from this pairing. A provisional range of this same exposure stays; otherwise the
     // last one stays usable for pointing while it is recent.
     if (have_this) return;
@@ -503,6 +506,7 @@ void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot, bool 
                             options_.range_max_age_s;
     report_.epipolar_rejected = rejected;
     report_.epipolar_miss_sigmas = miss_sigmas;
+    report_.range_gated = gated;
     if (!recent) {
       report_.triangulation =
           t.status == core::TriangulationStatus::kValid ? core::TriangulationStatus::kInvalidInput
@@ -526,7 +530,9 @@ void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot, bool 
   report_.master_prediction_s = dt_s;
   report_.epipolar_rejected = false;
   report_.epipolar_miss_sigmas = miss_sigmas;
+  report_.range_gated = false;
   ++report_.range_serial;
+  if (final) range_gate_.remember(track->id, pending_.exposure_ns, t.range_m, t.range_sigma_m);
 }
 
 void TrackingPipeline::publish_control_input() {
@@ -600,6 +606,11 @@ TargetReport TrackingPipeline::report_snapshot() const {
 std::uint64_t TrackingPipeline::range_serial() const {
   std::lock_guard lock(state_mutex_);
   return report_.range_serial;
+}
+
+std::uint64_t TrackingPipeline::ranges_gated() const {
+  std::lock_guard lock(state_mutex_);
+  return range_gate_.refused();
 }
 
 std::optional<tracking::Track> TrackingPipeline::selected_track_snapshot() const {

@@ -31,6 +31,7 @@
 #include "core/pointing_map.hpp"
 #include "core/triangulation.hpp"
 #include "core/zoom_lens.hpp"
+#include "daemon/range_gate.hpp"
 #include "tracking/detector.hpp"
 #include "tracking/ego_motion.hpp"
 #include "tracking/selection.hpp"
@@ -90,6 +91,7 @@ struct PipelineOptions {
   // epipolar line. Off by default: no range then.
   bool range_without_match = false;
   double range_max_age_s = 1.0;            // older ranges are not used for pointing
+  RangeGateOptions range_gate;             // a range far from the track's recent ones: no range
   // Zoom loop: the master blob's extent (noisy frame to frame: segmentation, quantisation at the
   // working scale) is smoothed in log with this time constant before the zoom policy sees it.
   double zoom_size_smoothing_s = 1.0;
@@ -113,6 +115,7 @@ struct TargetReport {
   double master_prediction_s = 0.0;  // master frame exposure -> slave exposure (s)
   bool master_matched = false;       // master ray from the cross-view match (else the track)
   bool epipolar_rejected = false;    // the rays missed each other (triangulation kInvalidInput)
+  bool range_gated = false;          // the range disagreed with the track's recent ones (no range)
   double epipolar_miss_sigmas = 0.0; // miss angle across the epipolar plane / its sigma
   double master_match_score = 0.0;
   std::int64_t range_time_ns = 0;    // slave exposure the range belongs to
@@ -166,6 +169,8 @@ class TrackingPipeline {
   TargetReport report_snapshot() const;
   // The report's range_serial alone: callers copy the report only when it changed.
   std::uint64_t range_serial() const;
+  // Ranges refused by the range gate so far (PipelineOptions::range_gate).
+  std::uint64_t ranges_gated() const;
   std::optional<tracking::Track> selected_track_snapshot() const;
 
   // References into the state: single-threaded callers only (virtual clock, tests).
@@ -283,6 +288,7 @@ class TrackingPipeline {
   control::SlaveOffset last_offset_;
   bool have_offset_ = false;
   std::array<MasterSnapshot, 2> snapshots_;
+  RangeGate range_gate_;
   size_t next_snapshot_ = 0;
   PendingSlave pending_;
 

@@ -65,19 +65,20 @@ int simulate(const std::string& scenario, double duration_s) {
   const double ranged = summary.range_samples > 0
                             ? double(summary.range_within_2sigma) / summary.range_samples
                             : 0.0;
-  std::printf("\nsummary (virtual clock, %.0f s simulated in %.1f s wall, %.1f s CPU):\n"
-              "  time to acquire            %.2f s\n"
-              "  target in central quarter  %.1f %% of %d slave frames after acquisition\n"
-              "  pointing error (slave px)  p50 %.1f  p95 %.1f\n"
-              "  range within 2 sigma       %.1f %% of %d samples\n"
-              "  set-points outside limits  %d\n"
-              "  frames                     master %llu, slave %llu (virtual: no drops)\n",
-              duration_s, summary.wall_s, summary.cpu_s, summary.time_to_acquire_s(), 100.0 * central,
-              summary.slave_frames_after_acquisition, summary.pointing_error_p50_px,
-              summary.pointing_error_p95_px, 100.0 * ranged, summary.range_samples,
-              summary.setpoints_outside_limits,
-              static_cast<unsigned long long>(summary.master_frames),
-              static_cast<unsigned long long>(summary.slave_frames));
+  std::printf(
+      "\nsummary (virtual clock, %.0f s simulated in %.1f s wall, %.1f s CPU):\n"
+      "  time to acquire            %.2f s\n"
+      "  target in central quarter  %.1f %% of %d slave frames after acquisition\n"
+      "  pointing error (slave px)  p50 %.1f  p95 %.1f\n"
+      "  range within 2 sigma       %.1f %% of %d samples (%llu refused as inconsistent)\n"
+      "  set-points outside limits  %d\n"
+      "  frames                     master %llu, slave %llu (virtual: no drops)\n",
+      duration_s, summary.wall_s, summary.cpu_s, summary.time_to_acquire_s(), 100.0 * central,
+      summary.slave_frames_after_acquisition, summary.pointing_error_p50_px,
+      summary.pointing_error_p95_px, 100.0 * ranged, summary.range_samples,
+      static_cast<unsigned long long>(summary.ranges_gated), summary.setpoints_outside_limits,
+      static_cast<unsigned long long>(summary.master_frames),
+      static_cast<unsigned long long>(summary.slave_frames));
   return summary.acquired_s >= 0 && summary.setpoints_outside_limits == 0 ? 0 : 1;
 }
 
@@ -105,24 +106,27 @@ int run_rig(const ptz::daemon::Config& config, ptz::daemon::RealtimeOptions opti
   g_daemon = nullptr;
   std::string faults;
   for (const auto& f : s.faults) faults += (faults.empty() ? "" : "; ") + f;
-  std::printf("{\"mode\":\"realtime\",\"seconds\":%.1f,\"latency_p50_ms\":%.2f,"
-              "\"latency_p99_ms\":%.2f,\"vision_p50_ms\":%.2f,\"vision_p99_ms\":%.2f,"
-              "\"realtime_granted\":%s,\"fps_master\":%.2f,\"fps_slave\":%.2f,"
-              "\"master_frames\":%llu,\"slave_frames\":%llu,\"dropped\":%llu,"
-              "\"drop_fraction\":%.4f,\"control_overruns\":%llu,\"control_cycles\":%llu,"
-              "\"setpoints_outside_limits\":%llu,\"cpu_ms_per_frame\":%.2f,\"recorded_frames\":%llu,"
-              "\"record_dropped_frames\":%llu,\"recorded_mb\":%.1f,\"cpu_s\":%.2f,\"faults\":\"%s\"}\n",
-              s.wall_s, s.latency_p50_ms, s.latency_p99_ms, s.vision_p50_ms, s.vision_p99_ms,
-              s.realtime_granted ? "true" : "false", s.fps_master, s.fps_slave,
-              static_cast<unsigned long long>(s.master_frames),
-              static_cast<unsigned long long>(s.slave_frames),
-              static_cast<unsigned long long>(s.master_dropped + s.slave_dropped + s.camera_missing),
-              s.drop_fraction(), static_cast<unsigned long long>(s.control_overruns),
-              static_cast<unsigned long long>(s.control_cycles),
-              static_cast<unsigned long long>(s.setpoints_outside_limits), s.cpu_ms_per_frame,
-              static_cast<unsigned long long>(s.recorded_frames),
-              static_cast<unsigned long long>(s.record_dropped_frames), s.recorded_mb, s.cpu_s,
-              faults.c_str());
+  std::printf(
+      "{\"mode\":\"realtime\",\"seconds\":%.1f,\"latency_p50_ms\":%.2f,"
+      "\"latency_p99_ms\":%.2f,\"vision_p50_ms\":%.2f,\"vision_p99_ms\":%.2f,"
+      "\"realtime_granted\":%s,\"fps_master\":%.2f,\"fps_slave\":%.2f,"
+      "\"master_frames\":%llu,\"slave_frames\":%llu,\"dropped\":%llu,"
+      "\"drop_fraction\":%.4f,\"control_overruns\":%llu,\"control_cycles\":%llu,"
+      "\"setpoints_outside_limits\":%llu,\"ranges_gated\":%llu,\"cpu_ms_per_frame\":%.2f,"
+      "\"recorded_frames\":%llu,"
+      "\"record_dropped_frames\":%llu,\"recorded_mb\":%.1f,\"cpu_s\":%.2f,\"faults\":\"%s\"}\n",
+      s.wall_s, s.latency_p50_ms, s.latency_p99_ms, s.vision_p50_ms, s.vision_p99_ms,
+      s.realtime_granted ? "true" : "false", s.fps_master, s.fps_slave,
+      static_cast<unsigned long long>(s.master_frames),
+      static_cast<unsigned long long>(s.slave_frames),
+      static_cast<unsigned long long>(s.master_dropped + s.slave_dropped + s.camera_missing),
+      s.drop_fraction(), static_cast<unsigned long long>(s.control_overruns),
+      static_cast<unsigned long long>(s.control_cycles),
+      static_cast<unsigned long long>(s.setpoints_outside_limits),
+      static_cast<unsigned long long>(s.ranges_gated), s.cpu_ms_per_frame,
+      static_cast<unsigned long long>(s.recorded_frames),
+      static_cast<unsigned long long>(s.record_dropped_frames), s.recorded_mb, s.cpu_s,
+      faults.c_str());
   std::fflush(stdout);
   return s.setpoints_outside_limits == 0 ? 0 : 1;
 }

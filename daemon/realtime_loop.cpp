@@ -213,6 +213,7 @@ struct RealtimeDaemon::Impl {
   }
 
   void make_pipeline() {
+    if (pipeline) ranges_gated_before.fetch_add(pipeline->ranges_gated());  // the count runs on
     pipeline = std::make_unique<TrackingPipeline>(
         models, pipeline_options, cv::Size(config.master.camera.width, config.master.camera.height),
         config.master.camera.pixel_format == "BayerRG8" ? tracking::PixelFormat::kBayerRG8
@@ -1065,6 +1066,10 @@ struct RealtimeDaemon::Impl {
     summary.control_cycles = m_cycles->value();
     summary.control_overruns = m_overruns->value();
     summary.setpoints_outside_limits = m_limit_refusals->value();
+    {
+      std::shared_lock life(pipeline_life);
+      summary.ranges_gated = ranges_gated_before.load() + pipeline->ranges_gated();
+    }
     std::tie(summary.latency_p50_ms, summary.latency_p99_ms) = latencies.p50_p99();
     std::tie(summary.vision_p50_ms, summary.vision_p99_ms) = vision_times.p50_p99();
     summary.realtime_granted = realtime_granted;
@@ -1164,6 +1169,7 @@ struct RealtimeDaemon::Impl {
   bool new_estimate = false;
   std::atomic<int> mode{static_cast<int>(Mode::kIdle)};
   std::atomic<bool> restart_pipeline{false};
+  std::atomic<std::uint64_t> ranges_gated_before{0};  // by pipelines replaced (TRACKING on)
   std::atomic<int> select_request{kNoRequest};
   std::atomic<double> manual_goal_pan{0.0}, manual_goal_tilt{0.0};
   std::atomic<double> slave_setpoint_pan{0.0}, slave_setpoint_tilt{0.0};

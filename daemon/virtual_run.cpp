@@ -303,6 +303,7 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
     summary.pointing_error_p50_px = pointing_errors[pointing_errors.size() / 2];
     summary.pointing_error_p95_px = pointing_errors[(pointing_errors.size() - 1) * 95 / 100];
   }
+  summary.ranges_gated = pipeline.ranges_gated();
   summary.wall_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_start).count();
   summary.cpu_s = cpu_seconds() - cpu_start;

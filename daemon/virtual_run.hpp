@@ -53,6 +53,7 @@ struct VirtualRunSummary {
   int in_central_quarter = 0;
   int range_samples = 0, range_within_2sigma = 0;
   int setpoints_outside_limits = 0;
+  std::uint64_t ranges_gated = 0;  // ranges refused as inconsistent with the track's recent ones
   std::uint64_t master_frames = 0, slave_frames = 0;
   double pointing_error_p50_px = -1.0, pointing_error_p95_px = -1.0;
   double wall_s = 0.0, cpu_s = 0.0;  // cost of the run

@@ -1,0 +1,53 @@
+// Consistency of the selected target's ranges over time. A new range far from the track's recent
+// ones is refused: a cross-view match on the wrong part of the scene along the epipolar line
+// passes the epipolar test with a confident, wrong range (measured on the default scenario: ranges
+// 35-50 % short at a 1-2 m sigma). Compared in inverse range, where a triangulation's error is
+// Gaussian (it is the parallax), against the median of the recent ones.
+#pragma once
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+
+namespace ptz::daemon {
+
+struct RangeGateOptions {
+  // Refused beyond this many sigmas (of the new range and the median one combined); 0: off.
+  double gate_sigmas = 4.0;
+  double window_s = 0.5;  // the recent ranges: at most this much older than the new one
+  int min_history = 5;    // recent ranges needed before anything is refused
+  // This many refusals in a row drop the history (the target's range moved on, or the history
+  // was the wrong one); the next range starts it again.
+  int max_consecutive_refusals = 3;
+  void check() const;  // throws std::invalid_argument naming the field
+};
+
+class RangeGate {
+ public:
+  explicit RangeGate(RangeGateOptions options = {});
+
+  // Whether a range of track `track_id` exposed at `time_ns` agrees with the track's recent
+  // ranges (always while fewer than min_history are recent). Counts refusals; remembers nothing.
+  bool accepts(std::uint64_t track_id, std::int64_t time_ns, double range_m, double sigma_m);
+  // Remembers a range that was used (a final pairing; the oldest goes when the history is full).
+  void remember(std::uint64_t track_id, std::int64_t time_ns, double range_m, double sigma_m);
+  std::uint64_t refused() const { return refused_; }
+
+ private:
+  struct Entry {
+    std::int64_t time_ns = 0;
+    double inverse_m = 0.0, inverse_sigma = 0.0;  // 1/m
+  };
+  static constexpr std::size_t kCapacity = 32;  // > window_s x 30 fps
+  // Switches to `track_id` (a new track starts empty) and drops entries older than the window.
+  void prepare(std::uint64_t track_id, std::int64_t time_ns);
+
+  RangeGateOptions options_;
+  std::array<Entry, kCapacity> history_{};  // time order, history_[0] the oldest
+  std::size_t size_ = 0;
+  std::uint64_t track_id_ = 0;
+  int consecutive_refusals_ = 0;
+  std::uint64_t refused_ = 0;
+};
+
+}  // namespace ptz::daemon
