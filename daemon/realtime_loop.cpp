@@ -331,7 +331,9 @@ struct RealtimeDaemon::Impl {
       if (pipeline->on_slave_frame(image, frame.exposure_mid_ns)) {
         selected = pipeline->selected_track_snapshot();
       }
-      if (selected) {
+      // TRACK only while tracking: parked, parking or slewed by hand the slave does not follow
+      // the target, and a track coasting on its prediction is not a measurement.
+      if (selected && mode.load() == static_cast<int>(Mode::kTracking)) {
         std::lock_guard lock(open_mutex);
         open = TrackSample{};
         open.active = true;

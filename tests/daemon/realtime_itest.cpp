@@ -51,10 +51,15 @@ TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
   // The notify protocol: READY once streaming, watchdog pings throughout, STOPPING at the end.
   const auto messages = notify.messages();
   int ready = 0, pings = 0, stopping = 0;
+  std::int64_t stopping_ns = 0;  // CLOCK_MONOTONIC, as TRACK's mono_ns
   for (const auto& m : messages) {
     ready += m.text.find("READY=1") != std::string::npos;
     pings += m.text.find("WATCHDOG=1") != std::string::npos;
-    stopping += m.text.find("STOPPING=1") != std::string::npos;
+    if (m.text.find("STOPPING=1") != std::string::npos) {
+      ++stopping;
+      stopping_ns =
+          std::chrono::duration_cast<std::chrono::nanoseconds>(m.at.time_since_epoch()).count();
+    }
   }
   EXPECT_EQ(ready, 1);
   EXPECT_EQ(stopping, 1);
@@ -66,7 +71,14 @@ TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
   EXPECT_LE(summary["drop_fraction"].get<double>(), 0.01);
 
   ptz::daemon::TruthIndex truth(rig.truth.string(), 1280, 800);
-  const auto score = truth.score_run(read_tracks(tracks));
+  const auto track_lines = read_tracks(tracks);
+  // TRACK only while tracking: none from a frame exposed after STOPPING=1 (then the rig parks).
+  ASSERT_GT(stopping_ns, 0);
+  int after_stopping = 0;
+  for (const auto& t : track_lines)
+    after_stopping += t.value("mono_ns", std::int64_t{0}) > stopping_ns;
+  EXPECT_EQ(after_stopping, 0) << "TRACK lines exposed while parking";
+  const auto score = truth.score_run(track_lines);
   std::printf("e2e: acquire %.2f s, central quarter %.1f %% of %d, pointing p50 %.1f p95 %.1f px, "
               "range within 2 sigma %.1f %% of %d, latency p50 %.2f p99 %.2f ms\n",
               score.time_to_acquire_s(), 100 * score.central_fraction(),
