@@ -146,18 +146,18 @@ TEST_F(ZoomConfigTest, ZoomLensFileLoadsAndErrorsNameTheKey) {
   const std::string p = lens.string() + ": ";
   EXPECT_EQ(error_of("{\"format\": \"other\"}"),
             p + "format: expected \"ptztrack-zoom-lens\" (ptztrack-calib zoom's zoom_lens.json)");
-  std::string no_fx = good;
-  no_fx.replace(no_fx.find("\"fx\": 9000, "), 12, "");
-  EXPECT_EQ(error_of(no_fx), p + "steps[1].fx: missing");
-  std::string text_fx = good;
-  text_fx.replace(text_fx.find("\"fx\": 2200"), 10, "\"fx\": \"big\"");
-  EXPECT_EQ(error_of(text_fx), p + "steps[0].fx: not a number");
-  std::string far_cx = good;
-  far_cx.replace(far_cx.find("\"cx\": 650.5"), 11, "\"cx\": 4000");
-  EXPECT_EQ(error_of(far_cx), p + "steps[1].cx: 4000 is outside [-1280, 2560]");
-  std::string no_width = good;
-  no_width.replace(no_width.find("\"width\": 1280,"), 14, "");
-  EXPECT_EQ(error_of(no_width), p + "width: missing");
+  // The good file with `from` (which must occur in it) replaced by `to`.
+  auto edited = [&](const std::string& from, const std::string& to) {
+    std::string text = good;
+    const size_t at = text.find(from);
+    EXPECT_NE(at, std::string::npos) << from;
+    return at == std::string::npos ? text : text.replace(at, from.size(), to);
+  };
+  EXPECT_EQ(error_of(edited("\"fx\": 9000, ", "")), p + "steps[1].fx: missing");
+  EXPECT_EQ(error_of(edited("\"fx\": 2200", "\"fx\": \"big\"")), p + "steps[0].fx: not a number");
+  EXPECT_EQ(error_of(edited("\"cx\": 650.5", "\"cx\": 4000")),
+            p + "steps[1].cx: 4000 is outside [-1280, 2560]");
+  EXPECT_EQ(error_of(edited("\"width\": 1280,", "")), p + "width: missing");
   EXPECT_NE(error_of("not json").find(p + "not valid JSON"), std::string::npos);
 }
 
