@@ -208,7 +208,10 @@ TEST(RecordReplay, ReplayingARecordingReproducesTheDaemonsTrackOutput) {
     }
     EXPECT_EQ(reader.stop_reason(), "");
   }
-  replay_into_a_fresh_daemon(rig, daemon_rec, "30", "3");
+  // As long as the recording (36 s, served from the replay's start): the replaying daemon's own
+  // end-of-run park publishes no TRACK, so a shorter run would leave the recording's last
+  // seconds uncompared.
+  replay_into_a_fresh_daemon(rig, daemon_rec, "36", "3");
   if (HasFatalFailure()) return;
   fs::remove_all(daemon_rec);
   compare_tracks("daemon recording", recorded_tracks, read_tracks(rig.dir / "tracks3.jsonl"));
