@@ -14,9 +14,12 @@
 #include "calibration/plot.hpp"
 #include "calibration/session_common.hpp"
 #include "core/angles.hpp"
+#include "core/statistics.hpp"
 
 namespace ptz::calibration {
 namespace {
+
+using core::median;
 
 constexpr double kNsPerS = 1e9;
 constexpr int kFineSearchPx = 8;       // fine search half window around the coarse match (slave px)
@@ -99,12 +102,6 @@ bool has_second_peak(const cv::Mat& r, const cv::Mat& mask, cv::Point best_p, do
 // search window's limit, not a maximum).
 bool on_border(const cv::Mat& r, cv::Point p) {
   return p.x == 0 || p.y == 0 || p.x == r.cols - 1 || p.y == r.rows - 1;
-}
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::nth_element(v.begin(), v.begin() + static_cast<long>(v.size() / 2), v.end());
-  return v[v.size() / 2];
 }
 
 }  // namespace

@@ -21,6 +21,7 @@
 #include <cmath>
 #include <vector>
 
+#include "core/statistics.hpp"
 #include "sim/recording/reader.hpp"
 #include "tests/daemon/e2e_support.hpp"
 
@@ -110,11 +111,8 @@ void compare_tracks(const char* what, const std::vector<json>& first,
     range_ok += z <= 2.0;
   }
   ASSERT_GT(compared, 100);
-  auto median = [](std::vector<double> v) {
-    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-    return v[v.size() / 2];
-  };
-  const double direction_median = median(direction_rad), range_median = median(range_sigmas);
+  const double direction_median = ptz::core::median(direction_rad);
+  const double range_median = ptz::core::median(range_sigmas);
   std::printf(
       "replay compare (%s): offset %.3f s, %d of %d ranged samples ranged on replay too; "
       "direction difference median %.3f mrad, within 2 mrad %.1f %%; range difference "

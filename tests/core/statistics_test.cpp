@@ -1,0 +1,16 @@
+#include "core/statistics.hpp"
+
+#include <gtest/gtest.h>
+
+namespace ptz::core {
+namespace {
+
+TEST(Statistics, MedianOfOddEvenAndEmptySamples) {
+  EXPECT_DOUBLE_EQ(median({5.0, 1.0, 3.0}), 3.0);
+  EXPECT_DOUBLE_EQ(median({4.0, 1.0, 3.0, 2.0}), 3.0);  // the upper middle value
+  EXPECT_DOUBLE_EQ(median({-2.0}), -2.0);
+  EXPECT_DOUBLE_EQ(median({}), 0.0);
+}
+
+}  // namespace
+}  // namespace ptz::core
