@@ -256,6 +256,8 @@ Config load_config(const std::string& file, ConfigUse use) {
     c.service.park_pan_rad = service->degrees("park_pan_deg", -540.0, 540.0, 0.0);
     c.service.park_tilt_rad = service->degrees("park_tilt_deg", -90.0, 90.0, 0.0);
     c.service.park_timeout_s = service->number("park_timeout_s", 0.1, 600.0, 10.0);
+    c.service.max_drive_recoveries_per_hour =
+        static_cast<int>(service->integer("max_drive_recoveries_per_hour", 0, 60, 4));
     service->finish();
   }
   if (c.service.park_tilt_rad < c.slave.tilt.min_rad ||

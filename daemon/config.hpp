@@ -65,6 +65,10 @@ struct ServiceConfig {
   double control_rate_hz = 100.0;
   double park_pan_rad = 0.0, park_tilt_rad = 0.0;
   double park_timeout_s = 10.0;  // SIGTERM: park within this time, then stop anyway
+  // Drives stopped by a communication fault (a missed master heartbeat) that the daemon resets
+  // itself per hour; beyond that the rig stays stopped for the operator
+  // (daemon/drive_recovery.hpp).
+  int max_drive_recoveries_per_hour = 4;
 };
 
 // The zoom loop (docs/daemon.md#zoom): runs when both `[zoom]` and `slave.zoom` are configured.

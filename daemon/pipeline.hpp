@@ -159,6 +159,9 @@ class TrackingPipeline {
   // Control tick: the slave set-point (inside the soft limits). Real-time safe: takes only the
   // lock of the published control input (a copy of a few numbers).
   control::PointingCommand control_step(std::int64_t now_ns, double dt_s);
+  // The next control_step starts again from the slave's measured joints (after the drives were
+  // stopped and enabled again, the last set-point is no longer where the slave is). Control thread.
+  void restart_control() { controller_started_ = false; }
   // Where the master should point to keep the selected target in its region, if it must move.
   std::optional<core::JointAngles> master_goal() const;
 

@@ -9,23 +9,23 @@
 #include <condition_variable>
 #include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <limits>
-#include <sstream>
-#include <filesystem>
 #include <mutex>
-#include <shared_mutex>
-#include <optional>
-#include <stdexcept>
-#include <thread>
-
 #include <nlohmann/json.hpp>
 #include <opencv2/core/utility.hpp>
+#include <optional>
+#include <shared_mutex>
+#include <sstream>
+#include <stdexcept>
+#include <thread>
 
 #include "control/axis_limiter.hpp"
 #include "core/angles.hpp"
 #include "core/geodesy.hpp"
 #include "daemon/cot.hpp"
+#include "daemon/drive_recovery.hpp"
 #include "daemon/http_metrics.hpp"
 #include "daemon/loop_monitor.hpp"
 #include "daemon/metrics.hpp"
@@ -33,6 +33,7 @@
 #include "daemon/sd_notify.hpp"
 #include "daemon/tcp_server.hpp"
 #include "daemon/watchdog.hpp"
+#include "drivers/canopen/canopen_bus.hpp"
 #include "drivers/realtime.hpp"
 #include "sim/recording/recorder.hpp"
 
@@ -191,6 +192,9 @@ struct RealtimeDaemon::Impl {
     m_frame_steps = &metrics.counter("ptztrack_control_frame_steps_total",
                                      "Set-points computed at once for a new master frame");
     m_cycles = &metrics.counter("ptztrack_control_cycles_total", "Control cycles run");
+    m_recoveries =
+        &metrics.counter("ptztrack_drive_recoveries_total",
+                         "Communication faults the daemon cleared (fault reset, enabled)");
     m_limit_refusals = &metrics.counter("ptztrack_setpoints_outside_limits_total",
                                         "Set-points refused for leaving the soft limits");
     const char* names[] = {"master_pan", "master_tilt", "slave_pan", "slave_tilt"};
@@ -354,6 +358,59 @@ struct RealtimeDaemon::Impl {
     }
   }
 
+  // The drive recovery, on recovery_thread (enabling waits for the drives; the control cycle must
+  // not): each pan/tilt axis is reset if in fault, enabled again and given the mode start() gave
+  // it; it has succeeded once every one reads back enabled (a polled axis's sample lags).
+  void recover_drives() {
+    const auto began = Clock::now();
+    std::string error;
+    try {
+      drivers::Axis* axes[4] = {hardware.master.pan.get(), hardware.master.tilt.get(),
+                                hardware.slave.pan.get(), hardware.slave.tilt.get()};
+      auto must = [](drivers::Axis* a, const char* step, const drivers::CycleResult& r) {
+        if (!r.is_ok()) throw std::runtime_error(a->name() + ": " + step + ": " + r.error);
+      };
+      for (drivers::Axis* a : axes) {
+        drivers::AxisState s;
+        (void)a->read(&s);
+        if (s.drive_state == drivers::DriveState::kFault) must(a, "fault reset", a->fault_reset());
+        a->activate();
+      }
+      must(axes[0], "profile position", axes[0]->set_mode(drivers::AxisMode::kProfilePosition));
+      must(axes[1], "profile position", axes[1]->set_mode(drivers::AxisMode::kProfilePosition));
+      must(axes[2], "cyclic position",
+           axes[2]->set_mode(drivers::AxisMode::kCyclicSynchronousPosition));
+      must(axes[3], "cyclic position",
+           axes[3]->set_mode(drivers::AxisMode::kCyclicSynchronousPosition));
+      const auto give_up = Clock::now() + std::chrono::seconds(2);
+      for (drivers::Axis* a : axes) {
+        for (drivers::AxisState s;;) {
+          if (a->read(&s).is_ok() && s.drive_state == drivers::DriveState::kEnabled) break;
+          if (Clock::now() > give_up) {
+            throw std::runtime_error(a->name() + ": " + drive_word(s.drive_state) +
+                                     " 2 s after it was enabled");
+          }
+          std::this_thread::sleep_for(std::chrono::milliseconds(5));
+        }
+      }
+    } catch (const std::exception& e) {
+      error = e.what();
+    }
+    recovery_error = error;
+    recovery_seconds = std::chrono::duration<double>(Clock::now() - began).count();
+    recovery_state.store(error.empty() ? kRecoverySucceeded : kRecoveryFailed,
+                         std::memory_order_release);
+  }
+
+  // PTZ_TEST_STALL=heartbeat:AT_S:FOR_S: the master heartbeat on every CAN bus stops for FOR_S
+  // (its drives then fault with EMCY 0x8130: the test of the drive recovery). Control thread.
+  void heartbeat_injection(std::int64_t t) {
+    if (stall.loop != "heartbeat" || stall.done || t - start_ns < stall.at_ns) return;
+    const bool silent = t - start_ns < stall.at_ns + stall.for_ns;
+    for (auto& entry : hardware.can_buses) entry.second->set_heartbeat_enabled(!silent);
+    stall.done = !silent;
+  }
+
   void control_loop(int slot) {
     realtime_granted = try_realtime(options.realtime_priority);
     const std::int64_t period = static_cast<std::int64_t>(1e9 / config.service.control_rate_hz);
@@ -487,15 +544,40 @@ struct RealtimeDaemon::Impl {
         }
       }
       if (drive_fault && !drive_fault_latched.exchange(true)) {
-        // Drive fault: stop the other axes and report; the operator clears it (docs/daemon.md).
-        // The drives in fault now are the cause (the others go to quick stop on our command).
+        // Drive fault: stop the other axes and report (docs/daemon.md). The drives in fault now
+        // are the cause (the others go to quick stop on our command). A communication fault (a
+        // missed master heartbeat) is cleared here while the budget lasts; the operator clears
+        // any other.
+        const bool recover = drive_fault_clearable(states) && recovery_budget.take(t);
         for (int i = 0; i < 4; ++i) {
           latched_drive[i].store(static_cast<int>(states[i].drive_state));
           latched_error[i] = states[i].error_text;  // read by io after fault_from_control
         }
+        latched_recovering = recover;
         for (drivers::Axis* a : axes) a->quick_stop();
         fault_from_control.store(true, std::memory_order_release);
+        if (recover) {
+          recovery_state.store(kRecoveryRunning);
+          recovery_thread = std::thread([this] { recover_drives(); });
+        }
       }
+      if (const int r = recovery_state.load(std::memory_order_acquire); r >= kRecoverySucceeded) {
+        recovery_thread.join();
+        recovery_state.store(kRecoveryIdle);
+        if (r == kRecoverySucceeded) {
+          {
+            std::shared_lock life(pipeline_life);
+            pipeline->restart_control();
+          }
+          m_recoveries->add();
+          next_master_move_ns = 0;  // a master move the quick stop cut short goes on at once
+          drive_fault_latched.store(false);
+        }
+        recovery_outcome = r;
+        recovery_from_control.store(true, std::memory_order_release);
+        continue;  // the states read above predate the recovery
+      }
+      heartbeat_injection(t);
       const bool cameras_ok = cameras_ok_at(now_ns());
       if (zoom_axis != nullptr) {
         zoom_read_ok = zoom_axis->read(&zoom_state).is_ok();
@@ -810,14 +892,30 @@ struct RealtimeDaemon::Impl {
       if (fault_from_control.exchange(false, std::memory_order_acquire)) {
         // The drives that were in fault or quick stop when the control loop stopped the rig.
         const char* names[] = {"master.pan", "master.tilt", "slave.pan", "slave.tilt"};
+        recovering_faults.clear();
         for (int i = 0; i < 4; ++i) {
           const int d = latched_drive[i].load();
           if (d == static_cast<int>(drivers::DriveState::kFault) ||
               d == static_cast<int>(drivers::DriveState::kQuickStop)) {
-            fault(std::string("drive ") + names[i] + ": " +
-                  drive_word(static_cast<drivers::DriveState>(d)) +
-                  (latched_error[i].empty() ? "" : " (" + latched_error[i] + ")") + ", rig stopped");
+            const std::string what =
+                std::string("drive ") + names[i] + ": " +
+                drive_word(static_cast<drivers::DriveState>(d)) +
+                (latched_error[i].empty() ? "" : " (" + latched_error[i] + ")") +
+                (latched_recovering ? ", recovering" : ", rig stopped");
+            fault(what);
+            if (latched_recovering) recovering_faults.push_back(what);
           }
+        }
+      }
+      if (recovery_from_control.exchange(false, std::memory_order_acquire)) {
+        for (const auto& what : recovering_faults) clear_fault(what);
+        recovering_faults.clear();
+        if (recovery_outcome == kRecoverySucceeded) {
+          std::fprintf(
+              stderr, "ptztrackd: drives recovered in %.2f s (fault reset, enabled), tracking on\n",
+              recovery_seconds);
+        } else {
+          fault("drive recovery failed: " + recovery_error + ", rig stopped");
         }
       }
       if (have) {
@@ -1068,6 +1166,7 @@ struct RealtimeDaemon::Impl {
     summary.control_cycles = m_cycles->value();
     summary.control_overruns = m_overruns->value();
     summary.setpoints_outside_limits = m_limit_refusals->value();
+    summary.drive_recoveries = m_recoveries->value();
     {
       std::shared_lock life(pipeline_life);
       summary.ranges_gated = ranges_gated_before.load() + pipeline->ranges_gated();
@@ -1134,6 +1233,8 @@ struct RealtimeDaemon::Impl {
     if (watchdog) watchdog->stop();
     for (auto& t : threads) t.join();
     threads.clear();
+    if (recovery_thread.joinable())
+      recovery_thread.join();  // bounded by the drives' enable timeouts
     if (client_server) client_server->stop();
     if (metrics_server) metrics_server->stop();
     for (drivers::Camera* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) c->deactivate();
@@ -1142,7 +1243,8 @@ struct RealtimeDaemon::Impl {
 
   static constexpr int kNoRequest = -1000;
 
-  // PTZ_TEST_STALL=LOOP:AT_S:FOR_S stalls one loop once (fault injection for the watchdog test).
+  // PTZ_TEST_STALL=LOOP:AT_S:FOR_S stalls one loop once (fault injection for the watchdog test;
+  // LOOP "heartbeat": the master heartbeat, for the drive recovery's test).
   struct StallInjection {
     std::string loop;
     std::int64_t at_ns = 0, for_ns = 0;
@@ -1187,6 +1289,20 @@ struct RealtimeDaemon::Impl {
   std::atomic<int> latched_drive[4] = {};
   std::string latched_error[4];
   std::atomic<bool> drive_fault_latched{false}, fault_from_control{false};
+  bool latched_recovering = false;  // with latched_*: the daemon clears this fault itself
+  // Drive recovery (daemon/drive_recovery.hpp): control starts recover_drives() on its thread for a
+  // communication fault and, once recovery_state says it ended, joins it and tells io the outcome.
+  static constexpr int kRecoveryIdle = 0, kRecoveryRunning = 1, kRecoverySucceeded = 2,
+                       kRecoveryFailed = 3;
+  static constexpr std::int64_t kRecoveryWindowNs = 3600LL * 1'000'000'000LL;  // per hour
+  RecoveryBudget recovery_budget{config.service.max_drive_recoveries_per_hour, kRecoveryWindowNs};
+  std::atomic<int> recovery_state{kRecoveryIdle};
+  std::thread recovery_thread;
+  std::string recovery_error;            // written by recover_drives before kRecoveryFailed
+  double recovery_seconds = 0.0;         // likewise: from its start to every axis read back enabled
+  int recovery_outcome = kRecoveryIdle;  // read by io after recovery_from_control
+  std::atomic<bool> recovery_from_control{false};
+  std::vector<std::string> recovering_faults;  // io: the messages a recovery clears
   std::atomic<bool> stopping{false};
   std::atomic<bool> realtime_granted{false};
   bool parked_ok = false;
@@ -1237,7 +1353,7 @@ struct RealtimeDaemon::Impl {
   Histogram* m_latency = nullptr;
   Counter* m_frame_steps = nullptr;
   Counter *m_frames_master = nullptr, *m_frames_slave = nullptr, *m_overruns = nullptr,
-          *m_cycles = nullptr, *m_limit_refusals = nullptr;
+          *m_cycles = nullptr, *m_limit_refusals = nullptr, *m_recoveries = nullptr;
   Gauge *m_drops_master = nullptr, *m_drops_slave = nullptr, *m_fps_master = nullptr,
         *m_fps_slave = nullptr, *m_pointing_error = nullptr, *m_range_sigma = nullptr;
   Gauge* m_drive_state[4] = {};
@@ -1254,6 +1370,7 @@ RealtimeDaemon::~RealtimeDaemon() {
     impl_->stopping.store(true);
     for (auto& t : impl_->threads) t.join();
   }
+  if (impl_ && impl_->recovery_thread.joinable()) impl_->recovery_thread.join();
 }
 
 void RealtimeDaemon::start() {

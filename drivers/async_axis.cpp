@@ -35,6 +35,14 @@ AsyncAxis::~AsyncAxis() {
 void AsyncAxis::configure() { inner_->configure(); }
 
 void AsyncAxis::activate() {
+  // Enabling again a running axis (after a quick stop or a fault reset): the worker stops first,
+  // so that one thread at a time talks to the inner axis, and the commands it had not run yet
+  // (the fault reset) run here, in order.
+  const std::vector<Command> pending = stop_worker();
+  for (const Command c : pending) {
+    const CycleResult r = execute(c);
+    if (!r.is_ok()) throw std::runtime_error("axis '" + name() + "': activate: " + r.error);
+  }
   inner_->activate();
   AxisState first;
   const CycleResult r = inner_->read(&first);
@@ -44,25 +52,29 @@ void AsyncAxis::activate() {
     sample_ = first;
     have_sample_ = true;
   }
-  if (running_) return;
   running_ = true;
   stop_ = false;
   worker_ = std::thread([this] { run(); });
 }
 
-void AsyncAxis::deactivate() {
+std::vector<AsyncAxis::Command> AsyncAxis::stop_worker() {
   {
     std::lock_guard lock(mutex_);
     stop_ = true;
   }
   wake_.notify_all();
   if (worker_.joinable()) worker_.join();
-  {
-    std::lock_guard lock(mutex_);
-    running_ = false;
-    queued_ = 0;
-    setpoint_.reset();
-  }
+  std::lock_guard lock(mutex_);
+  std::vector<Command> pending(commands_.begin(),
+                               commands_.begin() + static_cast<std::ptrdiff_t>(queued_));
+  running_ = false;
+  queued_ = 0;
+  setpoint_.reset();
+  return pending;
+}
+
+void AsyncAxis::deactivate() {
+  (void)stop_worker();  // commands not run yet are moot: the drive is disabled
   inner_->deactivate();
 }
 

@@ -21,6 +21,7 @@
 #include <optional>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "drivers/axis.hpp"
 
@@ -42,8 +43,9 @@ class AsyncAxis final : public Axis {
   const std::string& name() const override { return inner_->name(); }
   const AxisLimits& limits() const override { return inner_->limits(); }
 
-  // Lifecycle, synchronous: activate() starts the worker once the drive is enabled; deactivate()
-  // stops it, then disables the drive.
+  // Lifecycle, synchronous: activate() starts the worker once the drive is enabled (on a running
+  // axis it stops the worker, runs the commands still queued, enables, and starts it again);
+  // deactivate() stops it, then disables the drive.
   void configure() override;
   void activate() override;
   void deactivate() override;
@@ -61,6 +63,7 @@ class AsyncAxis final : public Axis {
  private:
   enum class Command : std::uint8_t { kModeProfile, kModeCyclic, kModeHoming, kHome, kQuickStop, kFaultReset };
   CycleResult queue(Command command);
+  std::vector<Command> stop_worker();  // joins the worker; returns the commands it had not run
   CycleResult take_error();  // the last failed write/command, once (mutex held)
   void run();
   CycleResult execute(Command command);

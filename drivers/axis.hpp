@@ -34,6 +34,9 @@ struct AxisState {
   DriveState drive_state = DriveState::kUnknown;
   std::uint32_t error_code = 0;  // protocol-specific (CiA 402 error code, Modbus alarm), 0 if none
   std::string error_text;        // decoded, empty if none
+  // In fault because it lost its master (CiA 301 communication errors 0x81xx, e.g. the master
+  // heartbeat): the controller was late, the gimbal is sound, and a fault reset clears it.
+  bool communication_fault = false;
 };
 
 struct AxisLimits {

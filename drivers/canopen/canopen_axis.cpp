@@ -251,8 +251,15 @@ void CanopenAxis::activate() {
   if (!configured_.load()) fail("activate() before configure()");
   target_counts_.store(position_counts_.load());
   goal_.store(static_cast<std::uint8_t>(Cia402Goal::kOperationEnabled));
-  if (!wait_for([this] { return drive_state() == Cia402State::kOperationEnabled; },
-                options_.boot_timeout_s)) {
+  // Judged on a statusword sent after this call: drive_state() is the controller's view as of the
+  // last SYNC, which right after a fault (a recovery) can still say Operation enabled.
+  const std::uint64_t samples_before = samples_.load();
+  if (!wait_for(
+          [&] {
+            return samples_.load() > samples_before + 1 &&
+                   decode_statusword(statusword_.load()) == Cia402State::kOperationEnabled;
+          },
+          options_.boot_timeout_s)) {
     fail(std::string("drive did not reach Operation enabled (state: ") + to_string(drive_state()) +
          ")");
   }
@@ -300,6 +307,8 @@ CycleResult CanopenAxis::read(AxisState* state) {
   } else {
     state->error_text.clear();
   }
+  state->communication_fault =
+      state->drive_state == DriveState::kFault && emcy::is_can_communication(code);
   if (!configured_.load()) return CycleResult::fail("not configured");
   const TimeNs silent = steady_now_ns() - last_heartbeat_ns_.load();
   if (static_cast<double>(silent) > options_.drive_heartbeat_timeout_s * kNsPerS) {

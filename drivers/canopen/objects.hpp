@@ -286,6 +286,8 @@ inline constexpr std::uint16_t kCanOverrun = 0x8110;
 inline constexpr std::uint16_t kCanErrorPassive = 0x8120;
 inline constexpr std::uint16_t kHeartbeat = 0x8130;  // life guard / heartbeat consumer timeout
 inline constexpr std::uint16_t kBusOffRecovered = 0x8140;
+// CAN communication errors (0x8110-0x81FF): the master was missed, the drive itself is sound.
+inline constexpr bool is_can_communication(std::uint16_t code) { return (code & 0xFF00) == 0x8100; }
 inline constexpr std::uint16_t kPdoLength = 0x8210;
 inline constexpr std::uint16_t kFollowingError = 0x8611;
 inline constexpr std::uint16_t kReferenceLimit = 0x8612;

@@ -112,6 +112,9 @@ TEST_F(ConfigTest, OutOfRangeValues) {
             "master.camera.packet_size: must be 0 (negotiate) or at least 576 bytes");
   EXPECT_EQ(error_with("address = \"127.0.0.1\"\nport = 2948", "address = \"::1\"\nport = 2948"),
             "outputs.client.address: '::1' is not an IPv4 address");
+  EXPECT_EQ(
+      error_with("park_timeout_s = 10", "park_timeout_s = 10\nmax_drive_recoveries_per_hour = -1"),
+      "service.max_drive_recoveries_per_hour: -1 is out of range [0, 60]");
 }
 
 TEST_F(ConfigTest, InconsistentLimits) {

@@ -125,6 +125,9 @@ TEST(RealtimeRig, NamesCameraLossAndADriveFaultAndKeepsRunning) {
   const std::string faults = summary["faults"].get<std::string>();
   EXPECT_NE(faults.find("camera slave: no frames"), std::string::npos) << faults;
   EXPECT_NE(faults.find("drive master.tilt: fault"), std::string::npos) << faults;
+  // Not a communication fault (EMCY 0x7500): the operator's to clear, the daemon does not.
+  EXPECT_NE(faults.find("rig stopped"), std::string::npos) << faults;
+  EXPECT_EQ(summary["drive_recoveries"].get<int>(), 0);
   EXPECT_EQ(summary["setpoints_outside_limits"].get<int>(), 0);
 
   // Scenario time of each TRACK line (the faults' clock): a truth frame gives both its exposure
@@ -158,6 +161,59 @@ TEST(RealtimeRig, NamesCameraLossAndADriveFaultAndKeepsRunning) {
   // The slave still streams after the drive fault, but the rig is stopped: the daemon keeps
   // reporting what it sees; what matters is that it did not crash or hang (exit 0 above).
   EXPECT_NE(read_file(daemon.err).find("fault: drive master.tilt"), std::string::npos);
+}
+
+// A missed master heartbeat (a host stall longer than the drives' 50 ms consumer time, seen on
+// loaded CI machines): the CANopen master drives fault with EMCY 0x8130; the daemon resets them,
+// enables them again and tracks on instead of stopping the rig until an operator restarts it.
+// The heartbeat on the CAN bus stops for 0.3 s, 17 s after the daemon started tracking.
+TEST(RealtimeRig, RecoversFromAMissedMasterHeartbeatAndTracksOn) {
+  PTZ_RUN_IN_NETNS("RealtimeRig.RecoversFromAMissedMasterHeartbeatAndTracksOn");
+  Rig rig;
+  rig.write_config();
+  Child sim({kBin + "ptztrack-sim", "--scenario", kSource + "/sim/scenarios/default.toml",
+             "--duration", "50", "--truth", rig.truth.string()},
+            rig.dir, "sim");
+  ASSERT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
+  const fs::path tracks = rig.dir / "tracks.jsonl";
+  const auto spawned_ns =
+      std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now().time_since_epoch()).count();
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "30",
+                "--track-log", tracks.string()},
+               rig.dir, "daemon", {"PTZ_TEST_STALL=heartbeat:17:0.3"});
+  ASSERT_EQ(daemon.wait_exit(90.0), 0) << read_file(daemon.err);
+  const json summary = json::parse(read_file(daemon.out));
+  std::printf("daemon summary: %s\n", summary.dump().c_str());
+  const std::string faults = summary["faults"].get<std::string>();
+  EXPECT_NE(faults.find("drive master.pan: fault (life guard or heartbeat error"),
+            std::string::npos)
+      << faults;
+  EXPECT_NE(faults.find(", recovering"), std::string::npos) << faults;
+  EXPECT_EQ(faults.find("rig stopped"), std::string::npos) << faults;
+  EXPECT_EQ(summary["drive_recoveries"].get<int>(), 1);
+  EXPECT_NE(read_file(daemon.err).find("drives recovered"), std::string::npos)
+      << read_file(daemon.err);
+  EXPECT_EQ(summary["setpoints_outside_limits"].get<int>(), 0);
+
+  // Tracking after the recovery: frames exposed 3 s after the stall began (at most ~2 s of device
+  // set-up between the spawn and the start of tracking, and the recovery, fit in that), scored
+  // against the truth as in the test above.
+  const std::int64_t after_ns = spawned_ns + static_cast<std::int64_t>(20e9);
+  std::vector<json> after;
+  for (const auto& t : read_tracks(tracks)) {
+    if (t.value("mono_ns", std::int64_t{0}) > after_ns) after.push_back(t);
+  }
+  ptz::daemon::TruthIndex truth(rig.truth.string(), 1280, 800);
+  const auto score = truth.score_run(after);
+  std::printf(
+      "after the recovery: central quarter %.1f %% of %d, pointing p50 %.1f p95 %.1f px, "
+      "range within 2 sigma %.1f %% of %d\n",
+      100 * score.central_fraction(), score.slave_frames_after_acquisition,
+      score.pointing_error_p50_px, score.pointing_error_p95_px, 100 * score.range_fraction(),
+      score.range_samples);
+  EXPECT_GT(score.slave_frames_after_acquisition, 150);
+  EXPECT_GE(score.central_fraction(), 0.95);
+  EXPECT_GT(score.range_samples, 50);
 }
 
 // RECORD through the client protocol (ptztrack-ctl): a named recording starts and stops while the

@@ -274,6 +274,37 @@ TEST(AsyncAxis, ARefusedSetPointIsRetriedUntilTheBusTakesIt) {
       << "the refused set-point was written after the quick stop";
 }
 
+// Enabling again after a quick stop and a fault reset (the daemon's drive recovery): the commands
+// still queued behind a slow bus reply reach the drive before it is enabled, and the worker runs
+// on.
+TEST(AsyncAxis, ActivateAgainRunsTheQueuedCommandsFirstAndRestartsTheWorker) {
+  Fixture f;
+  f.axis->configure();
+  f.axis->activate();
+  ASSERT_TRUE(f.bus->wait_for_reads(2));
+  f.bus->hold(true);
+  for (int i = 0; i < 500 && !f.bus->waiting_in_bus(); ++i) std::this_thread::sleep_for(1ms);
+  ASSERT_TRUE(f.bus->waiting_in_bus()) << "the worker is in a bus call";
+  ASSERT_TRUE(f.axis->quick_stop().is_ok());
+  ASSERT_TRUE(f.axis->fault_reset().is_ok());
+  std::thread enable([&] { f.axis->activate(); });
+  std::this_thread::sleep_for(20ms);
+  f.bus->hold(false);
+  enable.join();
+  const std::vector<std::string> calls = f.bus->calls();
+  const std::vector<std::string> expected = {"configure", "activate", "quick_stop", "fault_reset",
+                                             "activate"};
+  EXPECT_EQ(calls, expected);
+  const int reads_before = [&] {
+    AxisState s;
+    (void)f.axis->read(&s);
+    return static_cast<int>(s.measured_at_ns);
+  }();
+  ASSERT_TRUE(f.bus->wait_for_reads(reads_before + 3)) << "the worker runs again";
+  ASSERT_TRUE(f.axis->write_position(0.25).is_ok());
+  EXPECT_TRUE(f.bus->wait_for_position(0.25));
+}
+
 TEST(AsyncAxis, DeactivateStopsTheWorkerThenDisablesTheDrive) {
   Fixture f;
   f.axis->configure();

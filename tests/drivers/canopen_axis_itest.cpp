@@ -162,6 +162,7 @@ TEST(CanopenAxisItest, HeartbeatLossQuickStopsTheDriveAndIsReported) {
   EXPECT_EQ(s.error_code, emcy::kHeartbeat);
   EXPECT_NE(s.error_text.find("heartbeat"), std::string::npos) << s.error_text;
   EXPECT_NE(r.error.find("0x8130"), std::string::npos) << r.error;
+  EXPECT_TRUE(s.communication_fault) << "the daemon may clear a missed heartbeat itself";
   // The drive stopped on its own, short of the target.
   const auto events = rig.host->with_slave(0, [](sim::canopen::Cia402Slave& sl) { return sl.events(); });
   ASSERT_TRUE(events.heartbeat_lost_at.has_value());
@@ -190,6 +191,7 @@ TEST(CanopenAxisItest, EmcyIsDecodedAndFaultResetRecovers) {
   EXPECT_EQ(r.status, CycleStatus::kError);
   EXPECT_EQ(s.error_code, 0x2310u);
   EXPECT_EQ(s.error_text, "continuous over-current");
+  EXPECT_FALSE(s.communication_fault) << "the operator's to clear";
   EXPECT_GE(rig.axis->emergencies(), 1u);
   ASSERT_TRUE(rig.axis->fault_reset().is_ok());
   ASSERT_TRUE(rig.wait([&] { return rig.state().drive_state == DriveState::kDisabled; }));
@@ -199,6 +201,16 @@ TEST(CanopenAxisItest, EmcyIsDecodedAndFaultResetRecovers) {
   EXPECT_EQ(s.error_code, 0u);  // EMCY 0x0000 (error reset) received
   ASSERT_TRUE(rig.axis->write_position(0.3).is_ok());
   EXPECT_TRUE(rig.settle_at(0.3));
+
+  // Reset and enable at once, the moment the fault shows (the daemon's recovery): activate()
+  // returns only once the drive is enabled, though the controller saw it enabled a SYNC ago.
+  for (int i = 0; i < 5; ++i) {
+    rig.host->inject_fault(0, emcy::kOverCurrent);
+    ASSERT_TRUE(rig.wait([&] { return rig.state().drive_state == DriveState::kFault; }));
+    ASSERT_TRUE(rig.axis->fault_reset().is_ok());
+    rig.axis->activate();
+    EXPECT_EQ(rig.state().drive_state, DriveState::kEnabled) << "round " << i;
+  }
 }
 
 TEST(CanopenAxisItest, SdoAbortIsSurfacedWithItsCode) {
