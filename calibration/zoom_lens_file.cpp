@@ -35,16 +35,13 @@ nlohmann::json zoom_lens_to_json(const core::ZoomLens& lens) {
 
 std::shared_ptr<const core::ZoomLens> load_zoom_lens(const std::string& file) {
   const nlohmann::json doc = read_json_file(file);
-  auto fail = [&](const std::string& key, const std::string& why) -> void {
-    throw std::runtime_error(file + ": " + key + ": " + why);
-  };
+  const JsonReader rd(file);
   if (!doc.is_object() || doc.value("format", "") != "ptztrack-zoom-lens") {
-    fail("format", "expected \"ptztrack-zoom-lens\" (ptztrack-calib zoom's zoom_lens.json)");
+    rd.fail("format", "expected \"ptztrack-zoom-lens\" (ptztrack-calib zoom's zoom_lens.json)");
   }
   if (!doc.contains("version") || !doc["version"].is_number_integer() || doc["version"] != 1) {
-    fail("version", "expected 1");
+    rd.fail("version", "expected 1");
   }
-  const JsonReader rd(file);
   const int width = rd.integer(doc, "width", ""), height = rd.integer(doc, "height", "");
   const nlohmann::json& steps_j = rd.array(doc, "steps", "");
   std::vector<core::ZoomStep> steps;

@@ -495,8 +495,11 @@ void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot, bool 
   if (!rejected && (matched || options_.range_without_match)) {
     t = core::triangulate(master_ray, pending_.ray, options_.triangulation);
   }
-  const bool gated = t.valid() && !range_gate_.accepts(track->id, pending_.exposure_ns, t.range_m,
-                                                       t.range_sigma_m);
+  // Refusals count once per exposure: at its final pairing.
+  const bool gated =
+      t.valid() &&
+      !(final ? range_gate_.accepts(track->id, pending_.exposure_ns, t.range_m, t.range_sigma_m)
+              : range_gate_.agrees(track->id, pending_.exposure_ns, t.range_m, t.range_sigma_m));
   if (!t.valid() || gated) {
     // No range from this pairing. A provisional range of this same exposure stays; otherwise the
     // last one stays usable for pointing while it is recent.

@@ -36,8 +36,8 @@ void RangeGate::prepare(std::uint64_t track_id, std::int64_t time_ns) {
   }
 }
 
-bool RangeGate::accepts(std::uint64_t track_id, std::int64_t time_ns, double range_m,
-                        double sigma_m) {
+bool RangeGate::agrees(std::uint64_t track_id, std::int64_t time_ns, double range_m,
+                       double sigma_m) {
   if (!(options_.gate_sigmas > 0.0)) return true;
   prepare(track_id, time_ns);
   if (size_ < static_cast<std::size_t>(options_.min_history)) return true;
@@ -53,10 +53,13 @@ bool RangeGate::accepts(std::uint64_t track_id, std::int64_t time_ns, double ran
   std::nth_element(inverse_sigma.begin(), inverse_sigma.begin() + mid,
                    inverse_sigma.begin() + static_cast<std::ptrdiff_t>(size_));
   const double new_inverse = 1.0 / range_m, new_sigma = sigma_m / (range_m * range_m);
-  const bool agrees =
-      std::abs(new_inverse - inverse[static_cast<std::size_t>(mid)]) <=
-      options_.gate_sigmas * std::hypot(new_sigma, inverse_sigma[static_cast<std::size_t>(mid)]);
-  if (agrees) {
+  return std::abs(new_inverse - inverse[static_cast<std::size_t>(mid)]) <=
+         options_.gate_sigmas * std::hypot(new_sigma, inverse_sigma[static_cast<std::size_t>(mid)]);
+}
+
+bool RangeGate::accepts(std::uint64_t track_id, std::int64_t time_ns, double range_m,
+                        double sigma_m) {
+  if (agrees(track_id, time_ns, range_m, sigma_m)) {
     consecutive_refusals_ = 0;
     return true;
   }

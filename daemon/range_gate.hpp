@@ -27,7 +27,11 @@ class RangeGate {
   explicit RangeGate(RangeGateOptions options = {});
 
   // Whether a range of track `track_id` exposed at `time_ns` agrees with the track's recent
-  // ranges (always while fewer than min_history are recent). Counts refusals; remembers nothing.
+  // ranges (always while fewer than min_history are recent). Counts nothing, remembers nothing:
+  // for a provisional pairing, whose exposure is asked again at its final one.
+  bool agrees(std::uint64_t track_id, std::int64_t time_ns, double range_m, double sigma_m);
+  // agrees(), and a refusal is counted (a final pairing): max_consecutive_refusals in a row drop
+  // the history. Remembers nothing.
   bool accepts(std::uint64_t track_id, std::int64_t time_ns, double range_m, double sigma_m);
   // Remembers a range that was used (a final pairing; the oldest goes when the history is full).
   void remember(std::uint64_t track_id, std::int64_t time_ns, double range_m, double sigma_m);

@@ -192,6 +192,9 @@ struct RealtimeDaemon::Impl {
     m_frame_steps = &metrics.counter("ptztrack_control_frame_steps_total",
                                      "Set-points computed at once for a new master frame");
     m_cycles = &metrics.counter("ptztrack_control_cycles_total", "Control cycles run");
+    m_heartbeat_gap = &metrics.gauge("ptztrack_can_heartbeat_gap_max_seconds",
+                                     "Longest gap between two master heartbeats sent (drives stop "
+                                     "after their consumer time, 50 ms)");
     m_recoveries =
         &metrics.counter("ptztrack_drive_recoveries_total",
                          "Communication faults the daemon cleared (fault reset, enabled)");
@@ -400,6 +403,15 @@ struct RealtimeDaemon::Impl {
     recovery_seconds = std::chrono::duration<double>(Clock::now() - began).count();
     recovery_state.store(error.empty() ? kRecoverySucceeded : kRecoveryFailed,
                          std::memory_order_release);
+  }
+
+  // Longest gap between two master heartbeats on any CAN bus so far (0 without CAN).
+  double heartbeat_gap_max_s() const {
+    std::int64_t gap = 0;
+    for (const auto& entry : hardware.can_buses) {
+      gap = std::max(gap, entry.second->counters().heartbeat_gap_max_ns.load());
+    }
+    return static_cast<double>(gap) * 1e-9;
   }
 
   // PTZ_TEST_STALL=heartbeat:AT_S:FOR_S: the master heartbeat on every CAN bus stops for FOR_S
@@ -962,6 +974,7 @@ struct RealtimeDaemon::Impl {
         m_fps_slave->set(fps_slave);
         m_drops_master->set(static_cast<double>(master_box.dropped()));
         m_drops_slave->set(static_cast<double>(slave_box.dropped()));
+        if (!hardware.can_buses.empty()) m_heartbeat_gap->set(heartbeat_gap_max_s());
         if (zoom_loop) {
           m_zoom_state->set(static_cast<double>(zoom_drive.load()));
           if (const double z = zoom_position.load(); std::isfinite(z)) m_zoom_position->set(z);
@@ -1167,6 +1180,7 @@ struct RealtimeDaemon::Impl {
     summary.control_overruns = m_overruns->value();
     summary.setpoints_outside_limits = m_limit_refusals->value();
     summary.drive_recoveries = m_recoveries->value();
+    summary.heartbeat_gap_max_ms = heartbeat_gap_max_s() * 1e3;
     {
       std::shared_lock life(pipeline_life);
       summary.ranges_gated = ranges_gated_before.load() + pipeline->ranges_gated();
@@ -1358,6 +1372,7 @@ struct RealtimeDaemon::Impl {
         *m_fps_slave = nullptr, *m_pointing_error = nullptr, *m_range_sigma = nullptr;
   Gauge* m_drive_state[4] = {};
   Gauge *m_zoom_state = nullptr, *m_zoom_position = nullptr, *m_zoom_focal = nullptr;
+  Gauge* m_heartbeat_gap = nullptr;
 };
 
 RealtimeDaemon::RealtimeDaemon(Config config, RigHardware hardware, PipelineModels models,

@@ -183,6 +183,7 @@ void CanopenBus::cycle_loop() {
       static_cast<TimeNs>(std::llround(options_.heartbeat_period_s * static_cast<double>(kNsPerS)));
   TimeNs next = next_sync_ns_.load();
   TimeNs next_heartbeat = next;
+  TimeNs last_heartbeat = 0;  // 0: none sent since the heartbeat was (re-)enabled
   while (!stop_.load()) {
     sleep_until_ns(next);
     const TimeNs now = steady_now_ns();
@@ -200,9 +201,15 @@ void CanopenBus::cycle_loop() {
         counters_.sync_send_failures.fetch_add(1, std::memory_order_relaxed);
       }
     }
+    if (!heartbeat_enabled_.load()) last_heartbeat = 0;
     if (heartbeat_enabled_.load() && now >= next_heartbeat) {
       transport_->send(make_heartbeat(options_.master_node_id, NmtState::kOperational));
       counters_.heartbeats_sent.fetch_add(1, std::memory_order_relaxed);
+      const TimeNs sent = steady_now_ns();
+      if (last_heartbeat > 0 && sent - last_heartbeat > counters_.heartbeat_gap_max_ns.load()) {
+        counters_.heartbeat_gap_max_ns.store(sent - last_heartbeat);  // this thread only writes it
+      }
+      last_heartbeat = sent;
       next_heartbeat += heartbeat_period;
       if (next_heartbeat <= now) next_heartbeat = now + heartbeat_period;
     }

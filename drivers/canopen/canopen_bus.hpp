@@ -45,6 +45,9 @@ struct BusCounters {
   std::atomic<std::uint64_t> cycle_overruns{0};
   std::atomic<std::uint64_t> sync_send_failures{0};
   std::atomic<std::uint64_t> heartbeats_sent{0};
+  // Longest time between two master heartbeats sent (not counting a silence set by
+  // set_heartbeat_enabled): how near this host came to the drives' consumer time.
+  std::atomic<std::int64_t> heartbeat_gap_max_ns{0};
   std::atomic<std::uint64_t> sdo_requests{0};
   std::atomic<std::uint64_t> sdo_failures{0};
   std::atomic<std::uint64_t> error_frames{0};

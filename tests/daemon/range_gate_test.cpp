@@ -55,6 +55,23 @@ TEST(RangeGate, RefusalsInARowStartTheHistoryAgain) {
   EXPECT_FALSE(other.accepts(1, 13 * kFrameNs, 120.0, 1.5));
 }
 
+// A provisional pairing asks agrees(), its final one accepts(): an exposure refused at both
+// counts once, and the provisional asks do not bring the history's drop nearer.
+TEST(RangeGate, AgreesJudgesLikeAcceptsButCountsNothing) {
+  RangeGate gate;
+  remember_steady(&gate, 0, 10);
+  for (int i = 0; i < 5; ++i) EXPECT_FALSE(gate.agrees(1, 10 * kFrameNs, 120.0, 1.5));
+  EXPECT_TRUE(gate.agrees(1, 10 * kFrameNs, 201.0, 4.0));
+  EXPECT_EQ(gate.refused(), 0u);
+  // Three exposures, each asked provisionally and then finally: three refusals, then the drop.
+  for (int i = 10; i < 13; ++i) {
+    EXPECT_FALSE(gate.agrees(1, i * kFrameNs, 120.0, 1.5)) << i;
+    EXPECT_FALSE(gate.accepts(1, i * kFrameNs, 120.0, 1.5)) << i;
+  }
+  EXPECT_EQ(gate.refused(), 3u);
+  EXPECT_TRUE(gate.agrees(1, 13 * kFrameNs, 120.0, 1.5)) << "the history was dropped";
+}
+
 TEST(RangeGate, ANewTrackOrAGapLongerThanTheWindowStartsEmpty) {
   RangeGate gate;
   remember_steady(&gate, 0, 10);

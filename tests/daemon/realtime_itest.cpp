@@ -191,6 +191,8 @@ TEST(RealtimeRig, RecoversFromAMissedMasterHeartbeatAndTracksOn) {
   EXPECT_NE(faults.find(", recovering"), std::string::npos) << faults;
   EXPECT_EQ(faults.find("rig stopped"), std::string::npos) << faults;
   EXPECT_EQ(summary["drive_recoveries"].get<int>(), 1);
+  EXPECT_GE(summary["heartbeat_gap_max_ms"].get<double>(), 9.0)
+      << "a gap of at least the 10 ms period";
   EXPECT_NE(read_file(daemon.err).find("drives recovered"), std::string::npos)
       << read_file(daemon.err);
   EXPECT_EQ(summary["setpoints_outside_limits"].get<int>(), 0);

@@ -155,6 +155,7 @@ TEST(CanopenAxisItest, HeartbeatLossQuickStopsTheDriveAndIsReported) {
   ASSERT_TRUE(rig.axis->write_position(-1.8).is_ok());  // a long slew at 1 rad/s
   ASSERT_TRUE(rig.wait([&] { return std::abs(rig.state().velocity_rad_s) > 0.9; }));
   rig.bus->set_heartbeat_enabled(false);  // the daemon "hangs": no master heartbeat
+  const auto silent_from = std::chrono::steady_clock::now();
   ASSERT_TRUE(rig.wait([&] { return rig.state().drive_state == DriveState::kFault; }));
   AxisState s;
   const CycleResult r = rig.axis->read(&s);
@@ -174,6 +175,13 @@ TEST(CanopenAxisItest, HeartbeatLossQuickStopsTheDriveAndIsReported) {
   EXPECT_GT(rig.state().position_rad, -1.7);
   // Recovery: heartbeat back, fault reset, enable.
   rig.bus->set_heartbeat_enabled(true);
+  const auto silence = std::chrono::steady_clock::now() - silent_from;
+  // The longest gap between heartbeats sent: at least a period (10 ms), and not the silence asked
+  // for above (it measures the sending thread's own lateness).
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  const std::int64_t gap_ns = rig.bus->counters().heartbeat_gap_max_ns.load();
+  EXPECT_GE(gap_ns, 9'000'000);
+  EXPECT_LT(gap_ns, std::chrono::duration_cast<std::chrono::nanoseconds>(silence).count());
   ASSERT_TRUE(rig.axis->fault_reset().is_ok());
   ASSERT_TRUE(rig.wait([&] { return rig.state().drive_state == DriveState::kDisabled; }));
   rig.axis->activate();
