@@ -417,10 +417,12 @@ struct RealtimeDaemon::Impl {
   // PTZ_TEST_STALL=heartbeat:AT_S:FOR_S: the master heartbeat on every CAN bus stops for FOR_S
   // (its drives then fault with EMCY 0x8130: the test of the drive recovery). Control thread.
   void heartbeat_injection(std::int64_t t) {
-    if (stall.loop != "heartbeat" || stall.done || t - start_ns < stall.at_ns) return;
-    const bool silent = t - start_ns < stall.at_ns + stall.for_ns;
-    for (auto& entry : hardware.can_buses) entry.second->set_heartbeat_enabled(!silent);
-    stall.done = !silent;
+    for (StallInjection& stall : stalls) {
+      if (stall.loop != "heartbeat" || stall.done || t - start_ns < stall.at_ns) continue;
+      const bool silent = t - start_ns < stall.at_ns + stall.for_ns;
+      for (auto& entry : hardware.can_buses) entry.second->set_heartbeat_enabled(!silent);
+      stall.done = !silent;
+    }
   }
 
   void control_loop(int slot) {
@@ -535,9 +537,11 @@ struct RealtimeDaemon::Impl {
       }
       m_cycles->add();
       monitor.check_in(slot, t);
-      if (stall.loop == "control" && !stall.done && t - start_ns >= stall.at_ns) {
-        stall.done = true;  // fault injection for the watchdog test (docs/daemon.md)
-        std::this_thread::sleep_for(std::chrono::nanoseconds(stall.for_ns));
+      for (StallInjection& stall : stalls) {
+        if (stall.loop == "control" && !stall.done && t - start_ns >= stall.at_ns) {
+          stall.done = true;  // fault injection for the watchdog test (docs/daemon.md)
+          std::this_thread::sleep_for(std::chrono::nanoseconds(stall.for_ns));
+        }
       }
 
       bool drive_fault = false;
@@ -1118,13 +1122,16 @@ struct RealtimeDaemon::Impl {
     const std::int64_t t = now_ns();
     start_ns = t;
     if (const char* spec = std::getenv("PTZ_TEST_STALL")) {
-      char loop[32] = {};
-      double at = 0, len = 0;
-      if (std::sscanf(spec, "%31[a-z.]:%lf:%lf", loop, &at, &len) == 3) {
-        stall.loop = loop;
-        stall.at_ns = static_cast<std::int64_t>(at * 1e9);
-        stall.for_ns = static_cast<std::int64_t>(len * 1e9);
-        std::fprintf(stderr, "ptztrackd: PTZ_TEST_STALL: loop %s stalls %.1f s at %.1f s\n", loop, len, at);
+      std::istringstream list(spec);
+      for (std::string item; std::getline(list, item, ',');) {
+        char loop[32] = {};
+        double at = 0, len = 0;
+        if (std::sscanf(item.c_str(), "%31[a-z.]:%lf:%lf", loop, &at, &len) == 3) {
+          stalls.push_back({loop, static_cast<std::int64_t>(at * 1e9),
+                            static_cast<std::int64_t>(len * 1e9), false});
+          std::fprintf(stderr, "ptztrackd: PTZ_TEST_STALL: loop %s stalls %.1f s at %.1f s\n", loop,
+                       len, at);
+        }
       }
     }
     last_master_frame_ns = t;
@@ -1257,13 +1264,14 @@ struct RealtimeDaemon::Impl {
 
   static constexpr int kNoRequest = -1000;
 
-  // PTZ_TEST_STALL=LOOP:AT_S:FOR_S stalls one loop once (fault injection for the watchdog test;
-  // LOOP "heartbeat": the master heartbeat, for the drive recovery's test).
+  // PTZ_TEST_STALL=LOOP:AT_S:FOR_S[,...] stalls a loop once per item (fault injection for the
+  // watchdog test; LOOP "heartbeat": the master heartbeat, for the drive recovery's tests).
   struct StallInjection {
     std::string loop;
     std::int64_t at_ns = 0, for_ns = 0;
     bool done = false;
-  } stall;
+  };
+  std::vector<StallInjection> stalls;  // read by the control thread only, once started
   std::int64_t start_ns = 0;
 
   Config config;

@@ -218,6 +218,39 @@ TEST(RealtimeRig, RecoversFromAMissedMasterHeartbeatAndTracksOn) {
   EXPECT_GT(score.range_samples, 50);
 }
 
+// A host that keeps stalling: with service.max_drive_recoveries_per_hour = 1, the first missed
+// heartbeat (6 s in) is recovered, the second (12 s in) leaves the rig stopped for the operator.
+TEST(RealtimeRig, SpentRecoveriesLeaveTheRigStopped) {
+  PTZ_RUN_IN_NETNS("RealtimeRig.SpentRecoveriesLeaveTheRigStopped");
+  Rig rig;
+  rig.write_config();
+  std::string text = read_file(rig.config);
+  replace(&text, "park_timeout_s = 10", "park_timeout_s = 10\nmax_drive_recoveries_per_hour = 1");
+  std::ofstream(rig.config) << text;
+  Child sim({kBin + "ptztrack-sim", "--scenario", kSource + "/sim/scenarios/default.toml",
+             "--duration", "30"},
+            rig.dir, "sim");
+  ASSERT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "16"}, rig.dir,
+               "daemon", {"PTZ_TEST_STALL=heartbeat:6:0.3,heartbeat:12:0.3"});
+  ASSERT_EQ(daemon.wait_exit(60.0), 0) << read_file(daemon.err);
+  const json summary = json::parse(read_file(daemon.out));
+  std::printf("daemon summary: %s\n", summary.dump().c_str());
+  const std::string faults = summary["faults"].get<std::string>();
+  EXPECT_EQ(summary["drive_recoveries"].get<int>(), 1);
+  EXPECT_NE(faults.find("drive master.pan: fault (life guard or heartbeat error (master heartbeat "
+                        "lost)), recovering"),
+            std::string::npos)
+      << faults;
+  EXPECT_NE(faults.find("drive master.pan: fault (life guard or heartbeat error (master heartbeat "
+                        "lost)), rig stopped"),
+            std::string::npos)
+      << faults;
+  const std::string err = read_file(daemon.err);
+  EXPECT_NE(err.find("drives recovered"), std::string::npos) << err;
+  EXPECT_LT(err.find("drives recovered"), err.find("rig stopped")) << err;
+}
+
 // RECORD through the client protocol (ptztrack-ctl): a named recording starts and stops while the
 // daemon runs; paths out of the recordings folder, a second start and a stop with nothing live are
 // refused with a reason; every frame the recorder got is written.
