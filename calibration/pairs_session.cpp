@@ -15,6 +15,7 @@
 #include "calibration/session_common.hpp"
 #include "core/angles.hpp"
 #include "core/statistics.hpp"
+#include "drivers/axis_recovery.hpp"
 
 namespace ptz::calibration {
 namespace {
@@ -324,11 +325,7 @@ struct PairMeasurer::Impl {
     ++recoveries;
     recovery_notes.push_back(a->name() + ": " + why + ": fault reset and re-enabled");
     try {
-      const auto fr = a->fault_reset();
-      if (!fr.is_ok()) throw std::runtime_error(fr.error);
-      a->activate();
-      const auto m = a->set_mode(drivers::AxisMode::kProfilePosition);
-      if (!m.is_ok()) throw std::runtime_error(m.error);
+      drivers::reenable_axis(*a, drivers::AxisMode::kProfilePosition);
       const auto it = setpoints.find(a);
       if (it != setpoints.end()) {
         const auto w = a->write_position(it->second);

@@ -33,6 +33,7 @@
 #include "daemon/sd_notify.hpp"
 #include "daemon/tcp_server.hpp"
 #include "daemon/watchdog.hpp"
+#include "drivers/axis_recovery.hpp"
 #include "drivers/canopen/canopen_bus.hpp"
 #include "drivers/realtime.hpp"
 #include "sim/recording/recorder.hpp"
@@ -361,30 +362,22 @@ struct RealtimeDaemon::Impl {
     }
   }
 
+  // Each pan/tilt axis's mode while the daemon runs (master, master, slave, slave): the master
+  // slews point to point, the slave follows a set-point every cycle. start() and recovery.
+  static constexpr drivers::AxisMode kRigAxisModes[4] = {
+      drivers::AxisMode::kProfilePosition, drivers::AxisMode::kProfilePosition,
+      drivers::AxisMode::kCyclicSynchronousPosition, drivers::AxisMode::kCyclicSynchronousPosition};
+
   // The drive recovery, on recovery_thread (enabling waits for the drives; the control cycle must
-  // not): each pan/tilt axis is reset if in fault, enabled again and given the mode start() gave
-  // it; it has succeeded once every one reads back enabled (a polled axis's sample lags).
+  // not): each pan/tilt axis is reset if in fault, enabled again and given its kRigAxisModes
+  // mode; it has succeeded once every one reads back enabled (a polled axis's sample lags).
   void recover_drives() {
     const auto began = Clock::now();
     std::string error;
     try {
       drivers::Axis* axes[4] = {hardware.master.pan.get(), hardware.master.tilt.get(),
                                 hardware.slave.pan.get(), hardware.slave.tilt.get()};
-      auto must = [](drivers::Axis* a, const char* step, const drivers::CycleResult& r) {
-        if (!r.is_ok()) throw std::runtime_error(a->name() + ": " + step + ": " + r.error);
-      };
-      for (drivers::Axis* a : axes) {
-        drivers::AxisState s;
-        (void)a->read(&s);
-        if (s.drive_state == drivers::DriveState::kFault) must(a, "fault reset", a->fault_reset());
-        a->activate();
-      }
-      must(axes[0], "profile position", axes[0]->set_mode(drivers::AxisMode::kProfilePosition));
-      must(axes[1], "profile position", axes[1]->set_mode(drivers::AxisMode::kProfilePosition));
-      must(axes[2], "cyclic position",
-           axes[2]->set_mode(drivers::AxisMode::kCyclicSynchronousPosition));
-      must(axes[3], "cyclic position",
-           axes[3]->set_mode(drivers::AxisMode::kCyclicSynchronousPosition));
+      for (int i = 0; i < 4; ++i) drivers::reenable_axis(*axes[i], kRigAxisModes[i]);
       const auto give_up = Clock::now() + std::chrono::seconds(2);
       for (drivers::Axis* a : axes) {
         for (drivers::AxisState s;;) {
@@ -1087,10 +1080,10 @@ struct RealtimeDaemon::Impl {
       a->configure();
       a->activate();
     }
-    hardware.slave.pan->set_mode(drivers::AxisMode::kCyclicSynchronousPosition);
-    hardware.slave.tilt->set_mode(drivers::AxisMode::kCyclicSynchronousPosition);
-    hardware.master.pan->set_mode(drivers::AxisMode::kProfilePosition);
-    hardware.master.tilt->set_mode(drivers::AxisMode::kProfilePosition);
+    hardware.slave.pan->set_mode(kRigAxisModes[2]);
+    hardware.slave.tilt->set_mode(kRigAxisModes[3]);
+    hardware.master.pan->set_mode(kRigAxisModes[0]);
+    hardware.master.tilt->set_mode(kRigAxisModes[1]);
     if (zoom_loop) hardware.slave.zoom->set_mode(drivers::AxisMode::kProfilePosition);
     for (drivers::Camera* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) {
       c->configure();
