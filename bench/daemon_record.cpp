@@ -1,5 +1,5 @@
 // ptztrack-bench record: recording throughput of `ptztrackd --record DIR` while it tracks, both
-// 1280x800 Mono8 cameras at 30 fps (issue #9: no frame lost to the recorder in 60 s, disk MB/s and
+// 1280x800 Mono8 cameras at 30 fps (goal: no frame lost to the recorder in 60 s, disk MB/s and
 // CPU). ptztrack-sim serves the default scenario and the unmodified ptztrackd (config/sim.toml)
 // tracks it through GigE Vision, CANopen and Modbus in a private network namespace, exactly as in
 // the pipeline suite, with --record into a folder under the temp directory. The recording is read

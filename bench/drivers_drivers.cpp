@@ -1,29 +1,29 @@
-// Suite "drivers": the drivers' real-protocol figures in one JSON object (issue 5).
+// Suite "drivers": the drivers' real-protocol figures in one JSON object.
 //
-// Cameras (measured here): two fake GigE Vision cameras (Aravis ArvGvFakeCamera, real GVCP/GVSP over
-// loopback) at 127.0.0.1 ("master") and 127.0.0.2 ("slave"), 1024x1024 Mono8 at 30 fps, read by
-// two drivers::aravis::AravisCamera with one consumer thread each that waits in take_latest().
+// Cameras (measured here): two fake GigE Vision cameras (Aravis ArvGvFakeCamera, real GVCP/GVSP
+// over loopback) at 127.0.0.1 ("master") and 127.0.0.2 ("slave"), 1024x1024 Mono8 at 30 fps, read
+// by two drivers::aravis::AravisCamera with one consumer thread each that waits in take_latest().
 // The frames are rendered by the simulator's sim::CameraRenderer (default scenario) when the sim
 // module is built (PTZ_BENCH_HAVE_SIM), otherwise by a cheap moving square; the JSON says which.
 //
 // Latency: device timestamp -> the consumer holding the frame. Aravis's fake camera stamps frames
-// with g_get_real_time() (CLOCK_REALTIME, microsecond resolution) just before its fill callback; the
-// callback copies the newest image the renderer thread finished (the simulator renders each camera
-// on its own thread, up to 30 fps, at normal priority: on the rig the camera is separate hardware)
-// and re-stamps the frame (arv_buffer_set_timestamp) as the end of the simulated exposure/readout.
-// The latency is then the camera->consumer delivery (GVSP packetisation, loopback, Aravis's stream
-// thread, our mailbox and copy), not the renderer's cost, which is reported apart (render_ms_*,
-// images_rendered: when the renderer cannot keep up, a camera re-sends its newest image).
-// Latency = CLOCK_REALTIME at the consumer - timestamp.
+// with g_get_real_time() (CLOCK_REALTIME, microsecond resolution) just before its fill callback;
+// the callback copies the newest image the renderer thread finished (the simulator renders each
+// camera on its own thread, up to 30 fps, at normal priority: on the rig the camera is separate
+// hardware) and re-stamps the frame (arv_buffer_set_timestamp) as the end of the simulated
+// exposure/readout. The latency is then the camera->consumer delivery (GVSP packetisation,
+// loopback, Aravis's stream thread, our mailbox and copy), not the renderer's cost, which is
+// reported apart (render_ms_*, images_rendered: when the renderer cannot keep up, a camera re-sends
+// its newest image). Latency = CLOCK_REALTIME at the consumer - timestamp.
 //
 // Drop fraction: 1 - complete frames delivered / frames the camera sent between the first and the
-// last frame delivered (ids are contiguous; missing ids, incomplete frames and frames overwritten in
-// the mailbox all count as dropped).
+// last frame delivered (ids are contiguous; missing ids, incomplete frames and frames overwritten
+// in the mailbox all count as dropped).
 //
-// Two fake cameras need two addresses and must not meet other processes' GVCP ports: the camera part
-// runs in a forked child inside a private user + network namespace (tests/support/netns.hpp; what
-// `unshare -rn` does), with lo up and 127.0.0.2 added. The CANopen and Modbus parts come from the
-// suites "drivers.canopen" and "drivers.modbus" when they are registered, and are merged in.
+// Two fake cameras need two addresses and must not meet other processes' GVCP ports: the camera
+// part runs in a forked child inside a private user + network namespace (tests/support/netns.hpp;
+// what `unshare -rn` does), with lo up and 127.0.0.2 added. The CANopen and Modbus parts come from
+// the suites "drivers.canopen" and "drivers.modbus" when they are registered, and are merged in.
 #include <arv.h>
 #include <poll.h>
 #include <pthread.h>

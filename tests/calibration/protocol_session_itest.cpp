@@ -191,7 +191,7 @@ TEST(CalibrationRig, PairsFitAndTrackThroughTheRealProtocols) {
          sigma["slave"]["tilt_zero_mrad"].get<double>()},
     });
   }
-  // Master focal length: the 0.2 % (+0.05 to +0.14 % in loaded runs; docs/calibration.md).
+  // Master focal length: the goal's 0.2 % (+0.05 to +0.14 % in loaded runs; docs/calibration.md).
   EXPECT_LE(std::abs(truth["master_focal_px"]["error_fraction_fx"].get<double>()), 0.002);
   EXPECT_LE(std::abs(truth["master_focal_px"]["error_fraction_fy"].get<double>()), 0.002);
 

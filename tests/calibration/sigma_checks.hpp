@@ -19,7 +19,7 @@ struct ErrorAgainstSigma {
   double error;
   // None: a figure rig_model_sigma gives no 1-sigma for (printed, not checked).
   std::optional<double> sigma;
-  // The goal: printed as met / NOT MET, not asserted.
+  // The goal: printed as met / NOT MET, not asserted.
   std::optional<double> goal = std::nullopt;
 };
 

@@ -102,7 +102,7 @@ TEST(SimCalibration, PairsThenFitRecoverTheTrueRig) {
   const nlohmann::json t = compare_with_scenario(*fr.calibration.rig_model, scenario);
   std::printf("selection: %s\n", fr.report["selection"]["reason"].get<std::string>().c_str());
   std::printf("truth: %s\n", t.dump(1).c_str());
-  // Goals of issue 8. Met on the default scenario: the master focal length (the slave as a
+  // The calibration goals. Met on the default scenario: the master focal length (the slave as a
   // goniometer plus the same features found again in other master images).
   EXPECT_LT(std::abs(t["master_focal_px"]["error_fraction_fx"].get<double>()), 0.002);
   EXPECT_LT(std::abs(t["master_focal_px"]["error_fraction_fy"].get<double>()), 0.002);

@@ -233,7 +233,7 @@ TEST(AravisCameraItest, ResumesAfterTheCameraComesBack) {
     const double resume_s = seconds_since(back);
     std::printf("[          ] frames resumed %.3f s after the camera came back\n", resume_s);
     ASSERT_TRUE(resumed) << camera.last_error();
-    // The requirement: frames resume within 3 s without restarting the process.
+    // The requirement: frames resume within 3 s without restarting the process.
     EXPECT_LT(resume_s, 3.0);
     EXPECT_GT(frame.frame_id, id_before) << "ids stay monotonic across the reconnection";
     EXPECT_EQ(camera.state(), CameraState::kStreaming);

@@ -1,6 +1,6 @@
 // Ground truth written from the fake cameras' threads while the drive loop (and the other camera)
 // step the rig: the regression test of the intermittent ptztrack-sim crash (SIGSEGV / SIGBUS in
-// std::deque iterator arithmetic, issue #9). TruthWriter::write_frame used to look the gimbal poses
+// std::deque iterator arithmetic). TruthWriter::write_frame used to look the gimbal poses
 // up in the rig's joint history without its mutex while another thread pushed and popped it; now
 // the caller samples the joints under the mutex (sample_gimbal_joints) and the writer only applies
 // the immutable kinematics.
