@@ -3,13 +3,14 @@
 // speed-against-error points that `./ptz bench` plots.
 #pragma once
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <chrono>
 #include <functional>
+#include <nlohmann/json.hpp>
 #include <string>
 #include <vector>
+
+#include "core/statistics.hpp"
 
 namespace ptz::bench {
 
@@ -52,17 +53,7 @@ struct SuiteRegistrar {
 #define PTZ_BENCH_SUITE(name, description, fn) \
   static ::ptz::bench::SuiteRegistrar ptz_bench_registrar_##fn(name, description, fn)
 
-// Median of a sample (copy; fine outside timed loops).
-inline double median(std::vector<double> values) {
-  if (values.empty()) return 0.0;
-  const size_t mid = values.size() / 2;
-  std::nth_element(values.begin(), values.begin() + mid, values.end());
-  double m = values[mid];
-  if (values.size() % 2 == 0) {
-    m = 0.5 * (m + *std::max_element(values.begin(), values.begin() + mid));
-  }
-  return m;
-}
+using core::median;  // copies its sample: fine outside timed loops
 
 // Median ns per call of `fn(i)` for i in [0, n), over `repeats` timed passes.
 template <typename Fn>

@@ -6,65 +6,23 @@
 
 #include <filesystem>
 #include <fstream>
-#include <sstream>
+
+#include "tests/daemon/shipped_config_fixture.hpp"
 
 namespace ptz::daemon {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string read_file(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-class ConfigTest : public ::testing::Test {
+class ConfigTest : public ShippedConfigTest {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("ptztrack-config-test-" + std::to_string(::getpid()));
-    fs::create_directories(dir_ / "cal");
-    std::ofstream(dir_ / "cal" / "calibration.json") << "{}";
-    std::ofstream(dir_ / "cal" / "slave_intrinsics.yaml") << "%YAML:1.0\n";
-    sim_ = read_file(fs::path(PTZ_SOURCE_DIR) / "config" / "sim.toml");
-    replace(&sim_, "file = \"../build/sim/calibration.json\"", "file = \"cal/calibration.json\"");
-    replace(&sim_, "slave_intrinsics = \"../build/sim/slave_intrinsics.yaml\"",
-            "slave_intrinsics = \"cal/slave_intrinsics.yaml\"");
+    prepare("sim.toml", {{"calibration.json", "{}"}, {"slave_intrinsics.yaml", "%YAML:1.0\n"}});
   }
-  void TearDown() override { fs::remove_all(dir_); }
-
-  static void replace(std::string* text, const std::string& from, const std::string& to) {
-    const size_t at = text->find(from);
-    ASSERT_NE(at, std::string::npos) << "test fixture: '" << from << "' not in sim.toml";
-    text->replace(at, from.size(), to);
-  }
-  std::string write(const std::string& text) {
-    const fs::path p = dir_ / "ptztrackd.toml";
-    std::ofstream(p) << text;
-    return p.string();
-  }
-  // Loads sim.toml with one edit and returns the error message ("" if it loaded).
-  std::string error_with(const std::string& from, const std::string& to) {
-    std::string text = sim_;
-    replace(&text, from, to);
-    try {
-      load_config(write(text));
-    } catch (const ConfigError& e) {
-      const std::string prefix = (dir_ / "ptztrackd.toml").string() + ": ";
-      std::string msg = e.what();
-      if (msg.rfind(prefix, 0) == 0) msg.erase(0, prefix.size());
-      return msg;
-    }
-    return "";
-  }
-
-  fs::path dir_;
-  std::string sim_;
 };
 
 TEST_F(ConfigTest, ShippedSimConfigLoads) {
-  const Config c = load_config(write(sim_));
+  const Config c = load_config(write(text_));
   EXPECT_EQ(c.master.camera.width, 1280);
   EXPECT_EQ(c.slave.pan.protocol, "modbus");
   EXPECT_NEAR(c.slave.pan.max_velocity_rad_s, 90.0 * 3.14159265358979323846 / 180.0, 1e-12);
@@ -128,8 +86,8 @@ TEST_F(ConfigTest, InconsistentLimits) {
 // The survey keys `ptztrack-calib pairs/check --config` read (optional; the daemon ignores them).
 TEST_F(ConfigTest, CalibrationSurveyKeys) {
   const std::string intrinsics = "slave_intrinsics = \"cal/slave_intrinsics.yaml\"";
-  EXPECT_FALSE(load_config(write(sim_)).slave_base_survey_m.has_value());
-  std::string text = sim_;
+  EXPECT_FALSE(load_config(write(text_)).slave_base_survey_m.has_value());
+  std::string text = text_;
   replace(
       &text, intrinsics,
       intrinsics + "\nslave_base_survey_m = [3.004, -0.006, 3]\nmaster_height_above_ground_m = 8");
@@ -158,7 +116,7 @@ TEST_F(ConfigTest, MissingKeyAndMissingCalibrationFile) {
 // A first calibration (ptztrack-calib pairs --config) runs before any calibration file exists;
 // the daemon on the same configuration refuses to start without one.
 TEST_F(ConfigTest, ACalibrationSessionNeedsNoCalibrationFiles) {
-  std::string text = sim_;
+  std::string text = text_;
   replace(&text, "file = \"cal/calibration.json\"", "file = \"cal/not_yet.json\"");
   replace(&text, "slave_intrinsics = \"cal/slave_intrinsics.yaml\"",
           "slave_intrinsics = \"cal/not_yet.yaml\"");
@@ -170,7 +128,7 @@ TEST_F(ConfigTest, ACalibrationSessionNeedsNoCalibrationFiles) {
   EXPECT_EQ(c.master.camera.width, 1280);
 
   // Without the keys at all: loads for the session (the files stay unnamed), not for the daemon.
-  text = sim_;
+  text = text_;
   replace(&text, "file = \"cal/calibration.json\"", "");
   replace(&text, "slave_intrinsics = \"cal/slave_intrinsics.yaml\"", "");
   const std::string bare = write(text);
@@ -215,7 +173,7 @@ TEST_F(ConfigTest, DeviceAddressesAreParsedWhenLoaded) {
 }
 
 TEST_F(ConfigTest, SyntaxErrorNamesLineAndColumn) {
-  std::string text = sim_;
+  std::string text = text_;
   replace(&text, "[control]", "[control");
   try {
     load_config(write(text));

@@ -89,7 +89,7 @@ TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
   EXPECT_GT(score.slave_frames_after_acquisition, 300);
   EXPECT_GE(score.central_fraction(), 0.95);
   EXPECT_GT(score.range_samples, 100);
-  // Goals of the daemon issue: acquire within 2 s and range within 2 sigma in >= 90 % of samples.
+  // The daemon's goals: acquire within 2 s and range within 2 sigma in >= 90 % of samples.
   EXPECT_LE(score.time_to_acquire_s(), 2.0);
   EXPECT_GE(score.range_fraction(), 0.9);
 }

@@ -7,65 +7,23 @@
 #include <fstream>
 #include <sstream>
 
-#include "daemon/config.hpp"
 #include "calibration/zoom_lens_file.hpp"
+#include "daemon/config.hpp"
 #include "daemon/rig_models.hpp"
+#include "tests/daemon/shipped_config_fixture.hpp"
 
 namespace ptz::daemon {
 namespace {
 
 namespace fs = std::filesystem;
 
-std::string read_file(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-class ZoomConfigTest : public ::testing::Test {
+class ZoomConfigTest : public ShippedConfigTest {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("ptztrack-zoom-config-test-" + std::to_string(::getpid()));
-    fs::create_directories(dir_ / "cal");
-    std::ofstream(dir_ / "cal" / "calibration.json") << "{}";
-    std::ofstream(dir_ / "cal" / "slave_intrinsics.yaml") << "%YAML:1.0\n";
-    std::ofstream(dir_ / "cal" / "slave_zoom_lens.json") << "{}";
-    text_ = read_file(fs::path(PTZ_SOURCE_DIR) / "config" / "sim-zoom.toml");
-    replace(&text_, "file = \"../build/sim/calibration.json\"", "file = \"cal/calibration.json\"");
-    replace(&text_, "slave_intrinsics = \"../build/sim/slave_intrinsics.yaml\"",
-            "slave_intrinsics = \"cal/slave_intrinsics.yaml\"");
-    replace(&text_, "slave_zoom_lens = \"../build/sim/slave_zoom_lens.json\"",
-            "slave_zoom_lens = \"cal/slave_zoom_lens.json\"");
+    prepare("sim-zoom.toml", {{"calibration.json", "{}"},
+                              {"slave_intrinsics.yaml", "%YAML:1.0\n"},
+                              {"slave_zoom_lens.json", "{}"}});
   }
-  void TearDown() override { fs::remove_all(dir_); }
-
-  static void replace(std::string* text, const std::string& from, const std::string& to) {
-    const size_t at = text->find(from);
-    ASSERT_NE(at, std::string::npos) << "test fixture: '" << from << "' not in sim-zoom.toml";
-    text->replace(at, from.size(), to);
-  }
-  std::string write(const std::string& text) {
-    const fs::path p = dir_ / "ptztrackd.toml";
-    std::ofstream(p) << text;
-    return p.string();
-  }
-  std::string error_with(const std::string& from, const std::string& to) {
-    std::string text = text_;
-    replace(&text, from, to);
-    try {
-      load_config(write(text));
-    } catch (const ConfigError& e) {
-      const std::string prefix = (dir_ / "ptztrackd.toml").string() + ": ";
-      std::string msg = e.what();
-      if (msg.rfind(prefix, 0) == 0) msg.erase(0, prefix.size());
-      return msg;
-    }
-    return "";
-  }
-
-  fs::path dir_;
-  std::string text_;
 };
 
 TEST_F(ZoomConfigTest, ShippedSimZoomConfigLoads) {
@@ -86,11 +44,7 @@ TEST_F(ZoomConfigTest, ShippedSimZoomConfigLoads) {
 
 TEST_F(ZoomConfigTest, WithoutZoomSectionsNoZoomLoop) {
   // config/sim.toml: no slave.zoom, no [zoom], no zoom lens.
-  std::string sim = read_file(fs::path(PTZ_SOURCE_DIR) / "config" / "sim.toml");
-  replace(&sim, "file = \"../build/sim/calibration.json\"", "file = \"cal/calibration.json\"");
-  replace(&sim, "slave_intrinsics = \"../build/sim/slave_intrinsics.yaml\"",
-          "slave_intrinsics = \"cal/slave_intrinsics.yaml\"");
-  const Config c = load_config(write(sim));
+  const Config c = load_config(write(shipped("sim.toml")));
   EXPECT_FALSE(c.slave.zoom.has_value());
   EXPECT_FALSE(c.zoom.has_value());
   EXPECT_FALSE(c.zoom_loop());
