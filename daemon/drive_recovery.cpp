@@ -4,9 +4,14 @@
 
 namespace ptz::daemon {
 
-bool drive_fault_clearable(std::span<const drivers::AxisState> states) {
+bool drive_fault_clearable(std::span<const drivers::AxisState> states, std::span<const bool> lost) {
   bool any_fault = false;
-  for (const auto& s : states) {
+  for (size_t i = 0; i < states.size(); ++i) {
+    if (i < lost.size() && lost[i]) {
+      any_fault = true;
+      continue;
+    }
+    const drivers::AxisState& s = states[i];
     if (s.drive_state == drivers::DriveState::kQuickStop) return false;
     if (s.drive_state == drivers::DriveState::kFault) {
       if (!s.communication_fault) return false;

@@ -1,8 +1,9 @@
 // Which drive faults the daemon clears by itself, and how often. A drive that stopped because it
 // lost the daemon (CiA 301 communication error, e.g. the master heartbeat missed for longer than
-// the drive's consumer time while the host stalled) says the daemon was late, not that the gimbal
-// is in trouble: the daemon resets it and tracks on, at most `max_per_window` times per window, so
-// a host that keeps stalling still ends with the rig stopped for the operator. Any other fault
+// the drive's consumer time while the host stalled), or a drive the daemon lost (silent, not
+// answering), says the link or the host was in trouble, not the gimbal: the daemon waits for a
+// lost drive to come back, resets it and tracks on, at most `max_per_window` times per window, so a
+// host that keeps stalling still ends with the rig stopped for the operator. Any other fault
 // (following error, limit switch, over-current, ...) is the operator's to clear (docs/daemon.md).
 #pragma once
 
@@ -14,9 +15,14 @@
 
 namespace ptz::daemon {
 
-// True when at least one axis is in fault and every axis in fault or quick stop is in fault for a
-// communication error (AxisState::communication_fault). A quick stop nobody asked for is not.
-bool drive_fault_clearable(std::span<const drivers::AxisState> states);
+// True when at least one axis is lost or in fault, every axis in fault is in fault for a
+// communication error (AxisState::communication_fault), and no axis that is not lost is in a quick
+// stop nobody asked for. `lost[i]`: axis i's read() gave it up (CycleStatus::kDeactivate: no
+// heartbeat or no replies, or the drive left operation); its state is then stale and not looked at.
+// A lost drive is a link's or a drive's trouble that can end (a cable, a drive restarting): the
+// daemon waits for it to come back. Axes past the end of `lost` are not lost.
+bool drive_fault_clearable(std::span<const drivers::AxisState> states,
+                           std::span<const bool> lost = {});
 
 class RecoveryBudget {
  public:

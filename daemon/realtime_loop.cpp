@@ -377,6 +377,14 @@ struct RealtimeDaemon::Impl {
     try {
       drivers::Axis* axes[4] = {hardware.master.pan.get(), hardware.master.tilt.get(),
                                 hardware.slave.pan.get(), hardware.slave.tilt.get()};
+      // A lost drive first has to be back (heartbeat, replies); until then the rig stays stopped,
+      // however long that is, or until the daemon stops.
+      for (drivers::Axis* a : axes) {
+        for (drivers::AxisState s; a->read(&s).status == drivers::CycleStatus::kDeactivate;) {
+          if (stopping.load()) throw std::runtime_error(a->name() + ": still lost at shutdown");
+          std::this_thread::sleep_for(std::chrono::milliseconds(10));
+        }
+      }
       for (int i = 0; i < 4; ++i) drivers::reenable_axis(*axes[i], kRigAxisModes[i]);
       const auto give_up = Clock::now() + std::chrono::seconds(2);
       for (drivers::Axis* a : axes) {
@@ -538,8 +546,17 @@ struct RealtimeDaemon::Impl {
       }
 
       bool drive_fault = false;
+      bool lost[4] = {};
       for (int i = 0; i < 4; ++i) {
-        if (axes[i]->read(&states[i]).is_ok()) {
+        const drivers::CycleResult read = axes[i]->read(&states[i]);
+        // A drive given up by its driver (no heartbeat or no replies, or out of operation): its
+        // state is stale, so nothing the rig does may rest on it.
+        lost[i] = read.status == drivers::CycleStatus::kDeactivate;
+        if (lost[i]) {
+          drive_fault = true;
+          if (!drive_fault_latched.load()) lost_error[i] = read.error;
+        }
+        if (read.is_ok()) {
           if (auto* r = live_recorder.load(std::memory_order_acquire)) {
             r->record_axis(static_cast<std::uint16_t>(i), states[i]);
           }
@@ -557,10 +574,12 @@ struct RealtimeDaemon::Impl {
         // are the cause (the others go to quick stop on our command). A communication fault (a
         // missed master heartbeat) is cleared here while the budget lasts; the operator clears
         // any other.
-        const bool recover = drive_fault_clearable(states) && recovery_budget.take(t);
+        const bool recover = drive_fault_clearable(states, lost) && recovery_budget.take(t);
         for (int i = 0; i < 4; ++i) {
           latched_drive[i].store(static_cast<int>(states[i].drive_state));
-          latched_error[i] = states[i].error_text;  // read by io after fault_from_control
+          latched_lost[i] = lost[i];
+          // Read by io after fault_from_control.
+          latched_error[i] = lost[i] ? lost_error[i] : states[i].error_text;
         }
         latched_recovering = recover;
         for (drivers::Axis* a : axes) a->quick_stop();
@@ -904,11 +923,11 @@ struct RealtimeDaemon::Impl {
         recovering_faults.clear();
         for (int i = 0; i < 4; ++i) {
           const int d = latched_drive[i].load();
-          if (d == static_cast<int>(drivers::DriveState::kFault) ||
+          if (latched_lost[i] || d == static_cast<int>(drivers::DriveState::kFault) ||
               d == static_cast<int>(drivers::DriveState::kQuickStop)) {
             const std::string what =
                 std::string("drive ") + names[i] + ": " +
-                drive_word(static_cast<drivers::DriveState>(d)) +
+                (latched_lost[i] ? "lost" : drive_word(static_cast<drivers::DriveState>(d))) +
                 (latched_error[i].empty() ? "" : " (" + latched_error[i] + ")") +
                 (latched_recovering ? ", recovering" : ", rig stopped");
             fault(what);
@@ -1248,7 +1267,8 @@ struct RealtimeDaemon::Impl {
     for (auto& t : threads) t.join();
     threads.clear();
     if (recovery_thread.joinable())
-      recovery_thread.join();  // bounded by the drives' enable timeouts
+      recovery_thread
+          .join();  // bounded by the drives' enable timeouts; a lost drive's wait ends on stopping
     if (client_server) client_server->stop();
     if (metrics_server) metrics_server->stop();
     for (drivers::Camera* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) c->deactivate();
@@ -1303,6 +1323,8 @@ struct RealtimeDaemon::Impl {
   // Drive states when a fault stopped the rig: written once by control, then read by io.
   std::atomic<int> latched_drive[4] = {};
   std::string latched_error[4];
+  bool latched_lost[4] = {};  // with latched_*: the driver gave the axis up (its state is stale)
+  std::string lost_error[4];  // control thread only: why the driver gave each axis up
   std::atomic<bool> drive_fault_latched{false}, fault_from_control{false};
   bool latched_recovering = false;  // with latched_*: the daemon clears this fault itself
   // Drive recovery (daemon/drive_recovery.hpp): control starts recover_drives() on its thread for a

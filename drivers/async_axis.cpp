@@ -47,6 +47,9 @@ void AsyncAxis::activate() {
   AxisState first;
   const CycleResult r = inner_->read(&first);
   std::lock_guard lock(mutex_);
+  // A bus error of the run before (a set-point refused while the drive was not answering) is not
+  // this run's: the next call must not report it.
+  write_error_ = CycleResult::ok();
   read_result_ = r;
   if (r.is_ok()) {
     sample_ = first;

@@ -37,6 +37,31 @@ TEST(DriveRecovery, OnlyCommunicationFaultsAreClearedByTheDaemon) {
   EXPECT_FALSE(drive_fault_clearable(std::vector<AxisState>{}));
 }
 
+TEST(DriveRecovery, ALostDriveIsWaitedForWhateverItsStaleStateSays) {
+  const AxisState enabled = axis(DriveState::kEnabled);
+  const bool second_lost[] = {false, true, false};
+  // Lost with its last state "enabled" (a drive that went silent while it ran): cleared.
+  EXPECT_TRUE(drive_fault_clearable(std::vector{enabled, enabled, enabled}, second_lost));
+  // Lost with a stale quick stop or fault: its state is not looked at.
+  EXPECT_TRUE(drive_fault_clearable(std::vector{enabled, axis(DriveState::kQuickStop), enabled},
+                                    second_lost));
+  EXPECT_TRUE(drive_fault_clearable(std::vector{enabled, axis(DriveState::kFault, false), enabled},
+                                    second_lost));
+  // Next to a heartbeat loss: cleared; next to an over-current: the operator's.
+  EXPECT_TRUE(drive_fault_clearable(std::vector{axis(DriveState::kFault, true), enabled, enabled},
+                                    second_lost));
+  EXPECT_FALSE(drive_fault_clearable(std::vector{axis(DriveState::kFault, false), enabled, enabled},
+                                     second_lost));
+  // An axis that is not lost keeps the rules of the test above.
+  EXPECT_FALSE(drive_fault_clearable(std::vector{enabled, enabled, axis(DriveState::kQuickStop)},
+                                     second_lost));
+  // Nothing lost, nothing in fault: nothing to clear; a short `lost` covers the first axes only.
+  const bool none_lost[] = {false, false, false};
+  EXPECT_FALSE(drive_fault_clearable(std::vector{enabled, enabled, enabled}, none_lost));
+  const bool first_lost[] = {true};
+  EXPECT_TRUE(drive_fault_clearable(std::vector{enabled, enabled}, first_lost));
+}
+
 TEST(DriveRecovery, BudgetAllowsSoManyPerWindow) {
   constexpr std::int64_t kHour = 3600'000'000'000LL;
   RecoveryBudget budget(2, kHour);

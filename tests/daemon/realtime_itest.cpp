@@ -218,6 +218,80 @@ TEST(RealtimeRig, RecoversFromAMissedMasterHeartbeatAndTracksOn) {
   EXPECT_GT(score.range_samples, 50);
 }
 
+// Drives the daemon lost: the master pan drive goes silent (no heartbeat, no replies) for 2 s at
+// 22 s of the scenario, the slave pan drive stops answering Modbus for 4 s at 30 s. Each time the
+// daemon names the lost drive, holds the rig stopped (its encoder is stale), waits for the drive to
+// come back, enables it again and tracks on.
+TEST(RealtimeRig, WaitsForALostDriveAndTracksOnOnceItIsBack) {
+  PTZ_RUN_IN_NETNS("RealtimeRig.WaitsForALostDriveAndTracksOnOnceItIsBack");
+  Rig rig;
+  rig.write_config();
+  const fs::path scenario = rig.dir / "lost.toml";
+  std::ofstream(scenario) << read_file(fs::path(kSource) / "sim" / "scenarios" / "default.toml")
+                          << "\n[[faults]]\nat_s = 22.0\nkind = \"heartbeat_loss\"\n"
+                             "device = \"master_pan\"\nduration_s = 2.0\n"
+                             "\n[[faults]]\nat_s = 30.0\nkind = \"modbus_timeout\"\n"
+                             "device = \"slave_pan\"\nduration_s = 4.0\n";
+  Child sim({kBin + "ptztrack-sim", "--scenario", scenario.string(), "--duration", "60", "--truth",
+             rig.truth.string()},
+            rig.dir, "sim");
+  ASSERT_TRUE(sim.wait_stderr("drive slave_tilt:", 90.0)) << read_file(sim.err);
+  const fs::path tracks = rig.dir / "tracks.jsonl";
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "42",
+                "--track-log", tracks.string()},
+               rig.dir, "daemon");
+  ASSERT_EQ(daemon.wait_exit(90.0), 0) << read_file(daemon.err);
+  const json summary = json::parse(read_file(daemon.out));
+  std::printf("daemon summary: %s\n", summary.dump().c_str());
+  const std::string faults = summary["faults"].get<std::string>();
+  EXPECT_NE(faults.find("drive master.pan: lost (canopen axis 'master.pan' node 1: drive lost (no "
+                        "heartbeat for"),
+            std::string::npos)
+      << faults;
+  EXPECT_NE(faults.find("drive slave.pan: lost (modbus axis 'slave.pan':"), std::string::npos)
+      << faults;
+  EXPECT_EQ(faults.find("rig stopped"), std::string::npos) << faults;
+  EXPECT_EQ(summary["drive_recoveries"].get<int>(), 2);
+  EXPECT_EQ(summary["setpoints_outside_limits"].get<int>(), 0);
+
+  // The scenario's clock in CLOCK_MONOTONIC (a truth frame gives both), for the faults' times.
+  std::int64_t scenario_zero_ns = -1;
+  for (const json& line : read_tracks(rig.truth)) {
+    if (line.value("type", "") == "frame") {
+      scenario_zero_ns = line["exposure_mid_ns"].get<std::int64_t>() -
+                         static_cast<std::int64_t>(line["t_s"].get<double>() * 1e9);
+      break;
+    }
+  }
+  ASSERT_GE(scenario_zero_ns, 0) << "no frame in the truth file";
+  const auto at = [&](double t_s) {
+    return scenario_zero_ns + static_cast<std::int64_t>(t_s * 1e9);
+  };
+  // No TRACK from a slave frame exposed while a drive was lost (after the driver's 100 ms /
+  // Modbus's 20 missed replies, and before its recovery).
+  const std::vector<json> track_lines = read_tracks(tracks);
+  int while_lost = 0;
+  for (const auto& t : track_lines) {
+    const std::int64_t mono = t.value("mono_ns", std::int64_t{0});
+    while_lost += (mono > at(22.5) && mono < at(24.0)) || (mono > at(31.5) && mono < at(34.0));
+  }
+  EXPECT_EQ(while_lost, 0) << "TRACK lines while a drive was lost";
+  // Tracking after the second recovery, from 3 s after the drive came back.
+  std::vector<json> after;
+  for (const auto& t : track_lines) {
+    if (t.value("mono_ns", std::int64_t{0}) > at(37.0)) after.push_back(t);
+  }
+  ptz::daemon::TruthIndex truth(rig.truth.string(), 1280, 800);
+  const auto score = truth.score_run(after);
+  std::printf(
+      "after the recoveries: central quarter %.1f %% of %d, range within 2 sigma %.1f %% "
+      "of %d\n",
+      100 * score.central_fraction(), score.slave_frames_after_acquisition,
+      100 * score.range_fraction(), score.range_samples);
+  EXPECT_GT(score.slave_frames_after_acquisition, 100);
+  EXPECT_GE(score.central_fraction(), 0.95);
+}
+
 // A host that keeps stalling: with service.max_drive_recoveries_per_hour = 1, the first missed
 // heartbeat (6 s in) is recovered, the second (12 s in) leaves the rig stopped for the operator.
 TEST(RealtimeRig, SpentRecoveriesLeaveTheRigStopped) {

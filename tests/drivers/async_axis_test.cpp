@@ -305,6 +305,31 @@ TEST(AsyncAxis, ActivateAgainRunsTheQueuedCommandsFirstAndRestartsTheWorker) {
   EXPECT_TRUE(f.bus->wait_for_position(0.25));
 }
 
+// A drive that stopped answering and came back (the daemon waits for it, then enables it again):
+// the set-points it refused while it was gone are not reported by the first call after enabling.
+TEST(AsyncAxis, ActivateAgainForgetsTheBusErrorsOfTheRunBefore) {
+  Fixture f;
+  f.axis->configure();
+  f.axis->activate();
+  f.bus->fail_writes(true);
+  ASSERT_TRUE(f.axis->write_position(0.3).is_ok());
+  const auto refused = [&] {
+    for (const auto& c : f.bus->calls()) {
+      if (c == "write " + std::to_string(0.3)) return true;
+    }
+    return false;
+  };
+  for (int i = 0; i < 1000 && !refused(); ++i) std::this_thread::sleep_for(2ms);
+  ASSERT_TRUE(refused()) << "the worker never tried the set-point";
+  std::this_thread::sleep_for(20ms);  // the refusal is now the deferred error of this run
+  f.bus->fail_writes(false);
+  f.axis->activate();
+  const CycleResult mode = f.axis->set_mode(AxisMode::kCyclicSynchronousPosition);
+  EXPECT_TRUE(mode.is_ok()) << mode.error;
+  ASSERT_TRUE(f.axis->write_position(0.2).is_ok());
+  EXPECT_TRUE(f.bus->wait_for_position(0.2));
+}
+
 TEST(AsyncAxis, DeactivateStopsTheWorkerThenDisablesTheDrive) {
   Fixture f;
   f.axis->configure();
