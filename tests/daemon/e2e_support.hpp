@@ -172,6 +172,15 @@ struct Rig {
     const char* keep = std::getenv("PTZ_KEEP_TEST_DIR");
     if (!::testing::Test::HasFailure() && !(keep && std::string(keep) == "1")) fs::remove_all(dir);
   }
+  // sim/scenarios/default.toml with `faults` ([[faults]] tables, docs/scenario.md) appended, as
+  // dir / `name`.
+  fs::path default_scenario_with(const std::string& name, const std::string& faults) const {
+    const fs::path path = dir / name;
+    std::ofstream(path) << read_file(fs::path(kSource) / "sim" / "scenarios" / "default.toml")
+                        << "\n"
+                        << faults;
+    return path;
+  }
   // The simulator's true rig as calibration files (the loop's own error, apart from calibration's).
   void write_config() {
     ASSERT_EQ(std::system((kBin + "ptztrack-sim-calibration --scenario " + kSource +

@@ -104,13 +104,13 @@ TEST(RealtimeRig, NamesCameraLossAndADriveFaultAndKeepsRunning) {
   PTZ_RUN_IN_NETNS("RealtimeRig.NamesCameraLossAndADriveFaultAndKeepsRunning");
   Rig rig;
   rig.write_config();
-  const fs::path scenario = rig.dir / "faults.toml";
-  std::ofstream(scenario) << read_file(fs::path(kSource) / "sim" / "scenarios" / "default.toml")
-                          << "\n[[faults]]\nat_s = 20.0\nkind = \"camera_lost\"\ndevice = \"slave\"\n"
-                             "duration_s = 3.0\n\n[[faults]]\nat_s = 30.0\nkind = \"packet_drop\"\n"
-                             "device = \"master\"\nduration_s = 5.0\nprobability = 0.02\n\n"
-                             "[[faults]]\nat_s = 40.0\nkind = \"drive_fault\"\ndevice = \"master_tilt\"\n"
-                             "code = 0x7500\n";
+  const fs::path scenario = rig.default_scenario_with(
+      "faults.toml",
+      "[[faults]]\nat_s = 20.0\nkind = \"camera_lost\"\ndevice = \"slave\"\n"
+      "duration_s = 3.0\n\n[[faults]]\nat_s = 30.0\nkind = \"packet_drop\"\n"
+      "device = \"master\"\nduration_s = 5.0\nprobability = 0.02\n\n"
+      "[[faults]]\nat_s = 40.0\nkind = \"drive_fault\"\ndevice = \"master_tilt\"\n"
+      "code = 0x7500\n");
   Child sim({kBin + "ptztrack-sim", "--scenario", scenario.string(), "--duration", "70", "--truth",
              rig.truth.string()},
             rig.dir, "sim");
@@ -226,12 +226,11 @@ TEST(RealtimeRig, WaitsForALostDriveAndTracksOnOnceItIsBack) {
   PTZ_RUN_IN_NETNS("RealtimeRig.WaitsForALostDriveAndTracksOnOnceItIsBack");
   Rig rig;
   rig.write_config();
-  const fs::path scenario = rig.dir / "lost.toml";
-  std::ofstream(scenario) << read_file(fs::path(kSource) / "sim" / "scenarios" / "default.toml")
-                          << "\n[[faults]]\nat_s = 22.0\nkind = \"heartbeat_loss\"\n"
-                             "device = \"master_pan\"\nduration_s = 2.0\n"
-                             "\n[[faults]]\nat_s = 30.0\nkind = \"modbus_timeout\"\n"
-                             "device = \"slave_pan\"\nduration_s = 4.0\n";
+  const fs::path scenario = rig.default_scenario_with(
+      "lost.toml",
+      "[[faults]]\nat_s = 22.0\nkind = \"heartbeat_loss\"\ndevice = \"master_pan\"\n"
+      "duration_s = 2.0\n\n[[faults]]\nat_s = 30.0\nkind = \"modbus_timeout\"\n"
+      "device = \"slave_pan\"\nduration_s = 4.0\n");
   Child sim({kBin + "ptztrack-sim", "--scenario", scenario.string(), "--duration", "60", "--truth",
              rig.truth.string()},
             rig.dir, "sim");
