@@ -369,20 +369,35 @@ struct RealtimeDaemon::Impl {
       drivers::AxisMode::kCyclicSynchronousPosition, drivers::AxisMode::kCyclicSynchronousPosition};
 
   // The drive recovery, on recovery_thread (enabling waits for the drives; the control cycle must
-  // not): each pan/tilt axis is reset if in fault, enabled again and given its kRigAxisModes
-  // mode; it has succeeded once every one reads back enabled (a polled axis's sample lags).
+  // not): each lost axis is configured again first; then each pan/tilt axis is reset if in fault,
+  // enabled again and given its kRigAxisModes mode; it has succeeded once every one reads back
+  // enabled (a polled axis's sample lags).
   void recover_drives() {
     const auto began = Clock::now();
     std::string error;
     try {
       drivers::Axis* axes[4] = {hardware.master.pan.get(), hardware.master.tilt.get(),
                                 hardware.slave.pan.get(), hardware.slave.tilt.get()};
-      // A lost drive first has to be back (heartbeat, replies); until then the rig stays stopped,
-      // however long that is, or until the daemon stops.
-      for (drivers::Axis* a : axes) {
-        for (drivers::AxisState s; a->read(&s).status == drivers::CycleStatus::kDeactivate;) {
-          if (stopping.load()) throw std::runtime_error(a->name() + ": still lost at shutdown");
-          std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      // A drive its driver gave up is set up again as at start-up (configure(): a CANopen
+      // drive's boot sequence, which also brings back a drive that restarted; a Modbus drive's
+      // link and first reply), tried until it answers: the rig stays stopped meanwhile, however
+      // long that is, or until the daemon stops.
+      for (int i = 0; i < 4; ++i) {
+        if (!latched_lost[i]) continue;
+        for (std::string why;;) {
+          if (stopping.load()) {
+            throw std::runtime_error(axes[i]->name() + ": still lost at shutdown (" + why + ")");
+          }
+          const auto next_try = Clock::now() + std::chrono::milliseconds(500);
+          try {
+            axes[i]->configure();
+            break;
+          } catch (const std::exception& e) {
+            why = e.what();
+          }
+          while (Clock::now() < next_try && !stopping.load()) {
+            std::this_thread::sleep_for(std::chrono::milliseconds(10));
+          }
         }
       }
       for (int i = 0; i < 4; ++i) drivers::reenable_axis(*axes[i], kRigAxisModes[i]);
@@ -632,8 +647,21 @@ struct RealtimeDaemon::Impl {
       std::int64_t master_received = 0;
       {
         std::shared_lock life(pipeline_life);  // never waits: only this thread takes it exclusively
-        pipeline->on_master_joints(states[0].measured_at_ns, {states[0].position_rad, states[1].position_rad});
-        pipeline->on_slave_joints(states[2].measured_at_ns, {states[2].position_rad, states[3].position_rad});
+        // A lost axis's reading is stale (and stays so while its recovery sets it up again): a
+        // gimbal pose built on it would be wrong, so the pipeline gets none for that gimbal (no
+        // range and no TRACK rests on it).
+        bool stale[4];
+        for (int i = 0; i < 4; ++i) {
+          stale[i] = lost[i] || (drive_fault_latched.load() && latched_lost[i]);
+        }
+        if (!stale[0] && !stale[1]) {
+          pipeline->on_master_joints(states[0].measured_at_ns,
+                                     {states[0].position_rad, states[1].position_rad});
+        }
+        if (!stale[2] && !stale[3]) {
+          pipeline->on_slave_joints(states[2].measured_at_ns,
+                                    {states[2].position_rad, states[3].position_rad});
+        }
         if (zoom_read_ok) pipeline->on_slave_zoom(zoom_state.measured_at_ns, zoom_state.position_rad);
         if (m == Mode::kTracking) {
           if (const auto choice = select_request.exchange(kNoRequest); choice != kNoRequest) {
@@ -939,9 +967,10 @@ struct RealtimeDaemon::Impl {
         for (const auto& what : recovering_faults) clear_fault(what);
         recovering_faults.clear();
         if (recovery_outcome == kRecoverySucceeded) {
-          std::fprintf(
-              stderr, "ptztrackd: drives recovered in %.2f s (fault reset, enabled), tracking on\n",
-              recovery_seconds);
+          const bool any_lost = std::find(std::begin(latched_lost), std::end(latched_lost), true) !=
+                                std::end(latched_lost);
+          std::fprintf(stderr, "ptztrackd: drives recovered in %.2f s (%s, enabled), tracking on\n",
+                       recovery_seconds, any_lost ? "set up again" : "fault reset");
         } else {
           fault("drive recovery failed: " + recovery_error + ", rig stopped");
         }

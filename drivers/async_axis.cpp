@@ -32,7 +32,13 @@ AsyncAxis::~AsyncAxis() {
   if (worker_.joinable()) worker_.join();
 }
 
-void AsyncAxis::configure() { inner_->configure(); }
+void AsyncAxis::configure() {
+  // Configuring again an axis its driver gave up (the daemon's drive recovery): the worker stops
+  // first, so that one thread at a time talks to the inner axis; activate() starts it again. The
+  // commands it had not run yet are moot: the drive is set up anew.
+  (void)stop_worker();
+  inner_->configure();
+}
 
 void AsyncAxis::activate() {
   // Enabling again a running axis (after a quick stop or a fault reset): the worker stops first,

@@ -46,7 +46,7 @@ class AsyncAxis final : public Axis {
   // Lifecycle, synchronous: activate() starts the worker once the drive is enabled (on a running
   // axis it stops the worker, runs the commands still queued, enables, and starts it again);
   // deactivate() stops it, then disables the drive.
-  void configure() override;
+  void configure() override;  // on a running axis: stops the worker first (activate() restarts it)
   void activate() override;
   void deactivate() override;
 

@@ -375,6 +375,7 @@ int run_real_time(RigSim& rig, double duration, TruthWriter* truth, const Args& 
           break;
         }
         case FaultKind::kHeartbeatLoss:
+        case FaultKind::kDriveReboot:
           applied = can.apply_fault(f, t);  // ended by can.tick()
           break;
         case FaultKind::kModbusTimeout:
@@ -392,9 +393,9 @@ int run_real_time(RigSim& rig, double duration, TruthWriter* truth, const Args& 
                      to_string(f.kind), f.device.c_str());
       }
     }
-    for (const auto& name : can.tick(t)) {
-      if (truth) truth->write_event(t, "heartbeat_back " + name);
-      if (rec) rec->event(t, "heartbeat_back " + name);
+    for (const auto& event : can.tick(t)) {
+      if (truth) truth->write_event(t, event);
+      if (rec) rec->event(t, event);
     }
     for (auto it = restore.begin(); it != restore.end();) {
       if (it->at_s <= t) {

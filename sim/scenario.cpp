@@ -555,7 +555,7 @@ FaultSpec read_fault(Reader r, const Scenario& s) {
   f.at_s = r.number("at_s", kNonNegative);
   const size_t k = r.choice("kind", std::nullopt,
                             {"camera_lost", "packet_drop", "drive_fault", "emergency",
-                             "heartbeat_loss", "modbus_timeout"});
+                             "heartbeat_loss", "modbus_timeout", "drive_reboot"});
   f.kind = static_cast<FaultKind>(k);
   f.device = r.string("device", std::nullopt);
   const bool camera_fault = f.kind == FaultKind::kCameraLost || f.kind == FaultKind::kPacketDrop;
@@ -566,6 +566,9 @@ FaultSpec read_fault(Reader r, const Scenario& s) {
     if (!d) r.fail("device", "no drive named \"" + f.device + "\"");
     if (f.kind == FaultKind::kHeartbeatLoss && d->protocol != DriveProtocol::kCanopen) {
       r.fail("kind", "heartbeat_loss applies to canopen drives only");
+    }
+    if (f.kind == FaultKind::kDriveReboot && d->protocol != DriveProtocol::kCanopen) {
+      r.fail("kind", "drive_reboot applies to canopen drives only");
     }
     if (f.kind == FaultKind::kModbusTimeout && d->protocol != DriveProtocol::kModbus) {
       r.fail("kind", "modbus_timeout applies to modbus drives only");
@@ -697,6 +700,8 @@ const char* to_string(FaultKind kind) {
     case FaultKind::kEmergency: return "emergency";
     case FaultKind::kHeartbeatLoss: return "heartbeat_loss";
     case FaultKind::kModbusTimeout: return "modbus_timeout";
+    case FaultKind::kDriveReboot:
+      return "drive_reboot";
   }
   return "invalid";
 }

@@ -187,6 +187,7 @@ enum class FaultKind {
   kEmergency,      // EMCY / alarm, drive goes to Fault
   kHeartbeatLoss,  // CANopen slave stops producing heartbeats for duration_s
   kModbusTimeout,  // Modbus drive stops answering for duration_s
+  kDriveReboot,  // CANopen drive powered off for duration_s, then boots (defaults, pre-operational)
 };
 const char* to_string(FaultKind kind);
 

@@ -102,6 +102,12 @@ bool CanopenRig::apply_fault(const FaultSpec& fault, double t_s) {
       case FaultKind::kHeartbeatLoss:
         host_->with_slave(i, [](Cia402Slave& s) { s.set_silent(true); });
         e.silent_until_s = t_s + fault.duration_s;
+        e.reboot = false;
+        return true;
+      case FaultKind::kDriveReboot:
+        host_->with_slave(i, [](Cia402Slave& s) { s.power_off(); });
+        e.silent_until_s = t_s + fault.duration_s;
+        e.reboot = true;
         return true;
       default:
         return false;
@@ -115,9 +121,15 @@ std::vector<std::string> CanopenRig::tick(double t_s) {
   for (size_t i = 0; i < drives_.size(); ++i) {
     Entry& e = drives_[i];
     if (e.silent_until_s < 0.0 || t_s < e.silent_until_s || !host_) continue;
-    host_->with_slave(i, [](Cia402Slave& s) { s.set_silent(false); });
+    const bool reboot = e.reboot;
+    host_->with_slave(i, [reboot](Cia402Slave& s) {
+      if (reboot)
+        s.power_on();
+      else
+        s.set_silent(false);
+    });
     e.silent_until_s = -1.0;
-    back.push_back(e.drive);
+    back.push_back((reboot ? "drive_booted " : "heartbeat_back ") + e.drive);
   }
   return back;
 }

@@ -42,10 +42,12 @@ class CanopenRig {
   std::vector<std::string> describe() const;
   // Applies a scenario fault to a CANopen drive at scenario time t_s: kDriveFault / kEmergency
   // latch a fault and send EMCY (code, or 0x2310 over-current / 0x1000 generic); kHeartbeatLoss
-  // silences the slave (no heartbeat, no replies) until t_s + duration_s (see tick()).
+  // silences the slave (no heartbeat, no replies) until t_s + duration_s (see tick()); kDriveReboot
+  // powers it off until then, and it boots as after a power cycle.
   // Returns false when `fault.device` is not a CANopen drive or the kind does not apply.
   bool apply_fault(const FaultSpec& fault, double t_s);
-  // Ends silences whose time has come; returns the drives that came back.
+  // Ends silences whose time has come; returns an event per drive that came back
+  // ("heartbeat_back DRIVE", "drive_booted DRIVE").
   std::vector<std::string> tick(double t_s);
   SlaveHost* host() { return host_.get(); }
 
@@ -55,6 +57,7 @@ class CanopenRig {
     int node_id = 0;
     DriveDynamics* model = nullptr;
     double silent_until_s = -1.0;  // < 0: not silenced
+    bool reboot = false;           // the silence is a power cycle: the drive boots at its end
   };
   RigSim& rig_;
   CanopenRigOptions options_;

@@ -505,11 +505,25 @@ void Cia402Slave::inject_fault(std::uint16_t emcy_code, TimeNs now, std::vector<
   enter_fault(emcy_code, dc::error_register::kManufacturer, now, out);
 }
 
+void Cia402Slave::power_off() {
+  silent_ = true;
+  dyn_->set_enabled(false);
+}
+
+void Cia402Slave::power_on() {
+  silent_ = false;
+  nmt_ = NmtState::kBootUp;
+  power_cycled_ = true;
+}
+
 void Cia402Slave::advance(TimeNs now, std::vector<CanFrame>* out) {
   step_to(now);
   if (silent_) return;
-  // Power-up: the dictionary was built by the constructor; send the boot-up message.
-  if (nmt_ == NmtState::kBootUp) boot(now, out, false);
+  // Power-up: the constructor (or a power cycle) built the dictionary; send the boot-up message.
+  if (nmt_ == NmtState::kBootUp) {
+    boot(now, out, power_cycled_);
+    power_cycled_ = false;
+  }
   // Heartbeat producer.
   const TimeNs period = od_.get(od::kProducerHeartbeat) * kNsPerMs;
   if (period > 0 && now >= next_heartbeat_) {

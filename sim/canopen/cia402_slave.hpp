@@ -71,6 +71,11 @@ class Cia402Slave {
   void inject_fault(std::uint16_t emcy_code, TimeNs now, std::vector<drivers::canopen::CanFrame>* out);
   // Fault injection: the drive stops producing heartbeats (and everything else) while true.
   void set_silent(bool silent) { silent_ = silent; }
+  // Fault injection: the drive's power goes off (silent, motor disabled) and, at power_on(), comes
+  // back as after a power cycle: boot-up message, pre-operational, Switch on disabled, the object
+  // dictionary at its defaults (no PDO mapping, no heartbeat producer).
+  void power_off();
+  void power_on();
 
   std::uint8_t node_id() const { return options_.node_id; }
   NmtState nmt_state() const { return nmt_; }
@@ -115,6 +120,7 @@ class Cia402Slave {
   std::optional<TimeNs> master_heard_;  // last heartbeat of the consumed producer
   bool heartbeat_lost_ = false;
   bool silent_ = false;
+  bool power_cycled_ = false;  // the next boot rebuilds the object dictionary
   std::uint16_t last_controlword_ = 0;
   bool setpoint_ack_ = false;
   bool internal_limit_ = false;

@@ -219,18 +219,20 @@ TEST(RealtimeRig, RecoversFromAMissedMasterHeartbeatAndTracksOn) {
 }
 
 // Drives the daemon lost: the master pan drive goes silent (no heartbeat, no replies) for 2 s at
-// 22 s of the scenario, the slave pan drive stops answering Modbus for 4 s at 30 s. Each time the
-// daemon names the lost drive, holds the rig stopped (its encoder is stale), waits for the drive to
-// come back, enables it again and tracks on.
+// 18 s of the scenario, the slave pan drive stops answering Modbus for 3 s at 24 s, the master tilt
+// drive is powered off for 1 s at 30 s and boots (pre-operational, its dictionary at defaults).
+// Each time the daemon names the lost drive, holds the rig stopped (its encoder is stale), sets the
+// drive up again once it answers, enables it and tracks on.
 TEST(RealtimeRig, WaitsForALostDriveAndTracksOnOnceItIsBack) {
   PTZ_RUN_IN_NETNS("RealtimeRig.WaitsForALostDriveAndTracksOnOnceItIsBack");
   Rig rig;
   rig.write_config();
   const fs::path scenario = rig.default_scenario_with(
       "lost.toml",
-      "[[faults]]\nat_s = 22.0\nkind = \"heartbeat_loss\"\ndevice = \"master_pan\"\n"
-      "duration_s = 2.0\n\n[[faults]]\nat_s = 30.0\nkind = \"modbus_timeout\"\n"
-      "device = \"slave_pan\"\nduration_s = 4.0\n");
+      "[[faults]]\nat_s = 18.0\nkind = \"heartbeat_loss\"\ndevice = \"master_pan\"\n"
+      "duration_s = 2.0\n\n[[faults]]\nat_s = 24.0\nkind = \"modbus_timeout\"\n"
+      "device = \"slave_pan\"\nduration_s = 3.0\n\n[[faults]]\nat_s = 30.0\n"
+      "kind = \"drive_reboot\"\ndevice = \"master_tilt\"\nduration_s = 1.0\n");
   Child sim({kBin + "ptztrack-sim", "--scenario", scenario.string(), "--duration", "60", "--truth",
              rig.truth.string()},
             rig.dir, "sim");
@@ -249,8 +251,11 @@ TEST(RealtimeRig, WaitsForALostDriveAndTracksOnOnceItIsBack) {
       << faults;
   EXPECT_NE(faults.find("drive slave.pan: lost (modbus axis 'slave.pan':"), std::string::npos)
       << faults;
+  EXPECT_NE(faults.find("drive master.tilt: lost (canopen axis 'master.tilt' node 2:"),
+            std::string::npos)
+      << faults;
   EXPECT_EQ(faults.find("rig stopped"), std::string::npos) << faults;
-  EXPECT_EQ(summary["drive_recoveries"].get<int>(), 2);
+  EXPECT_EQ(summary["drive_recoveries"].get<int>(), 3);
   EXPECT_EQ(summary["setpoints_outside_limits"].get<int>(), 0);
 
   // The scenario's clock in CLOCK_MONOTONIC (a truth frame gives both), for the faults' times.
@@ -272,13 +277,15 @@ TEST(RealtimeRig, WaitsForALostDriveAndTracksOnOnceItIsBack) {
   int while_lost = 0;
   for (const auto& t : track_lines) {
     const std::int64_t mono = t.value("mono_ns", std::int64_t{0});
-    while_lost += (mono > at(22.5) && mono < at(24.0)) || (mono > at(31.5) && mono < at(34.0));
+    while_lost += (mono > at(18.5) && mono < at(20.0)) || (mono > at(25.5) && mono < at(27.0)) ||
+                  (mono > at(30.5) && mono < at(31.0));
   }
   EXPECT_EQ(while_lost, 0) << "TRACK lines while a drive was lost";
-  // Tracking after the second recovery, from 3 s after the drive came back.
+  // Tracking after the last recovery, from 3 s after the drive booted, until the car leaves the
+  // master image (~45 s).
   std::vector<json> after;
   for (const auto& t : track_lines) {
-    if (t.value("mono_ns", std::int64_t{0}) > at(37.0)) after.push_back(t);
+    if (t.value("mono_ns", std::int64_t{0}) > at(34.0)) after.push_back(t);
   }
   ptz::daemon::TruthIndex truth(rig.truth.string(), 1280, 800);
   const auto score = truth.score_run(after);

@@ -74,6 +74,10 @@ class RecordingAxis final : public Axis {
   void fail_writes(bool f) { std::lock_guard lock(mutex_); fail_writes_ = f; }
   void fail_reads(bool f) { std::lock_guard lock(mutex_); fail_reads_ = f; }
   bool waiting_in_bus() { std::lock_guard lock(mutex_); return waiting_; }
+  int reads() {
+    std::lock_guard lock(mutex_);
+    return reads_;
+  }
 
  private:
   void log(const std::string& what) {
@@ -328,6 +332,30 @@ TEST(AsyncAxis, ActivateAgainForgetsTheBusErrorsOfTheRunBefore) {
   EXPECT_TRUE(mode.is_ok()) << mode.error;
   ASSERT_TRUE(f.axis->write_position(0.2).is_ok());
   EXPECT_TRUE(f.bus->wait_for_position(0.2));
+}
+
+// Configuring again an axis its driver gave up (the daemon's recovery of a lost drive): the worker
+// stops first, so nothing else talks to the drive while it is set up, and activate() restarts it.
+TEST(AsyncAxis, ConfigureAgainStopsTheWorkerUntilActivate) {
+  Fixture f;
+  f.axis->configure();
+  f.axis->activate();
+  ASSERT_TRUE(f.bus->wait_for_reads(3));
+  f.axis->configure();
+  const auto configures_and_reads = [&] {
+    int n = 0;
+    for (const auto& c : f.bus->calls()) n += c == "configure" ? 1 : 0;
+    return std::pair{n, f.bus->reads()};
+  };
+  const auto [configures, reads_after] = configures_and_reads();
+  EXPECT_EQ(configures, 2);
+  std::this_thread::sleep_for(30ms);  // six worker periods
+  EXPECT_EQ(f.bus->reads(), reads_after) << "the worker still reads while the drive is set up";
+  EXPECT_FALSE(f.axis->write_position(0.1).is_ok()) << "a set-point before activate()";
+  f.axis->activate();
+  ASSERT_TRUE(f.bus->wait_for_reads(reads_after + 3)) << "the worker runs again";
+  ASSERT_TRUE(f.axis->write_position(0.1).is_ok());
+  EXPECT_TRUE(f.bus->wait_for_position(0.1));
 }
 
 TEST(AsyncAxis, DeactivateStopsTheWorkerThenDisablesTheDrive) {

@@ -1,15 +1,18 @@
 // Integration: every scenario fault kind is simulated by the real-time ptztrack-sim through the
 // device's own protocol, as the daemon's drivers see it. tests/sim/fault_scenario.toml applies, 4 s
 // in and for 2 s where they last: drive_fault on master_tilt (CANopen EMCY 0x7500 -> Fault),
-// emergency on slave_tilt (Modbus alarm 3 -> fault bit), heartbeat_loss on master_pan (the slave goes
-// silent: the axis reports the drive lost), modbus_timeout on slave_pan (reads time out, then
-// recover), packet_drop on the master camera (frames arrive with missing packets) and camera_lost on
-// the slave camera (it leaves the network and comes back).
+// emergency on slave_tilt (Modbus alarm 3 -> fault bit), heartbeat_loss on master_pan (the slave
+// goes silent: the axis reports the drive lost), modbus_timeout on slave_pan (reads time out, then
+// recover), packet_drop on the master camera (frames arrive with missing packets) and camera_lost
+// on the slave camera (it leaves the network and comes back); then, at 8 s, drive_reboot on
+// master_pan (a power cycle: the axis configures it again).
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <memory>
 #include <string>
+#include <thread>
 
 #include "drivers/aravis/aravis_camera.hpp"
 #include "drivers/canopen/canopen_axis.hpp"
@@ -111,6 +114,22 @@ TEST(SimRigFaults, EveryFaultKindIsSimulatedThroughItsProtocol) {
   // After the lasting faults end (6 s): Modbus answers again, the slave camera is back.
   EXPECT_TRUE(wait_for([&] { return slave_pan->read(&s).is_ok(); }, 5.0)) << "modbus still silent";
   EXPECT_TRUE(wait_for([&] { return listed("ITEST-S"); }, 5.0)) << "slave camera did not return";
+  // drive_reboot on master_pan (8 s, off for 0.5 s): the axis loses the drive, and once it has
+  // booted (pre-operational, dictionary at defaults) a second configure() sets it up again.
+  ASSERT_TRUE(sim.wait_stderr("fault drive_reboot on master_pan", 10.0)) << sim.err();
+  EXPECT_TRUE(wait_for(
+      [&] { return master_pan->read(&s).status == drivers::CycleStatus::kDeactivate; }, 1.0))
+      << "drive_reboot: the CANopen axis still sees its drive";
+  std::this_thread::sleep_for(std::chrono::milliseconds(600));  // off 0.5 s, then it boots
+  ASSERT_NO_THROW(master_pan->configure());
+  ASSERT_NO_THROW(master_pan->activate());
+  EXPECT_TRUE(wait_for(
+      [&] {
+        r = master_pan->read(&s);
+        return r.is_ok() && s.drive_state == DriveState::kEnabled;
+      },
+      2.0))
+      << r.error;
   cam.deactivate();
   EXPECT_EQ(sim.stop(), 0) << sim.err();
 }
