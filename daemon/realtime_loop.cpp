@@ -1295,9 +1295,8 @@ struct RealtimeDaemon::Impl {
     if (watchdog) watchdog->stop();
     for (auto& t : threads) t.join();
     threads.clear();
-    if (recovery_thread.joinable())
-      recovery_thread
-          .join();  // bounded by the drives' enable timeouts; a lost drive's wait ends on stopping
+    // Bounded by the drives' enable timeouts; a lost drive's tries end on `stopping`.
+    if (recovery_thread.joinable()) recovery_thread.join();
     if (client_server) client_server->stop();
     if (metrics_server) metrics_server->stop();
     for (drivers::Camera* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) c->deactivate();

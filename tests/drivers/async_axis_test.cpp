@@ -309,7 +309,7 @@ TEST(AsyncAxis, ActivateAgainRunsTheQueuedCommandsFirstAndRestartsTheWorker) {
   EXPECT_TRUE(f.bus->wait_for_position(0.25));
 }
 
-// A drive that stopped answering and came back (the daemon waits for it, then enables it again):
+// A drive that stopped answering and came back (the daemon sets it up again and enables it):
 // the set-points it refused while it was gone are not reported by the first call after enabling.
 TEST(AsyncAxis, ActivateAgainForgetsTheBusErrorsOfTheRunBefore) {
   Fixture f;
