@@ -562,6 +562,7 @@ struct RealtimeDaemon::Impl {
 
       bool drive_fault = false;
       bool lost[4] = {};
+      std::string lost_why[4];  // the driver's reason, for the fault report
       for (int i = 0; i < 4; ++i) {
         const drivers::CycleResult read = axes[i]->read(&states[i]);
         // A drive given up by its driver (no heartbeat or no replies, or out of operation): its
@@ -569,7 +570,7 @@ struct RealtimeDaemon::Impl {
         lost[i] = read.status == drivers::CycleStatus::kDeactivate;
         if (lost[i]) {
           drive_fault = true;
-          if (!drive_fault_latched.load()) lost_error[i] = read.error;
+          if (!drive_fault_latched.load()) lost_why[i] = read.error;  // only a new latch reports it
         }
         if (read.is_ok()) {
           if (auto* r = live_recorder.load(std::memory_order_acquire)) {
@@ -594,7 +595,7 @@ struct RealtimeDaemon::Impl {
           latched_drive[i].store(static_cast<int>(states[i].drive_state));
           latched_lost[i] = lost[i];
           // Read by io after fault_from_control.
-          latched_error[i] = lost[i] ? lost_error[i] : states[i].error_text;
+          latched_error[i] = lost[i] ? lost_why[i] : states[i].error_text;
         }
         latched_recovering = recover;
         for (drivers::Axis* a : axes) a->quick_stop();
@@ -1352,7 +1353,6 @@ struct RealtimeDaemon::Impl {
   std::atomic<int> latched_drive[4] = {};
   std::string latched_error[4];
   bool latched_lost[4] = {};  // with latched_*: the driver gave the axis up (its state is stale)
-  std::string lost_error[4];  // control thread only: why the driver gave each axis up
   std::atomic<bool> drive_fault_latched{false}, fault_from_control{false};
   bool latched_recovering = false;  // with latched_*: the daemon clears this fault itself
   // Drive recovery (daemon/drive_recovery.hpp): control starts recover_drives() on its thread for a

@@ -342,13 +342,9 @@ TEST(AsyncAxis, ConfigureAgainStopsTheWorkerUntilActivate) {
   f.axis->activate();
   ASSERT_TRUE(f.bus->wait_for_reads(3));
   f.axis->configure();
-  const auto configures_and_reads = [&] {
-    int n = 0;
-    for (const auto& c : f.bus->calls()) n += c == "configure" ? 1 : 0;
-    return std::pair{n, f.bus->reads()};
-  };
-  const auto [configures, reads_after] = configures_and_reads();
-  EXPECT_EQ(configures, 2);
+  const int reads_after = f.bus->reads();
+  const auto calls = f.bus->calls();
+  EXPECT_EQ(std::count(calls.begin(), calls.end(), "configure"), 2);
   std::this_thread::sleep_for(30ms);  // six worker periods
   EXPECT_EQ(f.bus->reads(), reads_after) << "the worker still reads while the drive is set up";
   EXPECT_FALSE(f.axis->write_position(0.1).is_ok()) << "a set-point before activate()";
