@@ -113,7 +113,7 @@ int run_rig(const ptz::daemon::Config& config, ptz::daemon::RealtimeOptions opti
       "\"master_frames\":%llu,\"slave_frames\":%llu,\"dropped\":%llu,"
       "\"drop_fraction\":%.4f,\"control_overruns\":%llu,\"control_cycles\":%llu,"
       "\"setpoints_outside_limits\":%llu,\"ranges_gated\":%llu,\"drive_recoveries\":%llu,"
-      "\"heartbeat_gap_max_ms\":%.1f,"
+      "\"zoom_recoveries\":%llu,\"heartbeat_gap_max_ms\":%.1f,"
       "\"cpu_ms_per_frame\":%.2f,\"recorded_frames\":%llu,"
       "\"record_dropped_frames\":%llu,\"recorded_mb\":%.1f,\"cpu_s\":%.2f,\"faults\":\"%s\"}\n",
       s.wall_s, s.latency_p50_ms, s.latency_p99_ms, s.vision_p50_ms, s.vision_p99_ms,
@@ -125,7 +125,8 @@ int run_rig(const ptz::daemon::Config& config, ptz::daemon::RealtimeOptions opti
       static_cast<unsigned long long>(s.control_cycles),
       static_cast<unsigned long long>(s.setpoints_outside_limits),
       static_cast<unsigned long long>(s.ranges_gated),
-      static_cast<unsigned long long>(s.drive_recoveries), s.heartbeat_gap_max_ms,
+      static_cast<unsigned long long>(s.drive_recoveries),
+      static_cast<unsigned long long>(s.zoom_recoveries), s.heartbeat_gap_max_ms,
       s.cpu_ms_per_frame, static_cast<unsigned long long>(s.recorded_frames),
       static_cast<unsigned long long>(s.record_dropped_frames), s.recorded_mb, s.cpu_s,
       faults.c_str());

@@ -215,6 +215,8 @@ struct RealtimeDaemon::Impl {
                                     "axis=\"slave_zoom\"");
       m_zoom_position = &metrics.gauge("ptztrack_slave_zoom_counts",
                                        "Slave zoom axis position (encoder counts)");
+      m_zoom_recoveries = &metrics.counter("ptztrack_zoom_recoveries_total",
+                                           "Lost zoom drives the daemon set up again");
       m_zoom_focal = &metrics.gauge("ptztrack_slave_zoom_focal_goal_pixels",
                                     "Zoom policy's slave focal length goal");
     }
@@ -421,6 +423,40 @@ struct RealtimeDaemon::Impl {
                          std::memory_order_release);
   }
 
+  // The zoom drive's recovery, on zoom_recovery_thread: configure() again every 0.5 s until it
+  // answers (or the daemon stops), then enable it in profile position. Unbudgeted (only the zoom
+  // is held meanwhile); the fault is reported and cleared here, not by io.
+  void recover_zoom(const std::string& why_lost) {
+    const auto began = Clock::now();
+    drivers::Axis& zoom = *hardware.slave.zoom;
+    const std::string what = "drive slave.zoom: lost (" + why_lost + "), zoom not commanded";
+    fault(what);
+    for (std::string why;;) {
+      if (stopping.load()) {
+        std::fprintf(stderr, "ptztrackd: %s: still lost at shutdown (%s)\n", zoom.name().c_str(),
+                     why.c_str());
+        zoom_recovery_state.store(kRecoveryFailed, std::memory_order_release);
+        return;
+      }
+      const auto next_try = Clock::now() + std::chrono::milliseconds(500);
+      try {
+        zoom.configure();
+        drivers::reenable_axis(zoom, drivers::AxisMode::kProfilePosition);
+        break;
+      } catch (const std::exception& e) {
+        why = e.what();
+      }
+      while (Clock::now() < next_try && !stopping.load()) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    }
+    clear_fault(what);
+    m_zoom_recoveries->add();
+    std::fprintf(stderr, "ptztrackd: zoom drive recovered in %.2f s (set up again, enabled)\n",
+                 std::chrono::duration<double>(Clock::now() - began).count());
+    zoom_recovery_state.store(kRecoverySucceeded, std::memory_order_release);
+  }
+
   // Longest gap between two master heartbeats on any CAN bus so far (0 without CAN).
   double heartbeat_gap_max_s() const {
     std::int64_t gap = 0;
@@ -591,13 +627,17 @@ struct RealtimeDaemon::Impl {
         // missed master heartbeat) is cleared here while the budget lasts; the operator clears
         // any other.
         const bool recover = drive_fault_clearable(states, lost) && recovery_budget.take(t);
-        for (int i = 0; i < 4; ++i) {
-          latched_drive[i].store(static_cast<int>(states[i].drive_state));
-          latched_lost[i] = lost[i];
-          // Read by io after fault_from_control.
-          latched_error[i] = lost[i] ? lost_why[i] : states[i].error_text;
+        for (int i = 0; i < 4; ++i) latched_lost[i] = lost[i];
+        {
+          // io copies this when fault_from_control says so; control may latch again meanwhile.
+          std::lock_guard lock(latched_mutex);
+          for (int i = 0; i < 4; ++i) {
+            latched_for_io.drive[i] = static_cast<int>(states[i].drive_state);
+            latched_for_io.lost[i] = lost[i];
+            latched_for_io.error[i] = lost[i] ? lost_why[i] : states[i].error_text;
+          }
+          latched_for_io.recovering = recover;
         }
-        latched_recovering = recover;
         for (drivers::Axis* a : axes) a->quick_stop();
         fault_from_control.store(true, std::memory_order_release);
         if (recover) {
@@ -617,14 +657,37 @@ struct RealtimeDaemon::Impl {
           next_master_move_ns = 0;  // a master move the quick stop cut short goes on at once
           drive_fault_latched.store(false);
         }
-        recovery_outcome = r;
+        {
+          std::lock_guard lock(latched_mutex);
+          recovery_for_io.outcome = r;
+          recovery_for_io.error = recovery_error;
+          recovery_for_io.seconds = recovery_seconds;
+          recovery_for_io.set_up_again = std::find(std::begin(latched_lost), std::end(latched_lost),
+                                                   true) != std::end(latched_lost);
+        }
         recovery_from_control.store(true, std::memory_order_release);
         continue;  // the states read above predate the recovery
       }
       heartbeat_injection(t);
       const bool cameras_ok = cameras_ok_at(now_ns());
       if (zoom_axis != nullptr) {
-        zoom_read_ok = zoom_axis->read(&zoom_state).is_ok();
+        // A zoom drive its driver gave up is set up again on zoom_recovery_thread (the pan/tilt
+        // rig keeps tracking); the axis is not touched here until that has ended.
+        if (zoom_recovery_state.load(std::memory_order_acquire) >= kRecoverySucceeded) {
+          zoom_recovery_thread.join();
+          zoom_recovery_state.store(kRecoveryIdle);
+          zoom_last_command = std::numeric_limits<double>::quiet_NaN();  // send the next one
+        }
+        zoom_read_ok = false;
+        if (zoom_recovery_state.load() == kRecoveryIdle) {
+          const drivers::CycleResult zoom_read = zoom_axis->read(&zoom_state);
+          zoom_read_ok = zoom_read.is_ok();
+          if (zoom_read.status == drivers::CycleStatus::kDeactivate) {
+            zoom_recovery_state.store(kRecoveryRunning);
+            zoom_recovery_thread =
+                std::thread([this, why = zoom_read.error] { recover_zoom(why); });
+          }
+        }
         if (zoom_read_ok) {
           zoom_position.store(zoom_state.position_rad);
           zoom_drive.store(static_cast<int>(zoom_state.drive_state));
@@ -949,31 +1012,39 @@ struct RealtimeDaemon::Impl {
       if (fault_from_control.exchange(false, std::memory_order_acquire)) {
         // The drives that were in fault or quick stop when the control loop stopped the rig.
         const char* names[] = {"master.pan", "master.tilt", "slave.pan", "slave.tilt"};
+        LatchedFault latched;
+        {
+          std::lock_guard lock(latched_mutex);
+          latched = latched_for_io;
+        }
         recovering_faults.clear();
         for (int i = 0; i < 4; ++i) {
-          const int d = latched_drive[i].load();
-          if (latched_lost[i] || d == static_cast<int>(drivers::DriveState::kFault) ||
+          const int d = latched.drive[i];
+          if (latched.lost[i] || d == static_cast<int>(drivers::DriveState::kFault) ||
               d == static_cast<int>(drivers::DriveState::kQuickStop)) {
             const std::string what =
                 std::string("drive ") + names[i] + ": " +
-                (latched_lost[i] ? "lost" : drive_word(static_cast<drivers::DriveState>(d))) +
-                (latched_error[i].empty() ? "" : " (" + latched_error[i] + ")") +
-                (latched_recovering ? ", recovering" : ", rig stopped");
+                (latched.lost[i] ? "lost" : drive_word(static_cast<drivers::DriveState>(d))) +
+                (latched.error[i].empty() ? "" : " (" + latched.error[i] + ")") +
+                (latched.recovering ? ", recovering" : ", rig stopped");
             fault(what);
-            if (latched_recovering) recovering_faults.push_back(what);
+            if (latched.recovering) recovering_faults.push_back(what);
           }
         }
       }
       if (recovery_from_control.exchange(false, std::memory_order_acquire)) {
+        RecoveryReport recovery;
+        {
+          std::lock_guard lock(latched_mutex);
+          recovery = recovery_for_io;
+        }
         for (const auto& what : recovering_faults) clear_fault(what);
         recovering_faults.clear();
-        if (recovery_outcome == kRecoverySucceeded) {
-          const bool any_lost = std::find(std::begin(latched_lost), std::end(latched_lost), true) !=
-                                std::end(latched_lost);
+        if (recovery.outcome == kRecoverySucceeded) {
           std::fprintf(stderr, "ptztrackd: drives recovered in %.2f s (%s, enabled), tracking on\n",
-                       recovery_seconds, any_lost ? "set up again" : "fault reset");
+                       recovery.seconds, recovery.set_up_again ? "set up again" : "fault reset");
         } else {
-          fault("drive recovery failed: " + recovery_error + ", rig stopped");
+          fault("drive recovery failed: " + recovery.error + ", rig stopped");
         }
       }
       if (have) {
@@ -1229,6 +1300,7 @@ struct RealtimeDaemon::Impl {
     summary.control_overruns = m_overruns->value();
     summary.setpoints_outside_limits = m_limit_refusals->value();
     summary.drive_recoveries = m_recoveries->value();
+    summary.zoom_recoveries = m_zoom_recoveries != nullptr ? m_zoom_recoveries->value() : 0;
     summary.heartbeat_gap_max_ms = heartbeat_gap_max_s() * 1e3;
     {
       std::shared_lock life(pipeline_life);
@@ -1298,6 +1370,7 @@ struct RealtimeDaemon::Impl {
     threads.clear();
     // Bounded by the drives' enable timeouts; a lost drive's tries end on `stopping`.
     if (recovery_thread.joinable()) recovery_thread.join();
+    if (zoom_recovery_thread.joinable()) zoom_recovery_thread.join();
     if (client_server) client_server->stop();
     if (metrics_server) metrics_server->stop();
     for (drivers::Camera* c : {hardware.master.camera.get(), hardware.slave.camera.get()}) c->deactivate();
@@ -1349,12 +1422,28 @@ struct RealtimeDaemon::Impl {
   std::atomic<int> zoom_drive{static_cast<int>(drivers::DriveState::kUnknown)};
   std::atomic<double> axis_state[4] = {};
   std::atomic<int> axis_drive[4] = {};
-  // Drive states when a fault stopped the rig: written once by control, then read by io.
-  std::atomic<int> latched_drive[4] = {};
-  std::string latched_error[4];
-  bool latched_lost[4] = {};  // with latched_*: the driver gave the axis up (its state is stale)
+  // The axes the driver gave up when a fault stopped the rig (their state is stale): control's
+  // and the recovery's own copy (the recovery runs only while the fault stays latched).
+  bool latched_lost[4] = {};
   std::atomic<bool> drive_fault_latched{false}, fault_from_control{false};
-  bool latched_recovering = false;  // with latched_*: the daemon clears this fault itself
+  // What io reports of a latched fault and of its recovery: written by control under
+  // latched_mutex, copied by io after fault_from_control / recovery_from_control (control may
+  // latch a new fault before io has read the last one).
+  struct LatchedFault {
+    int drive[4] = {};
+    bool lost[4] = {};
+    std::string error[4];
+    bool recovering = false;  // the daemon clears this fault itself
+  };
+  struct RecoveryReport {
+    int outcome = kRecoveryIdle;
+    std::string error;
+    double seconds = 0.0;
+    bool set_up_again = false;  // a lost axis was configured again (else a fault reset)
+  };
+  std::mutex latched_mutex;
+  LatchedFault latched_for_io;
+  RecoveryReport recovery_for_io;
   // Drive recovery (daemon/drive_recovery.hpp): control starts recover_drives() on its thread for a
   // communication fault and, once recovery_state says it ended, joins it and tells io the outcome.
   static constexpr int kRecoveryIdle = 0, kRecoveryRunning = 1, kRecoverySucceeded = 2,
@@ -1365,8 +1454,10 @@ struct RealtimeDaemon::Impl {
   std::thread recovery_thread;
   std::string recovery_error;            // written by recover_drives before kRecoveryFailed
   double recovery_seconds = 0.0;         // likewise: from its start to every axis read back enabled
-  int recovery_outcome = kRecoveryIdle;  // read by io after recovery_from_control
   std::atomic<bool> recovery_from_control{false};
+  // The zoom drive's recovery (recover_zoom()): started and joined by control.
+  std::atomic<int> zoom_recovery_state{kRecoveryIdle};
+  std::thread zoom_recovery_thread;
   std::vector<std::string> recovering_faults;  // io: the messages a recovery clears
   std::atomic<bool> stopping{false};
   std::atomic<bool> realtime_granted{false};
@@ -1418,7 +1509,8 @@ struct RealtimeDaemon::Impl {
   Histogram* m_latency = nullptr;
   Counter* m_frame_steps = nullptr;
   Counter *m_frames_master = nullptr, *m_frames_slave = nullptr, *m_overruns = nullptr,
-          *m_cycles = nullptr, *m_limit_refusals = nullptr, *m_recoveries = nullptr;
+          *m_cycles = nullptr, *m_limit_refusals = nullptr, *m_recoveries = nullptr,
+          *m_zoom_recoveries = nullptr;
   Gauge *m_drops_master = nullptr, *m_drops_slave = nullptr, *m_fps_master = nullptr,
         *m_fps_slave = nullptr, *m_pointing_error = nullptr, *m_range_sigma = nullptr;
   Gauge* m_drive_state[4] = {};
@@ -1437,6 +1529,7 @@ RealtimeDaemon::~RealtimeDaemon() {
     for (auto& t : impl_->threads) t.join();
   }
   if (impl_ && impl_->recovery_thread.joinable()) impl_->recovery_thread.join();
+  if (impl_ && impl_->zoom_recovery_thread.joinable()) impl_->zoom_recovery_thread.join();
 }
 
 void RealtimeDaemon::start() {

@@ -60,6 +60,7 @@ struct RealtimeSummary {
   std::uint64_t setpoints_outside_limits = 0;             // must stay 0
   std::uint64_t ranges_gated = 0;  // ranges refused as inconsistent with the track's recent ones
   std::uint64_t drive_recoveries = 0;  // communication faults cleared by the daemon
+  std::uint64_t zoom_recoveries = 0;   // lost zoom drives set up again (zoom loop)
   double heartbeat_gap_max_ms = 0.0;   // longest gap between master heartbeats on any CAN bus
   double latency_p50_ms = -1.0, latency_p99_ms = -1.0;    // frame arrival -> slave set-point
   double vision_p50_ms = -1.0, vision_p99_ms = -1.0;      // frame arrival -> master frame processed

@@ -159,6 +159,86 @@ TEST(RealtimeRig, ZoomFollowsThePolicyAndKeepsTheSlaveCentred) {
   EXPECT_LT(quantile(focal_error, 0.95), 0.03);
 }
 
+// A zoom drive that stops answering (Modbus, 3 s from 22 s in): HEALTH says it is lost and not
+// commanded, the pan/tilt rig tracks on, the daemon sets it up again once it answers and commands
+// the zoom from there.
+TEST(RealtimeRig, ALostZoomDriveIsSetUpAgainWhileTheRigTracksOn) {
+  PTZ_RUN_IN_NETNS("RealtimeRig.ALostZoomDriveIsSetUpAgainWhileTheRigTracksOn");
+  Rig rig;
+  write_zoom_config(&rig);
+  if (HasFatalFailure()) return;
+  const fs::path scenario = rig.dir / "zoom_lost.toml";
+  std::ofstream(scenario) << read_file(kZoomScenario)
+                          << "\n[[faults]]\nat_s = 22.0\nkind = \"modbus_timeout\"\n"
+                             "device = \"slave_zoom\"\nduration_s = 3.0\n";
+  Child sim({kBin + "ptztrack-sim", "--scenario", scenario.string(), "--duration", "60", "--truth",
+             rig.truth.string()},
+            rig.dir, "sim");
+  ASSERT_TRUE(sim.wait_stderr("drive slave_zoom:", 90.0)) << read_file(sim.err);
+  const fs::path tracks = rig.dir / "tracks.jsonl";
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "38",
+                "--track-log", tracks.string()},
+               rig.dir, "daemon");
+  ASSERT_EQ(daemon.wait_exit(120.0), 0) << read_file(daemon.err);
+  const json summary = json::parse(read_file(daemon.out));
+  std::printf("daemon summary: %s\n", summary.dump().c_str());
+  const std::string faults = summary["faults"].get<std::string>();
+  EXPECT_NE(faults.find("drive slave.zoom: lost (modbus axis 'slave.zoom':"), std::string::npos)
+      << faults;
+  EXPECT_NE(faults.find("zoom not commanded"), std::string::npos) << faults;
+  EXPECT_EQ(faults.find("drive slave.pan"), std::string::npos) << "the zoom's link alone failed";
+  EXPECT_EQ(summary["zoom_recoveries"].get<int>(), 1);
+  EXPECT_EQ(summary["drive_recoveries"].get<int>(), 0) << "the pan/tilt rig was not stopped";
+  const std::string err = read_file(daemon.err);
+  EXPECT_NE(err.find("zoom drive recovered in"), std::string::npos) << err;
+
+  // The scenario's clock in CLOCK_MONOTONIC (a truth frame gives both), for the fault's window.
+  ptz::daemon::TruthIndex index(rig.truth.string(), 1280, 800);
+  std::int64_t scenario_zero_ns = -1;
+  std::map<std::int64_t, double> truth_zoom;  // slave frames: exposure_mid_ns -> lens zoom
+  for (const json& line : read_tracks(rig.truth)) {
+    if (line.value("type", "") != "frame") continue;
+    if (scenario_zero_ns < 0) {
+      scenario_zero_ns = line["exposure_mid_ns"].get<std::int64_t>() -
+                         static_cast<std::int64_t>(line["t_s"].get<double>() * 1e9);
+    }
+    if (line.value("camera", "") == "slave") {
+      truth_zoom[line["exposure_mid_ns"].get<std::int64_t>()] = line["slave_zoom"].get<double>();
+    }
+  }
+  ASSERT_GE(scenario_zero_ns, 0) << "no frame in the truth file";
+  const auto at = [&](double t_s) {
+    return scenario_zero_ns + static_cast<std::int64_t>(t_s * 1e9);
+  };
+  // Tracking through the fault and after it.
+  std::vector<json> during, after;
+  for (const json& t : read_tracks(tracks)) {
+    const std::int64_t mono = t.value("mono_ns", std::int64_t{0});
+    if (mono > at(23.5) && mono < at(25.0)) during.push_back(t);
+    if (mono > at(26.0)) after.push_back(t);
+  }
+  EXPECT_GT(during.size(), 20u) << "the rig tracked on while the zoom was lost";
+  const auto score = index.score_run(after);
+  std::printf("after the zoom's recovery: central quarter %.1f %% of %d\n",
+              100 * score.central_fraction(), score.slave_frames_after_acquisition);
+  EXPECT_GT(score.slave_frames_after_acquisition, 100);
+  EXPECT_GE(score.central_fraction(), 0.9);
+  // Commanded again after the recovery: the lens moved between 26 s and the end of the run.
+  const auto zoom_at = [&](double t_s) {
+    const auto it = truth_zoom.lower_bound(at(t_s));
+    return it == truth_zoom.end() ? std::nan("") : it->second;
+  };
+  std::vector<double> zooms_after;
+  for (auto it = truth_zoom.lower_bound(at(26.0)); it != truth_zoom.lower_bound(at(40.0)); ++it) {
+    zooms_after.push_back(it->second);
+  }
+  ASSERT_GT(zooms_after.size(), 100u);
+  const auto [lo, hi] = std::minmax_element(zooms_after.begin(), zooms_after.end());
+  std::printf("lens zoom at 22 s %.3f, 25 s %.3f, 26..40 s %.3f..%.3f\n", zoom_at(22.0),
+              zoom_at(25.0), *lo, *hi);
+  EXPECT_GT(*hi - *lo, 0.02) << "the zoom was commanded again after its recovery";
+}
+
 // The lens positions in a daemon recording and its replay: ptztrackd --record D with the zoom loop
 // records the zoom axis (stream 4, counts) and the lens model in the manifest; ptztrack-sim
 // --replay D serves the recorded counts on the replayed Modbus lens motor, so that a second
