@@ -11,18 +11,19 @@
 
 #include <atomic>
 #include <chrono>
+#include <cmath>
+#include <cstdint>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <mutex>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
-
-#include <nlohmann/json.hpp>
 
 #include "tests/sim/sim_process.hpp"
 
@@ -158,6 +159,18 @@ inline std::vector<json> read_tracks(const fs::path& path) {
   return out;
 }
 
+// CLOCK_MONOTONIC of scenario time 0 in a truth file (a frame line gives both its exposure and its
+// scenario time), for the faults' clock; -1 without a frame line.
+inline std::int64_t scenario_zero_mono_ns(const fs::path& truth) {
+  for (const json& line : read_tracks(truth)) {
+    if (line.is_object() && line.value("type", "") == "frame") {
+      return line["exposure_mid_ns"].get<std::int64_t>() -
+             static_cast<std::int64_t>(std::llround(line["t_s"].get<double>() * 1e9));
+    }
+  }
+  return -1;
+}
+
 struct Rig {
   fs::path dir;
   fs::path config;
@@ -172,14 +185,16 @@ struct Rig {
     const char* keep = std::getenv("PTZ_KEEP_TEST_DIR");
     if (!::testing::Test::HasFailure() && !(keep && std::string(keep) == "1")) fs::remove_all(dir);
   }
-  // sim/scenarios/default.toml with `faults` ([[faults]] tables, docs/scenario.md) appended, as
+  // The scenario `base` with `faults` ([[faults]] tables, docs/scenario.md) appended, as
   // dir / `name`.
-  fs::path default_scenario_with(const std::string& name, const std::string& faults) const {
+  fs::path scenario_with(const std::string& name, const fs::path& base,
+                         const std::string& faults) const {
     const fs::path path = dir / name;
-    std::ofstream(path) << read_file(fs::path(kSource) / "sim" / "scenarios" / "default.toml")
-                        << "\n"
-                        << faults;
+    std::ofstream(path) << read_file(base) << "\n" << faults;
     return path;
+  }
+  fs::path default_scenario_with(const std::string& name, const std::string& faults) const {
+    return scenario_with(name, fs::path(kSource) / "sim" / "scenarios" / "default.toml", faults);
   }
   // The simulator's true rig as calibration files (the loop's own error, apart from calibration's).
   void write_config() {

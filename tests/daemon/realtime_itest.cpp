@@ -130,20 +130,8 @@ TEST(RealtimeRig, NamesCameraLossAndADriveFaultAndKeepsRunning) {
   EXPECT_EQ(summary["drive_recoveries"].get<int>(), 0);
   EXPECT_EQ(summary["setpoints_outside_limits"].get<int>(), 0);
 
-  // Scenario time of each TRACK line (the faults' clock): a truth frame gives both its exposure
-  // in CLOCK_MONOTONIC and its scenario time.
-  std::int64_t zero_ns = -1;
-  {
-    std::ifstream in(rig.truth);
-    std::string line;
-    while (zero_ns < 0 && std::getline(in, line)) {
-      const json j = json::parse(line, nullptr, false);
-      if (j.is_object() && j.value("type", "") == "frame") {
-        zero_ns = j["exposure_mid_ns"].get<std::int64_t>() -
-                  static_cast<std::int64_t>(std::llround(j["t_s"].get<double>() * 1e9));
-      }
-    }
-  }
+  // Scenario time of each TRACK line (the faults' clock).
+  const std::int64_t zero_ns = scenario_zero_mono_ns(rig.truth);
   ASSERT_GE(zero_ns, 0) << "no frame in the truth file";
   int before_loss = 0, during_loss = 0, after_loss = 0, after_drive_fault = 0;
   for (const json& t : read_tracks(tracks)) {
@@ -258,15 +246,8 @@ TEST(RealtimeRig, WaitsForALostDriveAndTracksOnOnceItIsBack) {
   EXPECT_EQ(summary["drive_recoveries"].get<int>(), 3);
   EXPECT_EQ(summary["setpoints_outside_limits"].get<int>(), 0);
 
-  // The scenario's clock in CLOCK_MONOTONIC (a truth frame gives both), for the faults' times.
-  std::int64_t scenario_zero_ns = -1;
-  for (const json& line : read_tracks(rig.truth)) {
-    if (line.value("type", "") == "frame") {
-      scenario_zero_ns = line["exposure_mid_ns"].get<std::int64_t>() -
-                         static_cast<std::int64_t>(line["t_s"].get<double>() * 1e9);
-      break;
-    }
-  }
+  // The scenario's clock in CLOCK_MONOTONIC, for the faults' times.
+  const std::int64_t scenario_zero_ns = scenario_zero_mono_ns(rig.truth);
   ASSERT_GE(scenario_zero_ns, 0) << "no frame in the truth file";
   const auto at = [&](double t_s) {
     return scenario_zero_ns + static_cast<std::int64_t>(t_s * 1e9);

@@ -167,10 +167,10 @@ TEST(RealtimeRig, ALostZoomDriveIsSetUpAgainWhileTheRigTracksOn) {
   Rig rig;
   write_zoom_config(&rig);
   if (HasFatalFailure()) return;
-  const fs::path scenario = rig.dir / "zoom_lost.toml";
-  std::ofstream(scenario) << read_file(kZoomScenario)
-                          << "\n[[faults]]\nat_s = 22.0\nkind = \"modbus_timeout\"\n"
-                             "device = \"slave_zoom\"\nduration_s = 3.0\n";
+  const fs::path scenario = rig.scenario_with(
+      "zoom_lost.toml", kZoomScenario,
+      "[[faults]]\nat_s = 22.0\nkind = \"modbus_timeout\"\ndevice = \"slave_zoom\"\n"
+      "duration_s = 3.0\n");
   Child sim({kBin + "ptztrack-sim", "--scenario", scenario.string(), "--duration", "60", "--truth",
              rig.truth.string()},
             rig.dir, "sim");
@@ -192,17 +192,11 @@ TEST(RealtimeRig, ALostZoomDriveIsSetUpAgainWhileTheRigTracksOn) {
   const std::string err = read_file(daemon.err);
   EXPECT_NE(err.find("zoom drive recovered in"), std::string::npos) << err;
 
-  // The scenario's clock in CLOCK_MONOTONIC (a truth frame gives both), for the fault's window.
-  ptz::daemon::TruthIndex index(rig.truth.string(), 1280, 800);
-  std::int64_t scenario_zero_ns = -1;
+  // The scenario's clock in CLOCK_MONOTONIC, for the fault's window.
+  const std::int64_t scenario_zero_ns = scenario_zero_mono_ns(rig.truth);
   std::map<std::int64_t, double> truth_zoom;  // slave frames: exposure_mid_ns -> lens zoom
   for (const json& line : read_tracks(rig.truth)) {
-    if (line.value("type", "") != "frame") continue;
-    if (scenario_zero_ns < 0) {
-      scenario_zero_ns = line["exposure_mid_ns"].get<std::int64_t>() -
-                         static_cast<std::int64_t>(line["t_s"].get<double>() * 1e9);
-    }
-    if (line.value("camera", "") == "slave") {
+    if (line.value("type", "") == "frame" && line.value("camera", "") == "slave") {
       truth_zoom[line["exposure_mid_ns"].get<std::int64_t>()] = line["slave_zoom"].get<double>();
     }
   }
@@ -218,6 +212,7 @@ TEST(RealtimeRig, ALostZoomDriveIsSetUpAgainWhileTheRigTracksOn) {
     if (mono > at(26.0)) after.push_back(t);
   }
   EXPECT_GT(during.size(), 20u) << "the rig tracked on while the zoom was lost";
+  ptz::daemon::TruthIndex index(rig.truth.string(), 1280, 800);
   const auto score = index.score_run(after);
   std::printf("after the zoom's recovery: central quarter %.1f %% of %d\n",
               100 * score.central_fraction(), score.slave_frames_after_acquisition);
