@@ -8,7 +8,9 @@
 #if defined(__GNUC__) && defined(__x86_64__)
 #include <immintrin.h>
 #endif
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <cstring>
 #include <stdexcept>
 #include <string>
@@ -410,6 +412,7 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
                                                      Triangulation* r) {
   constexpr double kEps = std::numeric_limits<double>::epsilon();
   constexpr double kInf = std::numeric_limits<double>::infinity();
+  constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
   const double oax = ray_a.origin.x(), oay = ray_a.origin.y(), oaz = ray_a.origin.z();
   const double obx = ray_b.origin.x(), oby = ray_b.origin.y(), obz = ray_b.origin.z();
   double ax = ray_a.direction.x(), ay = ray_a.direction.y(), az = ray_a.direction.z();
@@ -473,25 +476,29 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
   point[0] = ((oax + 0.5 * tx) + zn1 * ax) + zn0 * bx;
   point[1] = ((oay + 0.5 * ty) + zn1 * ay) + zn0 * by;
   point[2] = ((oaz + 0.5 * tz) + zn1 * az) + zn0 * bz;
-  if (!((s_num > 0.0) & (u_num > 0.0) & (xv0 > 0.0) & (zh * k1 - 0.5 * tv1 > 0.0))) {
-    r->status = TriangulationStatus::kBehindCamera;
-    return;
-  }
+  // Behind a camera, else low parallax, else valid: decided without a branch (in noisy
+  // low-parallax cases the outcome is a coin toss per call, and a mispredicted early return
+  // cost more than the work it saved); an invalid result gets NaN range and range sigma
+  // (`poison`) and a zero covariance (`keep`).
+  const bool in_front = (s_num > 0.0) & (u_num > 0.0) & (xv0 > 0.0) & (zh * k1 - 0.5 * tv1 > 0.0);
   const double tan_min2 =
       std::max(options.min_parallax_rad * options.min_parallax_rad,
                options.min_parallax_sigmas * options.min_parallax_sigmas * (sa * sa + sb * sb));
-  if (!(cc >= kPrecisionParallaxEps * kPrecisionParallaxEps * kEps * kEps) ||
-      ((k > 0.0) & (cc < k * k * tan_min2))) {
-    r->status = TriangulationStatus::kLowParallax;
-    return;
-  }
-  r->status = TriangulationStatus::kValid;
+  const bool resolvable = cc >= kPrecisionParallaxEps * kPrecisionParallaxEps * kEps * kEps;
+  const bool low = (!resolvable) | ((k > 0.0) & (cc < k * k * tan_min2));
+  static_assert(static_cast<int>(TriangulationStatus::kValid) == 0 &&
+                static_cast<int>(TriangulationStatus::kBehindCamera) == 1 &&
+                static_cast<int>(TriangulationStatus::kLowParallax) == 2);
+  r->status = static_cast<TriangulationStatus>(static_cast<int>(!in_front) |
+                                               (static_cast<int>(in_front & low) << 1));
+  const std::uint64_t keep = std::uint64_t{0} - static_cast<std::uint64_t>(in_front & !low);
+  const double poison = std::bit_cast<double>(~keep & std::bit_cast<std::uint64_t>(kNaN));
   // |x|^2 expanded in the depths (zh^2 = q / 4, |n1 a + n0 b|^2 = m1 + m0 + 2 n0 n1 k):
   // (q (m1 + m0) + |t|^2) / 4 + (q k / 2) n0 n1 + zh (n1 t.a + n0 t.b).
   const double r2 =
       (0.25 * (q * (m1 + m0) + tt) + (hq * k * n0) * n1) + ((zh * tv0) * n1 + (zh * tv1) * n0);
   if (!options.compute_covariance) {
-    r->range_m = sqrt_nonneg(r2);
+    r->range_m = sqrt_nonneg(r2) + poison;
     return;
   }
   // Covariance: C = w00 w00^T + w10 w10^T + alpha^2 b b^T + beta^2 a a^T, every coefficient
@@ -512,9 +519,11 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
   const V4d va = {ax, ay, az, 0.0}, vb = {bx, by, bz, 0.0}, vc = {cx, cy, cz, 0.0};
   const V4d w00 = k00c * vc + k00v * vb, w10 = k10c * vc + k10v * va;
   const V4d w01 = alpha * vb, w11 = beta * va;
-  const V4d col_x = w00 * w00[0] + w10 * w10[0] + w01 * w01[0] + w11 * w11[0];
-  const V4d col_y = w00 * w00[1] + w10 * w10[1] + w01 * w01[1] + w11 * w11[1];
-  const V4d col_z = w00 * w00[2] + w10 * w10[2] + w01 * w01[2] + w11 * w11[2];
+  typedef std::int64_t V4i __attribute__((vector_size(32)));
+  const V4i keep4 = V4i{} + static_cast<std::int64_t>(keep);
+  const V4d col_x = (V4d)((V4i)(w00 * w00[0] + w10 * w10[0] + w01 * w01[0] + w11 * w11[0]) & keep4);
+  const V4d col_y = (V4d)((V4i)(w00 * w00[1] + w10 * w10[1] + w01 * w01[1] + w11 * w11[1]) & keep4);
+  const V4d col_z = (V4d)((V4i)(w00 * w00[2] + w10 * w10[2] + w01 * w01[2] + w11 * w11[2]) & keep4);
   // Column-major 3x3: each four-lane store's zero lane is overwritten by the next column.
   double* cov = r->covariance.data();
   std::memcpy(cov, &col_x, sizeof(col_x));
@@ -526,7 +535,10 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
   const double p0 = k00c * xc + k00v * xv1, p1 = alpha * xv1;
   const double p2 = k10c * xc + k10v * xv0, p3 = beta * xv0;
   const double inv_r2 = 1.0 / r2;
-  sqrt2(r2, ((p0 * p0 + p1 * p1) + (p2 * p2 + p3 * p3)) * inv_r2, &r->range_m, &r->range_sigma_m);
+  double range, range_sigma;
+  sqrt2(r2, ((p0 * p0 + p1 * p1) + (p2 * p2 + p3 * p3)) * inv_r2, &range, &range_sigma);
+  r->range_m = range + poison;
+  r->range_sigma_m = range_sigma + poison;
 }
 
 #if defined(__GNUC__) && defined(__x86_64__)
