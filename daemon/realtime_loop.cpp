@@ -386,20 +386,9 @@ struct RealtimeDaemon::Impl {
       // long that is, or until the daemon stops.
       for (int i = 0; i < 4; ++i) {
         if (!latched_lost[i]) continue;
-        for (std::string why;;) {
-          if (stopping.load()) {
-            throw std::runtime_error(axes[i]->name() + ": still lost at shutdown (" + why + ")");
-          }
-          const auto next_try = Clock::now() + std::chrono::milliseconds(500);
-          try {
-            axes[i]->configure();
-            break;
-          } catch (const std::exception& e) {
-            why = e.what();
-          }
-          while (Clock::now() < next_try && !stopping.load()) {
-            std::this_thread::sleep_for(std::chrono::milliseconds(10));
-          }
+        std::string why;
+        if (!retry_until_stopping([&] { axes[i]->configure(); }, &why)) {
+          throw std::runtime_error(axes[i]->name() + ": still lost at shutdown (" + why + ")");
         }
       }
       for (int i = 0; i < 4; ++i) drivers::reenable_axis(*axes[i], kRigAxisModes[i]);
@@ -417,10 +406,36 @@ struct RealtimeDaemon::Impl {
     } catch (const std::exception& e) {
       error = e.what();
     }
-    recovery_error = error;
-    recovery_seconds = std::chrono::duration<double>(Clock::now() - began).count();
-    recovery_state.store(error.empty() ? kRecoverySucceeded : kRecoveryFailed,
-                         std::memory_order_release);
+    const int outcome = error.empty() ? kRecoverySucceeded : kRecoveryFailed;
+    {
+      // For io, which reports it once control has joined this thread.
+      std::lock_guard lock(latched_mutex);
+      recovery_for_io.outcome = outcome;
+      recovery_for_io.error = error;
+      recovery_for_io.seconds = std::chrono::duration<double>(Clock::now() - began).count();
+      recovery_for_io.set_up_again = std::find(std::begin(latched_lost), std::end(latched_lost),
+                                               true) != std::end(latched_lost);
+    }
+    recovery_state.store(outcome, std::memory_order_release);
+  }
+
+  // Runs `step` every 0.5 s until it returns without throwing (true) or the daemon stops (false);
+  // *why holds the last try's error.
+  template <typename Step>
+  bool retry_until_stopping(Step&& step, std::string* why) {
+    while (!stopping.load()) {
+      const auto next_try = Clock::now() + std::chrono::milliseconds(500);
+      try {
+        step();
+        return true;
+      } catch (const std::exception& e) {
+        *why = e.what();
+      }
+      while (Clock::now() < next_try && !stopping.load()) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    }
+    return false;
   }
 
   // The zoom drive's recovery, on zoom_recovery_thread: configure() again every 0.5 s until it
@@ -431,24 +446,18 @@ struct RealtimeDaemon::Impl {
     drivers::Axis& zoom = *hardware.slave.zoom;
     const std::string what = "drive slave.zoom: lost (" + why_lost + "), zoom not commanded";
     fault(what);
-    for (std::string why;;) {
-      if (stopping.load()) {
-        std::fprintf(stderr, "ptztrackd: %s: still lost at shutdown (%s)\n", zoom.name().c_str(),
-                     why.c_str());
-        zoom_recovery_state.store(kRecoveryFailed, std::memory_order_release);
-        return;
-      }
-      const auto next_try = Clock::now() + std::chrono::milliseconds(500);
-      try {
-        zoom.configure();
-        drivers::reenable_axis(zoom, drivers::AxisMode::kProfilePosition);
-        break;
-      } catch (const std::exception& e) {
-        why = e.what();
-      }
-      while (Clock::now() < next_try && !stopping.load()) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(10));
-      }
+    std::string why;
+    const bool back = retry_until_stopping(
+        [&] {
+          zoom.configure();
+          drivers::reenable_axis(zoom, drivers::AxisMode::kProfilePosition);
+        },
+        &why);
+    if (!back) {
+      std::fprintf(stderr, "ptztrackd: %s: still lost at shutdown (%s)\n", zoom.name().c_str(),
+                   why.c_str());
+      zoom_recovery_state.store(kRecoveryFailed, std::memory_order_release);
+      return;
     }
     clear_fault(what);
     m_zoom_recoveries->add();
@@ -656,14 +665,6 @@ struct RealtimeDaemon::Impl {
           m_recoveries->add();
           next_master_move_ns = 0;  // a master move the quick stop cut short goes on at once
           drive_fault_latched.store(false);
-        }
-        {
-          std::lock_guard lock(latched_mutex);
-          recovery_for_io.outcome = r;
-          recovery_for_io.error = recovery_error;
-          recovery_for_io.seconds = recovery_seconds;
-          recovery_for_io.set_up_again = std::find(std::begin(latched_lost), std::end(latched_lost),
-                                                   true) != std::end(latched_lost);
         }
         recovery_from_control.store(true, std::memory_order_release);
         continue;  // the states read above predate the recovery
@@ -1426,9 +1427,10 @@ struct RealtimeDaemon::Impl {
   // and the recovery's own copy (the recovery runs only while the fault stays latched).
   bool latched_lost[4] = {};
   std::atomic<bool> drive_fault_latched{false}, fault_from_control{false};
-  // What io reports of a latched fault and of its recovery: written by control under
-  // latched_mutex, copied by io after fault_from_control / recovery_from_control (control may
-  // latch a new fault before io has read the last one).
+  // What io reports of a latched fault and of its recovery: written under latched_mutex by
+  // control (the fault) and by recover_drives (the recovery), copied by io after
+  // fault_from_control / recovery_from_control (control may latch a new fault before io has read
+  // the last one).
   struct LatchedFault {
     int drive[4] = {};
     bool lost[4] = {};
@@ -1438,7 +1440,7 @@ struct RealtimeDaemon::Impl {
   struct RecoveryReport {
     int outcome = kRecoveryIdle;
     std::string error;
-    double seconds = 0.0;
+    double seconds = 0.0;       // from its start to every axis read back enabled
     bool set_up_again = false;  // a lost axis was configured again (else a fault reset)
   };
   std::mutex latched_mutex;
@@ -1452,8 +1454,6 @@ struct RealtimeDaemon::Impl {
   RecoveryBudget recovery_budget{config.service.max_drive_recoveries_per_hour, kRecoveryWindowNs};
   std::atomic<int> recovery_state{kRecoveryIdle};
   std::thread recovery_thread;
-  std::string recovery_error;            // written by recover_drives before kRecoveryFailed
-  double recovery_seconds = 0.0;         // likewise: from its start to every axis read back enabled
   std::atomic<bool> recovery_from_control{false};
   // The zoom drive's recovery (recover_zoom()): started and joined by control.
   std::atomic<int> zoom_recovery_state{kRecoveryIdle};

@@ -19,11 +19,12 @@
 #include <filesystem>
 #include <fstream>
 #include <mutex>
-#include <nlohmann/json.hpp>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
+
+#include <nlohmann/json.hpp>
 
 #include "tests/sim/sim_process.hpp"
 
@@ -161,8 +162,12 @@ inline std::vector<json> read_tracks(const fs::path& path) {
 
 // CLOCK_MONOTONIC of scenario time 0 in a truth file (a frame line gives both its exposure and its
 // scenario time), for the faults' clock; -1 without a frame line.
+// Reads only up to that line.
 inline std::int64_t scenario_zero_mono_ns(const fs::path& truth) {
-  for (const json& line : read_tracks(truth)) {
+  std::ifstream in(truth);
+  std::string text;
+  while (std::getline(in, text)) {
+    const json line = json::parse(text, nullptr, false);
     if (line.is_object() && line.value("type", "") == "frame") {
       return line["exposure_mid_ns"].get<std::int64_t>() -
              static_cast<std::int64_t>(std::llround(line["t_s"].get<double>() * 1e9));
