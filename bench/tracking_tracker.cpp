@@ -55,9 +55,11 @@ struct Config {
   tracking::BackgroundMethod method;
   double scale;
   bool ego_motion;
+  bool hold = true;  // the tracks' regions held out of learning, as the daemon does (ours only)
   std::string name() const { return tracking::to_string(method); }
   std::string series() const {
-    return method == tracking::BackgroundMethod::kOurs && !ego_motion ? "ours_no_ego" : name();
+    if (method != tracking::BackgroundMethod::kOurs) return name();
+    return !ego_motion ? "ours_no_ego" : !hold ? "ours_no_hold" : name();
   }
 };
 
@@ -103,6 +105,7 @@ Metrics run_sequence(const std::vector<StoredFrame>& frames, const core::CameraM
   tracking::Detector detector(camera, frames.front().f.image.size(), tracking::PixelFormat::kMono8,
                               detector_options(config));
   tracking::Tracker tracker(tracking::TrackerOptions{});
+  std::vector<tracking::HoldRegion> hold;
   const double s = detector.working_camera().scale();
   const cv::Size full = frames.front().f.image.size();
 
@@ -132,6 +135,10 @@ Metrics run_sequence(const std::vector<StoredFrame>& frames, const core::CameraM
     const std::vector<tracking::Detection>& dets = detector.process(mf);
     tracking::MasterView view{&camera, sf.world_from_camera};
     const std::vector<tracking::Track>& tracks = tracker.update(sf.time_ns, dets, &view);
+    if (config.hold) {
+      tracker.hold_regions(&hold);
+      detector.hold(hold);
+    }
     const double t1 = thread_cpu_ms();
     if (static_cast<int>(i) < warmup) continue;
     total_ms += t1 - t0;
@@ -355,6 +362,7 @@ json config_json(const Config& c, const std::string& sequence, const Metrics& m,
   json j{{"name", c.name()},
          {"scale", c.scale},
          {"ego_motion", c.ego_motion},
+         {"hold", c.hold && c.method == tracking::BackgroundMethod::kOurs},
          {"sequence", sequence},
          {"ms_per_frame", m.ms_per_frame},
          {"frame_ms_p50", m.frame_ms_p50},
@@ -434,6 +442,8 @@ ptz::bench::SuiteResult run_tracker(const ptz::bench::SuiteArgs& args) {
     cfgs.push_back({tracking::BackgroundMethod::kOurs, s, true});
     cfgs.push_back({tracking::BackgroundMethod::kOurs, s, false});
   }
+  // The daemon's configuration without holding the tracks' regions: what holding costs or saves.
+  cfgs.push_back({tracking::BackgroundMethod::kOurs, 0.5, true, false});
   // PTZ_TRACKER_DEFAULT_ONLY=1: only the default configuration (ours, 1/2, ego-motion) on every
   // sequence, for before/after comparisons of the detector's cost.
   if (const char* only = std::getenv("PTZ_TRACKER_DEFAULT_ONLY"); only != nullptr && *only == '1') {

@@ -229,6 +229,9 @@ bool TrackingPipeline::on_master_frame(const cv::Mat& image, std::int64_t exposu
   {
     std::lock_guard lock(state_mutex_);
     tracker_.update(exposure_ns, *detections_, &view);
+    // The tracked targets stay out of the background's learning (a stopped car stays tracked).
+    tracker_.hold_regions(&hold_regions_);
+    detector_.hold(hold_regions_);
     last_master_exposure_ns_ = exposure_ns;
     selector_.update(tracker_.tracks());
 

@@ -278,6 +278,7 @@ class TrackingPipeline {
   // Shared tracking state (state lock).
   mutable std::mutex state_mutex_;
   tracking::Tracker tracker_;
+  std::vector<tracking::HoldRegion> hold_regions_;  // the tracks' regions, for the next frame
   tracking::TargetSelector selector_;
   tracking::TargetTemplate template_;
   std::uint64_t template_track_ = 0;

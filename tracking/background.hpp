@@ -7,6 +7,7 @@
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 #include "tracking/ego_motion.hpp"
 
@@ -55,9 +56,24 @@ struct OpenCvBackgroundOptions {
   void check() const;
 };
 
+// A part of the scene the model must not learn: a tracked target's surroundings, so that a target
+// that stops is not absorbed into the background (its edge pixels, flickering between foreground
+// and background, would otherwise be learnt at the background rate and erode the blob within
+// seconds). A direction in the world frame and the angular half-extents around it, horizontally
+// and vertically in the image (rad).
+struct HoldRegion {
+  Eigen::Vector3d dir_in_world = Eigen::Vector3d::UnitY();
+  double half_width_rad = 0.0;
+  double half_height_rad = 0.0;
+};
+
 class BackgroundModel {
  public:
   virtual ~BackgroundModel() = default;
+  // Regions held out of learning in every apply() until the next hold() call (pixels there are
+  // classified as usual; mature ones keep their mean and variance). Only our model supports it:
+  // the OpenCV peers' update cannot be masked, and they ignore it.
+  virtual void hold(const std::vector<HoldRegion>& regions) { (void)regions; }
   // Classifies the working-scale grey image `gray` (CV_8UC1) taken with the master camera at
   // orientation `world_from_camera` (rotation), and updates the model. `labels` receives one of
   // the kLabel* values per pixel.

@@ -82,6 +82,9 @@ class Detector {
   bool background_full(cv::Mat* out) const;
   const WorkingCamera& working_camera() const { return *working_; }
   const BackgroundModel& background() const { return *background_; }
+  // Regions the background model must not learn from the next frame on (the tracked targets:
+  // Tracker::hold_regions()); see HoldRegion.
+  void hold(const std::vector<HoldRegion>& regions) { background_->hold(regions); }
   double min_blob_area_px() const { return min_area_; }
   // Per-stage thread CPU time of the last process() (zeros unless measure_stage_cpu).
   const DetectorStageCpu& stage_cpu() const { return stage_cpu_; }

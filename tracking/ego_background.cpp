@@ -4,6 +4,7 @@
 #include <cmath>
 #include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 
 namespace ptz::tracking {
 
@@ -343,6 +344,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
     }
   }
   laps.lap(&stage_cpu_.warp_ns);
+  save_held(world_from_camera_in);
 
   gain_ = options_.compensate_gain ? estimate_gain(warped_) : 1.0;
   const float gain = static_cast<float>(gain_);
@@ -480,6 +482,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
     }
     row_old_.swap(row_up_old_);  // this row's old values are the next row's "above"
   }
+  restore_held();
 
   laps.lap(&stage_cpu_.model_ns);
   if (!options_.ego_motion) {
@@ -496,6 +499,49 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
     }
   }
   laps.lap(&stage_cpu_.labels_ns);
+}
+
+void EgoBackground::save_held(const Eigen::Matrix3d& world_from_camera) {
+  hold_rects_.clear();
+  const double f = camera_.focal_px();
+  const cv::Rect view = roi_ & cv::Rect(0, 0, canvas_size_.width, canvas_size_.height);
+  for (const HoldRegion& region : hold_regions_) {
+    std::optional<Eigen::Vector2d> centre;
+    if (options_.ego_motion) {
+      const Eigen::Vector3d d = world_from_keyframe_.transpose() * region.dir_in_world;
+      if (d.z() > 0.0) centre = canvas_from_dir(d);
+    } else {
+      const Eigen::Vector3d d = world_from_camera.transpose() * region.dir_in_world;
+      if (d.z() > 0.0) centre = camera_.project(d);  // the canvas is the working image
+    }
+    if (!centre || !centre->allFinite()) continue;
+    // Canvas pitch 1 / f rad (ego_background.hpp); whole pixels, rounded outwards.
+    const double hw = region.half_width_rad * f, hh = region.half_height_rad * f;
+    if (!(hw >= 0.0 && hh >= 0.0 && hw < canvas_size_.width && hh < canvas_size_.height)) continue;
+    const int x0 = static_cast<int>(std::floor(centre->x() - hw));
+    const int y0 = static_cast<int>(std::floor(centre->y() - hh));
+    const int x1 = static_cast<int>(std::ceil(centre->x() + hw));
+    const int y1 = static_cast<int>(std::ceil(centre->y() + hh));
+    const cv::Rect rect = cv::Rect(x0, y0, x1 - x0 + 1, y1 - y0 + 1) & view;
+    if (rect.area() > 0) hold_rects_.push_back(rect);
+  }
+  hold_mean_.resize(hold_rects_.size());
+  hold_var_.resize(hold_rects_.size());
+  for (size_t i = 0; i < hold_rects_.size(); ++i) {
+    mean_(hold_rects_[i]).copyTo(hold_mean_[i]);
+    var_(hold_rects_[i]).copyTo(hold_var_[i]);
+  }
+}
+
+void EgoBackground::restore_held() {
+  // Every copy was taken before the update, so overlapping rectangles restore the same values.
+  for (size_t i = 0; i < hold_rects_.size(); ++i) {
+    // Only pixels that were mature before this frame (age now > min_age): young ones bootstrap
+    // as usual, else a never-seen pixel would mature with no history.
+    cv::compare(age_(hold_rects_[i]), options_.min_age_frames, hold_mature_, cv::CMP_GT);
+    hold_mean_[i].copyTo(mean_(hold_rects_[i]), hold_mature_);
+    hold_var_[i].copyTo(var_(hold_rects_[i]), hold_mature_);
+  }
 }
 
 }  // namespace ptz::tracking

@@ -32,6 +32,9 @@ class EgoBackground final : public BackgroundModel {
              cv::Mat* labels) override;
   bool background_image(cv::Mat* out) const override;
   bool compensates_ego_motion() const override { return options_.ego_motion; }
+  void hold(const std::vector<HoldRegion>& regions) override { hold_regions_ = regions; }
+  // Canvas rectangles the last apply() held (clipped to the view), for tests and diagnostics.
+  const std::vector<cv::Rect>& held_rects() const { return hold_rects_; }
   BackgroundMethod method() const override { return BackgroundMethod::kOurs; }
 
   // Diagnostics.
@@ -94,6 +97,12 @@ class EgoBackground final : public BackgroundModel {
   // re-anchoring resamples into: all allocated at construction.
   cv::Mat image_map_storage_, anchor_map_storage_;
   cv::Mat mean_spare_, var_spare_, age_spare_;
+  std::vector<HoldRegion> hold_regions_;
+  std::vector<cv::Rect> hold_rects_;           // canvas, inside the roi
+  std::vector<cv::Mat> hold_mean_, hold_var_;  // the model there before this frame's update
+  cv::Mat hold_mature_;
+  void save_held(const Eigen::Matrix3d& world_from_camera);
+  void restore_held();
   std::vector<float> row_old_, row_up_old_;  // the mean before the update: this row, the one above
   // Canvas-sized buffers the roi-sized maps above are views into: a moving master changes the
   // roi every frame, and a fresh buffer each time costs page faults (milliseconds here).

@@ -28,6 +28,8 @@ void TrackerOptions::check() const {
   require(confirm_hits >= 1 && confirm_hits <= confirm_window,
           "tracker.confirm_hits must be in [1, confirm_window]");
   require(tentative_max_misses >= 0, "tracker.tentative_max_misses must be >= 0");
+  require(stationary_hold_s >= 0.0 && std::isfinite(stationary_hold_s),
+          "tracker.stationary_hold_s must be finite and >= 0");
   require(keep_alive_in_view_s >= 0.0, "tracker.keep_alive_in_view_s must be >= 0");
   require(keep_alive_out_of_view_s >= 0.0, "tracker.keep_alive_out_of_view_s must be >= 0");
   require(max_position_sigma_rad > 0.0, "tracker.max_position_sigma_rad must be > 0");
@@ -93,6 +95,14 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
       t.last_seen_ns = time_ns;
       t.detection_index = j;
       t.angular_area_sr = dets[j].angular_width_rad * dets[j].angular_height_rad;
+      t.angular_width_rad = dets[j].angular_width_rad;
+      t.angular_height_rad = dets[j].angular_height_rad;
+      // Stationary since when: the anchor moves on once the target has left its own size.
+      const double size = std::max(t.angular_width_rad, t.angular_height_rad);
+      if (core::angle_between(dets[j].dir_in_world, t.hold_anchor_dir) > size) {
+        t.hold_anchor_dir = dets[j].dir_in_world;
+        t.hold_since_ns = time_ns;
+      }
     } else {
       ++t.consecutive_misses;
     }
@@ -186,6 +196,10 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     t.hit_history = 1u;
     t.detection_index = j;
     t.angular_area_sr = dets[j].angular_width_rad * dets[j].angular_height_rad;
+    t.angular_width_rad = dets[j].angular_width_rad;
+    t.angular_height_rad = dets[j].angular_height_rad;
+    t.hold_anchor_dir = dets[j].dir_in_world;
+    t.hold_since_ns = time_ns;
     if (options_.confirm_hits <= 1) {
       t.status = TrackStatus::kConfirmed;
       t.confirmed_at_ns = time_ns;
@@ -193,6 +207,25 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     tracks_.push_back(std::move(t));
   }
   return tracks_;
+}
+
+void Tracker::hold_regions(std::vector<HoldRegion>* out) const {
+  out->clear();
+  if (options_.stationary_hold_s <= 0.0) return;
+  for (const Track& t : tracks_) {
+    if (!t.confirmed() || !t.in_view) continue;
+    const double stationary_s = static_cast<double>(last_time_ns_ - t.hold_since_ns) / kNsPerS;
+    if (stationary_s > options_.stationary_hold_s) continue;
+    const core::AzEl p = t.filter.position();
+    const Eigen::Vector2d v = t.filter.velocity_rad_s();
+    const double speed = std::hypot(v(0) * std::cos(p.elevation_rad), v(1));
+    const double lead = speed * kHoldLeadS;
+    HoldRegion r;
+    r.dir_in_world = core::direction_from_az_el(p.azimuth_rad, p.elevation_rad);
+    r.half_width_rad = 0.75 * t.angular_width_rad + lead;
+    r.half_height_rad = 0.75 * t.angular_height_rad + lead;
+    out->push_back(r);
+  }
 }
 
 }  // namespace ptz::tracking

@@ -45,6 +45,11 @@ struct TrackerOptions {
   // Velocity uncertainty added to a coasting track's prediction when matching a new track to it
   // (see stitching above); 0 disables stitching. 0.05 rad/s: half a car's rate at 150 m.
   double stitch_velocity_sigma_rad_s = 0.05;
+  // Holding (hold_regions()): a confirmed track's surroundings are kept out of the background
+  // model's learning, so that a target that stops stays foreground and tracked, until it has
+  // stayed within its own size for this long; then it is learnt like any parked object (and a
+  // false track on a stationary clutter blob cannot live on forever). 0 disables holding.
+  double stationary_hold_s = 60.0;
   void check() const;  // throws std::invalid_argument naming the field
 };
 
@@ -63,6 +68,10 @@ struct Track {
   bool in_view = true;           // predicted inside the master image at the last frame
   int detection_index = -1;      // index into this frame's detections, -1 when missed
   double angular_area_sr = 0.0;  // last detection's angular width * height
+  double angular_width_rad = 0.0, angular_height_rad = 0.0;  // of the last detection
+  // Where the track has stayed within its own size since hold_since_ns (see stationary_hold_s).
+  Eigen::Vector3d hold_anchor_dir = Eigen::Vector3d::Zero();
+  int64_t hold_since_ns = 0;
   int stitches = 0;              // occlusions this id was carried through (see stitching above)
   bool confirmed() const { return status == TrackStatus::kConfirmed; }
 };
@@ -86,6 +95,12 @@ class Tracker {
   const Track* find(uint64_t id) const;
   // Ids of confirmed tracks deleted in the last update.
   const std::vector<uint64_t>& deleted_last_update() const { return deleted_; }
+  // The regions the background model should not learn in the next frame (Detector::hold()):
+  // every confirmed track in view whose hold has not run out, centred on its position and
+  // extending its last detection's angular size by half each side, plus the distance it moves
+  // in kHoldLeadS. Written into *out (cleared first).
+  void hold_regions(std::vector<HoldRegion>* out) const;
+  static constexpr double kHoldLeadS = 0.1;
 
  private:
   TrackerOptions options_;

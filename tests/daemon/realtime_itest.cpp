@@ -27,8 +27,9 @@ TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
   NotifyListener notify(rig.dir / "notify.sock");
   ASSERT_TRUE(notify.bound());
   const fs::path tracks = rig.dir / "tracks.jsonl";
-  // The car enters the master image ~12.7 s into the scenario and leaves it ~45 s in.
-  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "38",
+  // The car enters the master image ~12.7 s into the scenario, stops at the end of its road at
+  // 40 s and stays in the image; the daemon starts ~3 s in and runs to ~53 s.
+  Child daemon({kBin + "ptztrackd", "--config", rig.config.string(), "--duration", "50",
                 "--track-log", tracks.string()},
                rig.dir, "daemon",
                {"NOTIFY_SOCKET=" + (rig.dir / "notify.sock").string(), "WATCHDOG_USEC=2000000"});
@@ -92,6 +93,21 @@ TEST(RealtimeRig, TracksAndRangesTheDefaultScenarioThroughTheRealProtocols) {
   // The daemon's goals: acquire within 2 s and range within 2 sigma in >= 90 % of samples.
   EXPECT_LE(score.time_to_acquire_s(), 2.0);
   EXPECT_GE(score.range_fraction(), 0.9);
+
+  // The stopped car stays tracked (docs/tracking.md, "Held regions"): without holding its region
+  // out of the background's learning it was lost 4-6 s after it stopped.
+  const std::int64_t scenario_zero_ns = scenario_zero_mono_ns(rig.truth);
+  ASSERT_GE(scenario_zero_ns, 0) << "no frame in the truth file";
+  std::vector<json> stopped;
+  for (const auto& t : track_lines) {
+    if (t.value("mono_ns", std::int64_t{0}) > scenario_zero_ns + 47'000'000'000)
+      stopped.push_back(t);
+  }
+  const auto stopped_score = truth.score_run(stopped);
+  std::printf("stopped car, from 7 s after it stopped: central quarter %.1f %% of %d\n",
+              100 * stopped_score.central_fraction(), stopped_score.slave_frames_after_acquisition);
+  EXPECT_GT(stopped_score.slave_frames_after_acquisition, 60);
+  EXPECT_GE(stopped_score.central_fraction(), 0.95);
 }
 
 // Device faults through the real protocols: the default scenario with the faults of
@@ -262,8 +278,8 @@ TEST(RealtimeRig, WaitsForALostDriveAndTracksOnOnceItIsBack) {
                   (mono > at(30.5) && mono < at(31.0));
   }
   EXPECT_EQ(while_lost, 0) << "TRACK lines while a drive was lost";
-  // Tracking after the last recovery, from 3 s after the drive booted, until the car leaves the
-  // master image (~45 s).
+  // Tracking after the last recovery, from 3 s after the drive booted (the car stops at 40 s and
+  // stays in the master image).
   std::vector<json> after;
   for (const auto& t : track_lines) {
     if (t.value("mono_ns", std::int64_t{0}) > at(34.0)) after.push_back(t);

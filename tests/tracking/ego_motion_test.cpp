@@ -96,6 +96,69 @@ TEST(EgoBackground, CanvasCoordinatesRoundTrip) {
   }
 }
 
+// A dark square appears on a still scene and stays. Unheld, the foreground rate absorbs it
+// within ~1000 frames; held (a region over it, as Tracker::hold_regions() gives for its track)
+// it stays foreground. Both with the stabilised canvas and with the static model.
+TEST(EgoBackground, AHeldRegionIsNotLearnt) {
+  const core::BrownConradyCamera cam = make_camera();
+  const WorkingCamera wc(cam, 0.5, {320, 200});
+  const Eigen::Matrix3d world_from_camera =
+      Eigen::AngleAxisd(0.3, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  cv::Mat scene(200, 320, CV_8UC1);
+  for (int y = 0; y < scene.rows; ++y) {
+    for (int x = 0; x < scene.cols; ++x)
+      scene.at<uint8_t>(y, x) = static_cast<uint8_t>(90 + (x + 2 * y) % 40);
+  }
+  cv::Mat with_square = scene.clone();
+  const cv::Rect square(200, 100, 10, 10);
+  with_square(square).setTo(20);
+  const Eigen::Vector2d centre(204.5, 104.5);
+  HoldRegion region;
+  region.dir_in_world = world_from_camera * wc.unproject(centre).dir_in_camera;
+  region.half_width_rad = region.half_height_rad = 8.0 / wc.focal_px();
+
+  for (const bool ego : {true, false}) {
+    EgoBackgroundOptions o;
+    o.ego_motion = ego;
+    EgoBackground unheld(wc, o), held(wc, o);
+    held.hold({region});
+    cv::Mat labels;
+    for (int k = 0; k < 20; ++k) {
+      unheld.apply(scene, world_from_camera, &labels);
+      held.apply(scene, world_from_camera, &labels);
+    }
+    // Held from the first frame on, the pixels still bootstrapped: background, not unknown.
+    EXPECT_EQ(cv::countNonZero(labels(square) != kLabelBackground), 0) << "ego " << ego;
+    ASSERT_EQ(held.held_rects().size(), 1u);
+    const cv::Rect rect = held.held_rects()[0];
+    // The square's pixels in the canvas lie inside the held rectangle.
+    const Eigen::Vector2d c =
+        ego ? held.canvas_from_dir(world_from_camera.transpose() * region.dir_in_world) : centre;
+    EXPECT_TRUE(rect.contains(cv::Point(static_cast<int>(c.x() - 5), static_cast<int>(c.y() - 5))))
+        << "ego " << ego << " rect " << rect;
+    EXPECT_TRUE(rect.contains(cv::Point(static_cast<int>(c.x() + 5), static_cast<int>(c.y() + 5))))
+        << "ego " << ego << " rect " << rect;
+    EXPECT_LE(rect.width, 19);
+    int unheld_fg = 0, held_fg = 0, first_fg = -1;
+    for (int k = 0; k < 1200; ++k) {
+      unheld.apply(with_square, world_from_camera, &labels);
+      unheld_fg = cv::countNonZero(labels(square) == kLabelForeground);
+      held.apply(with_square, world_from_camera, &labels);
+      held_fg = cv::countNonZero(labels(square) == kLabelForeground);
+      if (k == 0) first_fg = held_fg;
+    }
+    // (The canvas's bilinear warp blends the square's edge ring: not all of it is foreground at
+    // first.)
+    EXPECT_GE(first_fg, square.area() * 8 / 10) << "ego " << ego;
+    EXPECT_LT(unheld_fg, 10) << "ego " << ego;
+    EXPECT_EQ(held_fg, first_fg) << "ego " << ego;
+    // Released: learnt like any parked object from then on.
+    held.hold({});
+    for (int k = 0; k < 1200; ++k) held.apply(with_square, world_from_camera, &labels);
+    EXPECT_LT(cv::countNonZero(labels(square) == kLabelForeground), 10) << "ego " << ego;
+  }
+}
+
 TEST(EgoBackgroundOptions, RejectBadValues) {
   EgoBackgroundOptions o;
   o.learning_rate = 1.5;

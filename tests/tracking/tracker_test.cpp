@@ -3,6 +3,8 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
+
 #include "core/camera.hpp"
 #include "core/gimbal.hpp"
 #include "tracking/selection.hpp"
@@ -227,10 +229,76 @@ TEST(Tracker, TwoVisibleTargetsAreNeverStitched) {
   EXPECT_EQ(ids.size(), 2u);
 }
 
+// A target drives for 1.6 s, brakes for 0.6 s and stands: its region is held from confirmation
+// on, while it moves (the stationary clock restarts whenever it leaves its own size) and for
+// stationary_hold_s after it stopped, then released; a tentative track holds nothing.
+TEST(Tracker, HoldsAConfirmedTargetsRegionUntilItHasStoodStillForTheHoldTime) {
+  TrackerOptions o;
+  o.stationary_hold_s = 2.0;
+  Tracker tracker(o);
+  const core::BrownConradyCamera cam = make_camera();
+  const MasterView view{&cam, camera_at(0.0, 0.0)};
+  const double rate = 0.05, size = 0.01;  // rad/s; the target leaves its size every 0.2 s
+  const int braking_frame = 40, stop_frame = 55;
+  std::vector<HoldRegion> held;
+  int last_held_frame = -1;
+  double az = 0.0;
+  for (int k = 0; k < 200; ++k) {
+    const int64_t t = k * kFrameNs;
+    const double speed = k < braking_frame
+                             ? rate
+                             : rate * std::max(0.0, 1.0 - static_cast<double>(k - braking_frame) /
+                                                              (stop_frame - braking_frame));
+    az += speed * 0.04;
+    tracker.update(t, {detection_at(az, 0.02, t, size)}, &view);
+    tracker.hold_regions(&held);
+    ASSERT_EQ(tracker.tracks().size(), 1u) << "frame " << k;
+    if (!tracker.tracks().front().confirmed()) {
+      EXPECT_TRUE(held.empty()) << "frame " << k;
+      continue;
+    }
+    if (held.empty()) continue;
+    ASSERT_EQ(held.size(), 1u);
+    last_held_frame = k;
+    const Eigen::Vector3d truth = core::direction_from_az_el(az, 0.02);
+    EXPECT_LT(core::angle_between(held[0].dir_in_world, truth), 0.5 * size) << "frame " << k;
+    // 3/4 of the size each side, plus the lead of the motion.
+    EXPECT_GE(held[0].half_width_rad, 0.75 * size) << "frame " << k;
+    EXPECT_LE(held[0].half_width_rad, 0.75 * size + 2.0 * rate * Tracker::kHoldLeadS);
+    EXPECT_GE(held[0].half_height_rad, 0.75 * size);
+    if (k < stop_frame) EXPECT_EQ(held.size(), 1u) << "moving, frame " << k;
+  }
+  ASSERT_EQ(tracker.tracks().front().id, 1u);
+  // Released 2 s (50 frames) after the last time the target left its size: after the braking
+  // began (within one 0.2 s step of the constant speed) and no later than 2 s after the stop.
+  EXPECT_GE(last_held_frame, braking_frame - 5 + 50);
+  EXPECT_LE(last_held_frame, stop_frame + 50);
+  EXPECT_GT(last_held_frame, stop_frame + 30);  // held well into the stand
+  // Still tracked after the release (holding only changes what the background learns).
+  EXPECT_TRUE(tracker.tracks().front().confirmed());
+
+  TrackerOptions off;
+  off.stationary_hold_s = 0.0;
+  Tracker no_hold(off);
+  for (int k = 0; k < 10; ++k) {
+    no_hold.update(k * kFrameNs, {detection_at(0.0, 0.02, k * kFrameNs, size)}, &view);
+  }
+  ASSERT_TRUE(no_hold.tracks().front().confirmed());
+  no_hold.hold_regions(&held);
+  EXPECT_TRUE(held.empty());
+}
+
 TEST(TrackerOptions, RejectsBadValues) {
   {
     TrackerOptions bad;
     bad.stitch_velocity_sigma_rad_s = -0.1;
+    EXPECT_THROW(bad.check(), std::invalid_argument);
+  }
+  {
+    TrackerOptions bad;
+    bad.stationary_hold_s = -1.0;
+    EXPECT_THROW(bad.check(), std::invalid_argument);
+    bad.stationary_hold_s = std::numeric_limits<double>::infinity();
     EXPECT_THROW(bad.check(), std::invalid_argument);
   }
   TrackerOptions o;
