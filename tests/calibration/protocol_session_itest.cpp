@@ -45,7 +45,7 @@ const std::string kCalibrationScenario = kSource + "/sim/scenarios/default.toml"
 const std::string kSlaveBase = "3.004,-0.006,0.003";
 const std::string kMasterHeight = "8";
 const std::string kMasterFocalGuess = "1100";
-// Daemon phase: the car enters the master image ~12.7 s into the scenario and leaves ~45 s in.
+// Daemon phase: the car enters the master image ~12.7 s into the scenario (it stops at 40 s).
 constexpr int kSimSeconds = 90;  // outlives the daemon (start-up of the simulator included)
 constexpr int kDaemonSeconds = 38;
 
