@@ -103,6 +103,9 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
         t.hold_anchor_dir = dets[j].dir_in_world;
         t.hold_since_ns = time_ns;
       }
+      t.max_size_rad = std::max(t.max_size_rad, size);
+      t.has_moved = t.has_moved || core::angle_between(dets[j].dir_in_world, t.birth_dir) >
+                                       kMovedSizes * t.max_size_rad;
     } else {
       ++t.consecutive_misses;
     }
@@ -156,6 +159,7 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
       fresh.confirmed_at_ns = old.confirmed_at_ns;
       fresh.hits += old.hits;
       fresh.stitches = old.stitches + 1;
+      fresh.has_moved = fresh.has_moved || old.has_moved;
       absorbed[best] = 1;
     }
   }
@@ -198,8 +202,9 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     t.angular_area_sr = dets[j].angular_width_rad * dets[j].angular_height_rad;
     t.angular_width_rad = dets[j].angular_width_rad;
     t.angular_height_rad = dets[j].angular_height_rad;
-    t.hold_anchor_dir = dets[j].dir_in_world;
+    t.hold_anchor_dir = t.birth_dir = dets[j].dir_in_world;
     t.hold_since_ns = time_ns;
+    t.max_size_rad = std::max(t.angular_width_rad, t.angular_height_rad);
     if (options_.confirm_hits <= 1) {
       t.status = TrackStatus::kConfirmed;
       t.confirmed_at_ns = time_ns;
@@ -213,7 +218,10 @@ void Tracker::hold_regions(std::vector<HoldRegion>* out) const {
   out->clear();
   if (options_.stationary_hold_s <= 0.0) return;
   for (const Track& t : tracks_) {
-    if (!t.confirmed() || !t.in_view) continue;
+    if (!t.confirmed() || !t.in_view || !t.has_moved) continue;
+    if (static_cast<double>(last_time_ns_ - t.confirmed_at_ns) / kNsPerS < kHoldMinConfirmedS) {
+      continue;
+    }
     const double stationary_s = static_cast<double>(last_time_ns_ - t.hold_since_ns) / kNsPerS;
     if (stationary_s > options_.stationary_hold_s) continue;
     const core::AzEl p = t.filter.position();

@@ -46,9 +46,9 @@ struct TrackerOptions {
   // (see stitching above); 0 disables stitching. 0.05 rad/s: half a car's rate at 150 m.
   double stitch_velocity_sigma_rad_s = 0.05;
   // Holding (hold_regions()): a confirmed track's surroundings are kept out of the background
-  // model's learning, so that a target that stops stays foreground and tracked, until it has
-  // stayed within its own size for this long; then it is learnt like any parked object (and a
-  // false track on a stationary clutter blob cannot live on forever). 0 disables holding.
+  // model's learning once it has moved, so that a target that stops stays foreground and
+  // tracked, until it has stayed within its own size for this long; then it is learnt like any
+  // parked object. 0 disables holding.
   double stationary_hold_s = 60.0;
   void check() const;  // throws std::invalid_argument naming the field
 };
@@ -72,6 +72,12 @@ struct Track {
   // Where the track has stayed within its own size since hold_since_ns (see stationary_hold_s).
   Eigen::Vector3d hold_anchor_dir = Eigen::Vector3d::Zero();
   int64_t hold_since_ns = 0;
+  // Whether it has gone kMovedSizes of its largest size from where it was born: a target that
+  // moves. A ghost (the background a parked target left) only wobbles as it separates from the
+  // target and erodes.
+  Eigen::Vector3d birth_dir = Eigen::Vector3d::Zero();
+  double max_size_rad = 0.0;
+  bool has_moved = false;
   int stitches = 0;              // occlusions this id was carried through (see stitching above)
   bool confirmed() const { return status == TrackStatus::kConfirmed; }
 };
@@ -96,11 +102,15 @@ class Tracker {
   // Ids of confirmed tracks deleted in the last update.
   const std::vector<uint64_t>& deleted_last_update() const { return deleted_; }
   // The regions the background model should not learn in the next frame (Detector::hold()):
-  // every confirmed track in view whose hold has not run out, centred on its position and
+  // every track in view confirmed for at least kHoldMinConfirmedS (a young one may be clutter)
+  // that has moved (has_moved: a ghost, the background a target left, never moves and must be
+  // learnt away) and whose hold has not run out, centred on its position and
   // extending its last detection's angular size by half each side, plus the distance it moves
   // in kHoldLeadS. Written into *out (cleared first).
   void hold_regions(std::vector<HoldRegion>* out) const;
   static constexpr double kHoldLeadS = 0.1;
+  static constexpr double kMovedSizes = 2.0;
+  static constexpr double kHoldMinConfirmedS = 1.0;
 
  private:
   TrackerOptions options_;

@@ -229,9 +229,10 @@ TEST(Tracker, TwoVisibleTargetsAreNeverStitched) {
   EXPECT_EQ(ids.size(), 2u);
 }
 
-// A target drives for 1.6 s, brakes for 0.6 s and stands: its region is held from confirmation
-// on, while it moves (the stationary clock restarts whenever it leaves its own size) and for
-// stationary_hold_s after it stopped, then released; a tentative track holds nothing.
+// A target drives for 1.6 s, brakes for 0.6 s and stands: its region is held once it has moved,
+// while it moves (the stationary clock restarts each time it leaves its size) and
+// for stationary_hold_s after it stopped, then released; a tentative track holds nothing, nor a
+// confirmed one that never moved (a ghost: the background a parked target left).
 TEST(Tracker, HoldsAConfirmedTargetsRegionUntilItHasStoodStillForTheHoldTime) {
   TrackerOptions o;
   o.stationary_hold_s = 2.0;
@@ -241,7 +242,7 @@ TEST(Tracker, HoldsAConfirmedTargetsRegionUntilItHasStoodStillForTheHoldTime) {
   const double rate = 0.05, size = 0.01;  // rad/s; the target leaves its size every 0.2 s
   const int braking_frame = 40, stop_frame = 55;
   std::vector<HoldRegion> held;
-  int last_held_frame = -1;
+  int first_held_frame = -1, last_held_frame = -1, held_frames = 0;
   double az = 0.0;
   for (int k = 0; k < 200; ++k) {
     const int64_t t = k * kFrameNs;
@@ -259,16 +260,21 @@ TEST(Tracker, HoldsAConfirmedTargetsRegionUntilItHasStoodStillForTheHoldTime) {
     }
     if (held.empty()) continue;
     ASSERT_EQ(held.size(), 1u);
+    if (first_held_frame < 0) first_held_frame = k;
     last_held_frame = k;
+    ++held_frames;
     const Eigen::Vector3d truth = core::direction_from_az_el(az, 0.02);
     EXPECT_LT(core::angle_between(held[0].dir_in_world, truth), 0.5 * size) << "frame " << k;
     // 3/4 of the size each side, plus the lead of the motion.
     EXPECT_GE(held[0].half_width_rad, 0.75 * size) << "frame " << k;
     EXPECT_LE(held[0].half_width_rad, 0.75 * size + 2.0 * rate * Tracker::kHoldLeadS);
     EXPECT_GE(held[0].half_height_rad, 0.75 * size);
-    if (k < stop_frame) EXPECT_EQ(held.size(), 1u) << "moving, frame " << k;
   }
   ASSERT_EQ(tracker.tracks().front().id, 1u);
+  // Held from when it had been confirmed (frame 2) for Tracker::kHoldMinConfirmedS (it went
+  // kMovedSizes of its size from where it was born at frame 10), without a gap.
+  EXPECT_EQ(first_held_frame, 2 + 25);
+  EXPECT_EQ(held_frames, last_held_frame - first_held_frame + 1);
   // Released 2 s (50 frames) after the last time the target left its size: after the braking
   // began (within one 0.2 s step of the constant speed) and no later than 2 s after the stop.
   EXPECT_GE(last_held_frame, braking_frame - 5 + 50);
@@ -277,15 +283,28 @@ TEST(Tracker, HoldsAConfirmedTargetsRegionUntilItHasStoodStillForTheHoldTime) {
   // Still tracked after the release (holding only changes what the background learns).
   EXPECT_TRUE(tracker.tracks().front().confirmed());
 
+  // A ghost: confirmed, it wobbles by its own size (its centroid as it separates from the
+  // target that left it and erodes) but never goes anywhere.
+  Tracker ghost(TrackerOptions{});
+  for (int k = 0; k < 100; ++k) {
+    const double wobble = k < 30 ? 1.5 * size * k / 30.0 : 1.5 * size;
+    ghost.update(k * kFrameNs, {detection_at(0.3 + wobble, 0.02, k * kFrameNs, size)}, &view);
+    ghost.hold_regions(&held);
+    EXPECT_TRUE(held.empty()) << "frame " << k;
+  }
+  EXPECT_TRUE(ghost.tracks().front().confirmed());
+
   TrackerOptions off;
   off.stationary_hold_s = 0.0;
   Tracker no_hold(off);
-  for (int k = 0; k < 10; ++k) {
-    no_hold.update(k * kFrameNs, {detection_at(0.0, 0.02, k * kFrameNs, size)}, &view);
+  az = 0.0;
+  for (int k = 0; k < 40; ++k) {
+    az += rate * 0.04;
+    no_hold.update(k * kFrameNs, {detection_at(az, 0.02, k * kFrameNs, size)}, &view);
+    no_hold.hold_regions(&held);
+    EXPECT_TRUE(held.empty()) << "frame " << k;
   }
-  ASSERT_TRUE(no_hold.tracks().front().confirmed());
-  no_hold.hold_regions(&held);
-  EXPECT_TRUE(held.empty());
+  EXPECT_TRUE(no_hold.tracks().front().confirmed());
 }
 
 TEST(TrackerOptions, RejectsBadValues) {
