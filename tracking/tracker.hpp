@@ -104,9 +104,9 @@ class Tracker {
   // The regions the background model should not learn in the next frame (Detector::hold()):
   // every track in view confirmed for at least kHoldMinConfirmedS (a young one may be clutter)
   // that has moved (has_moved: a ghost, the background a target left, never moves and must be
-  // learnt away) and whose hold has not run out, centred on its position and
-  // extending its last detection's angular size by half each side, plus the distance it moves
-  // in kHoldLeadS. Written into *out (cleared first).
+  // learnt away) and whose hold has not run out: centred on its position, 1.5 times its last
+  // detection's angular size plus the distance it moves in kHoldLeadS each side. Written into
+  // *out (cleared first).
   void hold_regions(std::vector<HoldRegion>* out) const;
   static constexpr double kHoldLeadS = 0.1;
   static constexpr double kMovedSizes = 2.0;

@@ -230,8 +230,8 @@ TEST(Tracker, TwoVisibleTargetsAreNeverStitched) {
 }
 
 // A target drives for 1.6 s, brakes for 0.6 s and stands: its region is held once it has moved,
-// while it moves (the stationary clock restarts each time it leaves its size) and
-// for stationary_hold_s after it stopped, then released; a tentative track holds nothing, nor a
+// while it moves (the stationary clock restarts each time it leaves its size) and for
+// stationary_hold_s after it stopped, then released; a tentative track holds nothing, nor a
 // confirmed one that never moved (a ghost: the background a parked target left).
 TEST(Tracker, HoldsAConfirmedTargetsRegionUntilItHasStoodStillForTheHoldTime) {
   TrackerOptions o;
