@@ -374,8 +374,7 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
     needed = models_.slave_gimbal.point_along(slave_dir, *slave_joints);
     // Range: the slave's measured ray (never the commanded direction) with the master ray to the
     // same point, from the master frame exposed nearest in time (now, or when it arrives).
-    const Eigen::Vector2d rate = track.filter.velocity_rad_s();
-    const double angular_rate = std::hypot(rate.x() * std::cos(predicted.elevation_rad), rate.y());
+    const double angular_rate = track.filter.angular_speed_rad_s(predicted);
     observation.valid = true;
     observation.track_id = track.id;
     observation.exposure_ns = exposure_ns;
@@ -451,7 +450,7 @@ void TrackingPipeline::triangulate_pending(const MasterSnapshot& snapshot, bool 
   const Eigen::Matrix2d rate_cov = track->filter.covariance().bottomRightCorner<2, 2>();
   const double rate_sigma = std::sqrt(std::max(0.0, rate_cov.trace()));
   const core::AzEl at_master = track->filter.position_at(track_dt_s);
-  const double angular_rate = std::hypot(rate.x() * std::cos(at_master.elevation_rad), rate.y());
+  const double angular_rate = track->filter.angular_speed_rad_s(at_master);
 
   // Master ray at the master exposure: the cross-view match if it succeeds, else the track.
   Eigen::Vector3d dir_at_master =

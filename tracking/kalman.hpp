@@ -7,6 +7,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
 
 #include "core/angles.hpp"
 
@@ -30,6 +31,10 @@ class AngularKalman {
   const Cov& covariance() const { return p_; }
   core::AzEl position() const { return {x_(0), x_(1)}; }
   Eigen::Vector2d velocity_rad_s() const { return x_.tail<2>(); }
+  // The rate as an angle on the sphere (rad/s), the azimuth rate scaled by cos(elevation) at `at`.
+  double angular_speed_rad_s(const core::AzEl& at) const {
+    return std::hypot(x_(2) * std::cos(at.elevation_rad), x_(3));
+  }
   // Position extrapolated by dt (no state change).
   core::AzEl position_at(double dt_s) const;
   // Largest 1-sigma position uncertainty (rad).

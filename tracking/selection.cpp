@@ -50,7 +50,8 @@ double TargetSelector::score(const Track& t) const {
   switch (options_.rule) {
     case SelectionRule::kFirstConfirmed:
       return -static_cast<double>(t.confirmed_at_ns);  // earlier is better
-    case SelectionRule::kLargest: return t.angular_area_sr;
+    case SelectionRule::kLargest:
+      return t.angular_area_sr();
     case SelectionRule::kFastest: return t.filter.velocity_rad_s().norm();
     case SelectionRule::kClosestToZone: {
       const core::AzEl p = t.filter.position();

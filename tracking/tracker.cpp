@@ -94,7 +94,6 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
       t.consecutive_misses = 0;
       t.last_seen_ns = time_ns;
       t.detection_index = j;
-      t.angular_area_sr = dets[j].angular_width_rad * dets[j].angular_height_rad;
       t.angular_width_rad = dets[j].angular_width_rad;
       t.angular_height_rad = dets[j].angular_height_rad;
       // Stationary since when: the anchor moves on once the target has left its own size.
@@ -199,7 +198,6 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     t.hits = 1;
     t.hit_history = 1u;
     t.detection_index = j;
-    t.angular_area_sr = dets[j].angular_width_rad * dets[j].angular_height_rad;
     t.angular_width_rad = dets[j].angular_width_rad;
     t.angular_height_rad = dets[j].angular_height_rad;
     t.hold_anchor_dir = t.birth_dir = dets[j].dir_in_world;
@@ -225,9 +223,7 @@ void Tracker::hold_regions(std::vector<HoldRegion>* out) const {
     const double stationary_s = static_cast<double>(last_time_ns_ - t.hold_since_ns) / kNsPerS;
     if (stationary_s > options_.stationary_hold_s) continue;
     const core::AzEl p = t.filter.position();
-    const Eigen::Vector2d v = t.filter.velocity_rad_s();
-    const double speed = std::hypot(v(0) * std::cos(p.elevation_rad), v(1));
-    const double lead = speed * kHoldLeadS;
+    const double lead = t.filter.angular_speed_rad_s(p) * kHoldLeadS;
     HoldRegion r;
     r.dir_in_world = core::direction_from_az_el(p.azimuth_rad, p.elevation_rad);
     r.half_width_rad = 0.75 * t.angular_width_rad + lead;

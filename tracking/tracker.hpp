@@ -67,7 +67,6 @@ struct Track {
   uint32_t hit_history = 0;      // bit i: hit i frames ago
   bool in_view = true;           // predicted inside the master image at the last frame
   int detection_index = -1;      // index into this frame's detections, -1 when missed
-  double angular_area_sr = 0.0;  // last detection's angular width * height
   double angular_width_rad = 0.0, angular_height_rad = 0.0;  // of the last detection
   // Where the track has stayed within its own size since hold_since_ns (see stationary_hold_s).
   Eigen::Vector3d hold_anchor_dir = Eigen::Vector3d::Zero();
@@ -80,6 +79,7 @@ struct Track {
   bool has_moved = false;
   int stitches = 0;              // occlusions this id was carried through (see stitching above)
   bool confirmed() const { return status == TrackStatus::kConfirmed; }
+  double angular_area_sr() const { return angular_width_rad * angular_height_rad; }
 };
 
 // What the tracker needs to know about the master's view (to tell "left the image" from "missed").

@@ -333,8 +333,8 @@ std::vector<Track> two_tracks(double area1, double area2) {
   for (Track& t : v) t.status = TrackStatus::kConfirmed;
   v[0].confirmed_at_ns = 0;
   v[1].confirmed_at_ns = 10;
-  v[0].angular_area_sr = area1;
-  v[1].angular_area_sr = area2;
+  v[0].angular_width_rad = area1, v[0].angular_height_rad = 1.0;
+  v[1].angular_width_rad = area2, v[1].angular_height_rad = 1.0;
   return v;
 }
 
