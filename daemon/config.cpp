@@ -213,6 +213,11 @@ Config load_config(const std::string& file, ConfigUse use) {
   c.pointing.tilt = axis_limits(c.slave.tilt, false);
   c.pointing.check("control");
 
+  if (auto tracking = root.optional_table("tracking")) {
+    c.tracking.stationary_hold_s = tracking->number("stationary_hold_s", 0.0, 3600.0, 60.0);
+    tracking->finish();
+  }
+
   if (auto zoom = root.optional_table("zoom")) {
     ZoomConfig zc;
     control::ZoomPolicyOptions& z = zc.policy;

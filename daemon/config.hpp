@@ -71,6 +71,14 @@ struct ServiceConfig {
   int max_drive_recoveries_per_hour = 4;
 };
 
+// The tracker's site choices (`[tracking]`; the rest of tracking::TrackerOptions stays at its
+// defaults).
+struct TrackingConfig {
+  // A followed target that has stood still this long is learnt into the background like any
+  // parked object (tracking::TrackerOptions::stationary_hold_s); 0: never held.
+  double stationary_hold_s = 60.0;
+};
+
 // The zoom loop (docs/daemon.md#zoom): runs when both `[zoom]` and `slave.zoom` are configured.
 struct ZoomConfig {
   control::ZoomPolicyOptions policy;
@@ -93,6 +101,7 @@ struct Config {
   std::optional<double> master_height_above_ground_m;
   GimbalConfig master, slave;
   control::PointingOptions pointing;
+  TrackingConfig tracking;
   std::optional<ZoomConfig> zoom;
   // True when the zoom loop runs: `[zoom]` and `slave.zoom` both given.
   bool zoom_loop() const { return zoom.has_value() && slave.zoom.has_value(); }

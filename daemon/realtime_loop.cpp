@@ -168,6 +168,7 @@ struct RealtimeDaemon::Impl {
         local_frame(core::Geodetic{config.site.latitude_rad * kRadToDeg,
                                    config.site.longitude_rad * kRadToDeg, config.site.height_m}) {
     pipeline_options.pointing = config.pointing;
+    pipeline_options.tracker.stationary_hold_s = config.tracking.stationary_hold_s;
     zoom_loop = config.zoom_loop() && hardware.slave.zoom != nullptr && models.slave_zoom_lens != nullptr;
     if (config.zoom_loop() && !zoom_loop) {
       throw std::runtime_error("zoom: [zoom] and slave.zoom are configured, but the zoom axis or "

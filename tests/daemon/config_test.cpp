@@ -106,6 +106,23 @@ TEST_F(ConfigTest, CalibrationSurveyKeys) {
             "calibration.master_height_above_ground_m: -2 is out of range [0, 10000]");
 }
 
+// [tracking] is optional; its key reaches the tracker's options (realtime_loop.cpp).
+TEST_F(ConfigTest, TrackingTable) {
+  EXPECT_EQ(load_config(write(text_)).tracking.stationary_hold_s, 60.0);
+  EXPECT_EQ(load_config(write(text_ + "\n[tracking]\nstationary_hold_s = 20\n"))
+                .tracking.stationary_hold_s,
+            20.0);
+  EXPECT_EQ(load_config(write(text_ + "\n[tracking]\nstationary_hold_s = 0\n"))
+                .tracking.stationary_hold_s,
+            0.0);
+  EXPECT_EQ(error_with("[service]", "[tracking]\nstationary_hold_s = -1\n\n[service]"),
+            "tracking.stationary_hold_s: -1 is out of range [0, 3600]");
+  EXPECT_EQ(error_with("[service]", "[tracking]\nstationary_hold_s = \"long\"\n\n[service]"),
+            "tracking.stationary_hold_s: must be a number, not a string");
+  EXPECT_EQ(error_with("[service]", "[tracking]\nhold_s = 5\n\n[service]"),
+            "tracking.hold_s: unknown key");
+}
+
 TEST_F(ConfigTest, MissingKeyAndMissingCalibrationFile) {
   EXPECT_EQ(error_with("height_m = 480.0\n", ""), "site.height_m: missing required key");
   EXPECT_EQ(error_with("file = \"cal/calibration.json\"", "file = \"cal/none.json\""),
