@@ -13,7 +13,7 @@ constexpr double kSameRotationTol = 1e-10;  // Frobenius norm: the master did no
 constexpr int kFootprintMarginPx = 2;       // canvas pixels around the exact footprint
 constexpr int kGainStride = 4;              // subsampling of the gain estimate
 constexpr int kMinGainSamples = 200;
-constexpr double kGainMin = 0.5, kGainMax = 2.0;
+constexpr double kGainStepMin = 0.5, kGainStepMax = 2.0;  // of the gain from one frame to the next
 constexpr double kGainTrimSigma = 3.0;
 constexpr uint8_t kMaxAge = 255;
 constexpr uint16_t kOutsideCoord = 0xFFFF;  // canvas coordinate image: outside the canvas
@@ -255,9 +255,10 @@ bool EgoBackground::footprint_inside_canvas() const {
 
 double EgoBackground::estimate_gain(const cv::Mat& warped) const {
   // Least-squares gain I ~ g * mean over mature, valid pixels, then once more without outliers
-  // (targets, the pixels that changed).
+  // (targets, the pixels that changed). The mean is at the model's reference brightness, so g is
+  // the scene's gain against it; too few samples keep the last frame's.
   const int min_age = options_.min_age_frames;
-  double g = 1.0;
+  double g = gain_;
   for (int pass = 0; pass < 2; ++pass) {
     double sum_im = 0.0, sum_mm = 0.0;
     int n = 0;
@@ -280,21 +281,22 @@ double EgoBackground::estimate_gain(const cv::Mat& warped) const {
         ++n;
       }
     }
-    if (n < kMinGainSamples || sum_mm <= 0.0) return 1.0;
-    g = std::clamp(sum_im / sum_mm, kGainMin, kGainMax);
+    if (n < kMinGainSamples || sum_mm <= 0.0) return gain_;
+    g = std::clamp(sum_im / sum_mm, gain_ * kGainStepMin, gain_ * kGainStepMax);
   }
   return g;
 }
 
 bool EgoBackground::background_image(cv::Mat* out) const {
   if (!initialised_) return false;
+  // At the last frame's brightness (the model is at its reference brightness).
   if (!options_.ego_motion) {
-    mean_.convertTo(*out, CV_8UC1);
+    mean_.convertTo(*out, CV_8UC1, gain_);
     return true;
   }
   cv::Mat f;
   cv::remap(mean_, f, image_to_canvas_, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-  f.convertTo(*out, CV_8UC1);
+  f.convertTo(*out, CV_8UC1, gain_);
   return true;
 }
 
@@ -346,8 +348,11 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
   laps.lap(&stage_cpu_.warp_ns);
   save_held(world_from_camera_in);
 
+  // The model learns each frame divided by the gain: every pixel's mean stays at one reference
+  // brightness, whenever it was first seen, so one global gain fits them all.
   gain_ = options_.compensate_gain ? estimate_gain(warped_) : 1.0;
   const float gain = static_cast<float>(gain_);
+  const float inv_gain = 1.0f / gain;
   const float alpha = static_cast<float>(options_.learning_rate);
   const float alpha_fg = static_cast<float>(options_.foreground_learning_rate);
   const float k2 = static_cast<float>(options_.threshold_sigma * options_.threshold_sigma);
@@ -355,8 +360,9 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
   const float max_var = static_cast<float>(options_.max_sigma_dn * options_.max_sigma_dn);
   const float init_var = static_cast<float>(options_.initial_sigma_dn * options_.initial_sigma_dn);
   const float min_d2 = static_cast<float>(options_.min_difference_dn * options_.min_difference_dn);
+  // (e/2)^2 for the central difference, times the gain squared: the gradient of the image.
   const float reg2 = static_cast<float>(0.25 * options_.registration_error_px *
-                                        options_.registration_error_px);  // (e/2)^2, central diff
+                                        options_.registration_error_px * gain_ * gain_);
   const int min_age = options_.min_age_frames;
   const bool shadows = options_.detect_shadows;
   const float sh_lo = static_cast<float>(options_.shadow_ratio_min);
@@ -390,7 +396,9 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
     int x = 0;
 #if CV_SIMD128
     if (!shadows) {
-      const cv::v_float32x4 v_gain = cv::v_setall_f32(gain), v_alpha = cv::v_setall_f32(alpha),
+      const cv::v_float32x4 v_gain = cv::v_setall_f32(gain),
+                            v_inv_gain = cv::v_setall_f32(inv_gain),
+                            v_alpha = cv::v_setall_f32(alpha),
                             v_alpha_fg = cv::v_setall_f32(alpha_fg), v_k2 = cv::v_setall_f32(k2),
                             v_min_var = cv::v_setall_f32(min_var),
                             v_max_var = cv::v_setall_f32(max_var),
@@ -407,6 +415,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
           const int i = x + 4 * k;
           const cv::v_float32x4 in =
               cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(w + i)));
+          const cv::v_float32x4 in_ref = in * v_inv_gain;
           const cv::v_float32x4 age =
               cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(a + i)));
           const cv::v_float32x4 valid = cv::v_reinterpret_as_f32(
@@ -415,7 +424,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
           const cv::v_float32x4 young = age < v_min_age;
           // Bootstrap (young): plain average of the first samples.
           const cv::v_float32x4 boot_mean =
-              cv::v_select(age == v_zero, in, mean + (in - mean) / (age + v_one));
+              cv::v_select(age == v_zero, in_ref, mean + (in_ref - mean) / (age + v_one));
           // Mature: classify against the model.
           const cv::v_float32x4 gx = cv::v_load(old + i + 2) - cv::v_load(old + i);
           const cv::v_float32x4 gy = cv::v_load(m_dn + i) - cv::v_load(m_up + i);
@@ -425,7 +434,7 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
           const cv::v_float32x4 d2 = d * d;
           const cv::v_float32x4 fg = (d2 > v_k2 * var) & (d2 > v_min_d2);
           const cv::v_float32x4 rate = cv::v_select(fg, v_alpha_fg, v_alpha);
-          const cv::v_float32x4 learnt_mean = mean + rate * (in - mean);
+          const cv::v_float32x4 learnt_mean = mean + rate * (in_ref - mean);
           const cv::v_float32x4 learnt_var =
               cv::v_select(fg, var_in, var_in + v_alpha * (d2 - var_in));
           const cv::v_float32x4 new_mean = cv::v_select(young, boot_mean, learnt_mean);
@@ -451,10 +460,11 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
         continue;
       }
       const float in = w[x];
+      const float in_ref = in * inv_gain;
       const int age = a[x];
       if (age < min_age) {
         // Bootstrap: plain average of the first samples.
-        m[x] = age == 0 ? in : m[x] + (in - m[x]) / static_cast<float>(age + 1);
+        m[x] = age == 0 ? in_ref : m[x] + (in_ref - m[x]) / static_cast<float>(age + 1);
         s2[x] = init_var;
         a[x] = static_cast<uint8_t>(age + 1);
         lab[x] = kLabelUnknown;
@@ -472,10 +482,10 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
         } else {
           lab[x] = kLabelForeground;
         }
-        m[x] += alpha_fg * (in - m[x]);
+        m[x] += alpha_fg * (in_ref - m[x]);
       } else {
         lab[x] = kLabelBackground;
-        m[x] += alpha * (in - m[x]);
+        m[x] += alpha * (in_ref - m[x]);
         s2[x] += alpha * (d2 - s2[x]);
       }
       if (age < kMaxAge) a[x] = static_cast<uint8_t>(age + 1);

@@ -11,7 +11,8 @@
 // than min_age_frames times, are "unknown": they learn fast and are never foreground, so newly
 // exposed border regions cannot produce false detections. The threshold adds the expected
 // misregistration times the local gradient of the mean, which keeps textured edges quiet during
-// moves, and a global gain estimated every frame absorbs lighting changes.
+// moves, and a global gain estimated every frame absorbs lighting changes: the model learns each
+// frame divided by it, so every mean stays at one reference brightness.
 #pragma once
 
 #include <Eigen/Core>
@@ -39,7 +40,7 @@ class EgoBackground final : public BackgroundModel {
 
   // Diagnostics.
   int reanchor_count() const { return reanchor_count_; }
-  double last_gain() const { return gain_; }
+  double last_gain() const { return gain_; }  // the last frame's brightness over the model's
   const cv::Mat& canvas_mean() const { return mean_; }
   // Per-stage thread CPU time of apply() (maps, warp, model, labels), when `on`: a few clock
   // reads per frame.

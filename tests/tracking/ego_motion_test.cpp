@@ -2,6 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
 #include "core/angles.hpp"
 #include "tracking/ego_background.hpp"
 
@@ -157,6 +161,56 @@ TEST(EgoBackground, AHeldRegionIsNotLearnt) {
     for (int k = 0; k < 1200; ++k) held.apply(with_square, world_from_camera, &labels);
     EXPECT_LT(cv::countNonZero(labels(square) == kLabelForeground), 10) << "ego " << ego;
   }
+}
+
+// The scene's brightness falls to 0.7 over 40 frames while the master pans away and back (the
+// `lighting_change` sequence's case). Pixels first seen at different brightnesses must still agree
+// with one global gain: the model keeps every mean at one reference brightness. Until 2026-12-24
+// it learnt the raw frames, and the benchmark's lighting_change had 8 false tracks per move.
+TEST(EgoBackground, AGainRampDuringAPanGivesNoForeground) {
+  const core::BrownConradyCamera cam = make_camera();
+  const WorkingCamera wc(cam, 0.5, {320, 200});
+  // Smooth texture fixed in the world, seen through the lens at each frame's rotation.
+  std::vector<Eigen::Vector3d> rays(320 * 200);
+  for (int y = 0; y < 200; ++y) {
+    for (int x = 0; x < 320; ++x) rays[y * 320 + x] = wc.unproject({x, y}).dir_in_camera;
+  }
+  cv::RNG rng(7);
+  auto render = [&](double yaw, double gain) {
+    const Eigen::Matrix3d r = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    cv::Mat img(200, 320, CV_8UC1);
+    for (int y = 0; y < 200; ++y) {
+      for (int x = 0; x < 320; ++x) {
+        const Eigen::Vector3d d = r * rays[y * 320 + x];
+        const double az = std::atan2(d.x(), d.z()), el = std::asin(d.y());
+        const double level = 110.0 + 35.0 * std::sin(40.0 * az) * std::cos(30.0 * el) +
+                             20.0 * std::sin(13.0 * az + 17.0 * el);
+        img.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(gain * level + rng.gaussian(1.5));
+      }
+    }
+    return std::make_pair(img, r);
+  };
+  EgoBackground bg(wc, EgoBackgroundOptions{});
+  cv::Mat labels;
+  int worst_fg = 0, worst_frame = -1;
+  for (int k = 0; k < 170; ++k) {
+    // Still for 30 frames, 0.3 rad right in 60, back in 60, still for 20.
+    const double yaw = k < 30    ? 0.0
+                       : k < 90  ? 0.005 * (k - 30)
+                       : k < 150 ? 0.3 - 0.005 * (k - 90)
+                                 : 0.0;
+    const double gain = 1.0 - 0.3 * std::clamp((k - 40) / 40.0, 0.0, 1.0);
+    const auto [img, r] = render(yaw, gain);
+    bg.apply(img, r, &labels);
+    const int fg = cv::countNonZero(labels == kLabelForeground);
+    if (k >= 30 && fg > worst_fg) {
+      worst_fg = fg;
+      worst_frame = k;
+    }
+  }
+  EXPECT_NEAR(bg.last_gain(), 0.7, 0.01);
+  // No more than 0.2 % of the image in any frame (noise at the threshold).
+  EXPECT_LE(worst_fg, 320 * 200 / 500) << "frame " << worst_frame;
 }
 
 TEST(EgoBackgroundOptions, RejectBadValues) {
