@@ -14,6 +14,9 @@ constexpr int kFootprintMarginPx = 2;       // canvas pixels around the exact fo
 constexpr int kGainStride = 4;              // subsampling of the gain estimate
 constexpr int kMinGainSamples = 200;
 constexpr double kGainStepMin = 0.5, kGainStepMax = 2.0;  // of the gain from one frame to the next
+// Of the gain against the model's reference; beyond it (a whole dusk) the means follow the light
+// at their learning rate.
+constexpr double kGainMin = 0.125, kGainMax = 8.0;
 constexpr double kGainTrimSigma = 3.0;
 constexpr uint8_t kMaxAge = 255;
 constexpr uint16_t kOutsideCoord = 0xFFFF;  // canvas coordinate image: outside the canvas
@@ -282,7 +285,8 @@ double EgoBackground::estimate_gain(const cv::Mat& warped) const {
       }
     }
     if (n < kMinGainSamples || sum_mm <= 0.0) return gain_;
-    g = std::clamp(sum_im / sum_mm, gain_ * kGainStepMin, gain_ * kGainStepMax);
+    g = std::clamp(sum_im / sum_mm, std::max(gain_ * kGainStepMin, kGainMin),
+                   std::min(gain_ * kGainStepMax, kGainMax));
   }
   return g;
 }

@@ -163,33 +163,48 @@ TEST(EgoBackground, AHeldRegionIsNotLearnt) {
   }
 }
 
-// The scene's brightness falls to 0.7 over 40 frames while the master pans away and back (the
-// `lighting_change` sequence's case). Pixels first seen at different brightnesses must still agree
-// with one global gain: the model keeps every mean at one reference brightness. Until 2026-12-24
-// it learnt the raw frames, and the benchmark's lighting_change had 8 false tracks per move.
-TEST(EgoBackground, AGainRampDuringAPanGivesNoForeground) {
-  const core::BrownConradyCamera cam = make_camera();
-  const WorkingCamera wc(cam, 0.5, {320, 200});
-  // Smooth texture fixed in the world, seen through the lens at each frame's rotation.
-  std::vector<Eigen::Vector3d> rays(320 * 200);
-  for (int y = 0; y < 200; ++y) {
-    for (int x = 0; x < 320; ++x) rays[y * 320 + x] = wc.unproject({x, y}).dir_in_camera;
+// A smooth texture fixed in the world, seen through the lens at a rotation about the camera's y
+// axis, at a global gain, with 1.5 DN of noise.
+class TexturedWorld {
+ public:
+  explicit TexturedWorld(const WorkingCamera& wc) : rays_(kWidth * kHeight) {
+    for (int y = 0; y < kHeight; ++y) {
+      for (int x = 0; x < kWidth; ++x) rays_[y * kWidth + x] = wc.unproject({x, y}).dir_in_camera;
+    }
   }
-  cv::RNG rng(7);
-  auto render = [&](double yaw, double gain) {
-    const Eigen::Matrix3d r = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).toRotationMatrix();
-    cv::Mat img(200, 320, CV_8UC1);
-    for (int y = 0; y < 200; ++y) {
-      for (int x = 0; x < 320; ++x) {
-        const Eigen::Vector3d d = r * rays[y * 320 + x];
+  static Eigen::Matrix3d rotation(double yaw) {
+    return Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  }
+  cv::Mat render(double yaw, double gain) {
+    const Eigen::Matrix3d r = rotation(yaw);
+    cv::Mat img(kHeight, kWidth, CV_8UC1);
+    for (int y = 0; y < kHeight; ++y) {
+      for (int x = 0; x < kWidth; ++x) {
+        const Eigen::Vector3d d = r * rays_[y * kWidth + x];
         const double az = std::atan2(d.x(), d.z()), el = std::asin(d.y());
         const double level = 110.0 + 35.0 * std::sin(40.0 * az) * std::cos(30.0 * el) +
                              20.0 * std::sin(13.0 * az + 17.0 * el);
-        img.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(gain * level + rng.gaussian(1.5));
+        img.at<uint8_t>(y, x) = cv::saturate_cast<uint8_t>(gain * level + rng_.gaussian(1.5));
       }
     }
-    return std::make_pair(img, r);
-  };
+    return img;
+  }
+  static constexpr int kWidth = 320, kHeight = 200;
+
+ private:
+  std::vector<Eigen::Vector3d> rays_;
+  cv::RNG rng_{7};
+};
+
+// The scene's brightness falls to 0.7 over 40 frames while the master pans away and back (the
+// `lighting_change` sequence's case). Pixels first seen at different brightnesses must still agree
+// with one global gain: the model keeps every mean at one reference brightness. Until 2026-12-24
+// it learnt the raw frames: 4115 pixels foreground at the worst frame, and the benchmark's
+// lighting_change had 8 false tracks per move.
+TEST(EgoBackground, AGainRampDuringAPanGivesNoForeground) {
+  const core::BrownConradyCamera cam = make_camera();
+  const WorkingCamera wc(cam, 0.5, {TexturedWorld::kWidth, TexturedWorld::kHeight});
+  TexturedWorld world(wc);
   EgoBackground bg(wc, EgoBackgroundOptions{});
   cv::Mat labels;
   int worst_fg = 0, worst_frame = -1;
@@ -200,8 +215,7 @@ TEST(EgoBackground, AGainRampDuringAPanGivesNoForeground) {
                        : k < 150 ? 0.3 - 0.005 * (k - 90)
                                  : 0.0;
     const double gain = 1.0 - 0.3 * std::clamp((k - 40) / 40.0, 0.0, 1.0);
-    const auto [img, r] = render(yaw, gain);
-    bg.apply(img, r, &labels);
+    bg.apply(world.render(yaw, gain), TexturedWorld::rotation(yaw), &labels);
     const int fg = cv::countNonZero(labels == kLabelForeground);
     if (k >= 30 && fg > worst_fg) {
       worst_fg = fg;
@@ -210,7 +224,33 @@ TEST(EgoBackground, AGainRampDuringAPanGivesNoForeground) {
   }
   EXPECT_NEAR(bg.last_gain(), 0.7, 0.01);
   // No more than 0.2 % of the image in any frame (noise at the threshold).
-  EXPECT_LE(worst_fg, 320 * 200 / 500) << "frame " << worst_frame;
+  EXPECT_LE(worst_fg, TexturedWorld::kWidth * TexturedWorld::kHeight / 500)
+      << "frame " << worst_frame;
+}
+
+// Ten black frames (a lens cap, a camera reset) and the scene again. Black, every pixel is an
+// outlier of the gain's fit: the gain stays, the frames are foreground (the blackout is seen), and
+// the foreground rate keeps the model; the scene's return is background at once.
+TEST(EgoBackground, ARunOfBlackFramesIsForgottenAtOnce) {
+  const core::BrownConradyCamera cam = make_camera();
+  const WorkingCamera wc(cam, 0.5, {TexturedWorld::kWidth, TexturedWorld::kHeight});
+  TexturedWorld world(wc);
+  EgoBackground bg(wc, EgoBackgroundOptions{});
+  cv::Mat labels;
+  const cv::Mat black = cv::Mat::zeros(TexturedWorld::kHeight, TexturedWorld::kWidth, CV_8UC1);
+  for (int k = 0; k < 30; ++k)
+    bg.apply(world.render(0.0, 1.0), TexturedWorld::rotation(0.0), &labels);
+  const int pixels = TexturedWorld::kWidth * TexturedWorld::kHeight;
+  for (int k = 0; k < 10; ++k) {
+    bg.apply(black, TexturedWorld::rotation(0.0), &labels);
+    EXPECT_GT(cv::countNonZero(labels == kLabelForeground), pixels * 9 / 10) << "black frame " << k;
+  }
+  EXPECT_NEAR(bg.last_gain(), 1.0, 0.01) << "kept through the black frames";
+  for (int k = 0; k < 3; ++k) {
+    bg.apply(world.render(0.0, 1.0), TexturedWorld::rotation(0.0), &labels);
+    EXPECT_LE(cv::countNonZero(labels == kLabelForeground), 20) << "frame " << k << " back";
+  }
+  EXPECT_NEAR(bg.last_gain(), 1.0, 0.03);
 }
 
 TEST(EgoBackgroundOptions, RejectBadValues) {
