@@ -67,14 +67,20 @@ double TargetSelector::score(const Track& t) const {
 
 std::optional<uint64_t> TargetSelector::update(const std::vector<Track>& tracks) {
   const Track* current = nullptr;
-  const Track* best = nullptr;
+  const Track* best = nullptr;        // by the rule, among every confirmed track
+  const Track* best_moved = nullptr;  // among those that have moved (Track::has_moved)
   const Track* op = nullptr;
   for (const Track& t : tracks) {
     if (!t.confirmed()) continue;
     if (operator_id_ && t.id == *operator_id_) op = &t;
     if (selected_ && t.id == *selected_) current = &t;
     if (best == nullptr || score(t) > score(*best)) best = &t;
+    if (t.has_moved && (best_moved == nullptr || score(t) > score(*best_moved))) best_moved = &t;
   }
+  // A target that has moved beats one that never has (a swaying bush, a flickering shadow):
+  // among the moved ones by the rule, and at once when the selection has not moved.
+  if (best_moved != nullptr) best = best_moved;
+  if (current != nullptr && !current->has_moved && best_moved != nullptr) current = nullptr;
   if (op != nullptr) {
     selected_ = op->id;
     challenger_.reset();
@@ -85,7 +91,7 @@ std::optional<uint64_t> TargetSelector::update(const std::vector<Track>& tracks)
     challenger_.reset();
     return selected_;
   }
-  if (current == nullptr) {  // nothing selected, or the selection was deleted: switch at once
+  if (current == nullptr) {  // nothing selected, deleted, or beaten by a moved one: switch at once
     selected_ = best->id;
     challenger_.reset();
     return selected_;

@@ -366,6 +366,34 @@ TEST(TargetSelector, OperatorChoiceWinsAndFirstConfirmedIsSticky) {
   EXPECT_EQ(sel.update({}), std::nullopt);
 }
 
+// A swaying bush confirmed first must not keep the selection from a car: a track that has moved
+// beats one that never has, at once, and among moved tracks the rule (and its stickiness) holds.
+TEST(TargetSelector, AMovedTargetBeatsOneThatNeverMoved) {
+  for (const SelectionRule rule : {SelectionRule::kFirstConfirmed, SelectionRule::kLargest}) {
+    SelectionOptions o;
+    o.rule = rule;
+    TargetSelector sel(o);
+    std::vector<Track> tracks = two_tracks(5.0, 1.0);  // 1: first confirmed and larger
+    EXPECT_EQ(sel.update(tracks), 1u) << to_string(rule);
+    tracks[1].has_moved = true;
+    EXPECT_EQ(sel.update(tracks), 2u) << to_string(rule) << ": the moved one, at once";
+    // Both moved: the rule again. First-confirmed keeps 2; largest goes back to the larger 1
+    // after its hysteresis frames (5).
+    tracks[0].has_moved = true;
+    std::vector<uint64_t> picked;
+    for (int i = 0; i < 10; ++i) picked.push_back(*sel.update(tracks));
+    const uint64_t later = rule == SelectionRule::kFirstConfirmed ? 2u : 1u;
+    EXPECT_EQ(picked[3], 2u) << to_string(rule);
+    EXPECT_EQ(picked[9], later) << to_string(rule);
+  }
+  // With none moved, the rule alone decides.
+  TargetSelector sel(SelectionOptions{});
+  std::vector<Track> tracks = two_tracks(1.0, 5.0);
+  EXPECT_EQ(sel.update(tracks), 1u);
+  tracks.erase(tracks.begin());
+  EXPECT_EQ(sel.update(tracks), 2u);
+}
+
 TEST(CheckRegion, ReportsWhenTheTargetLeavesTheRegion) {
   const core::BrownConradyCamera cam = make_camera();
   Track t;
