@@ -94,9 +94,11 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
   pipeline_options.pointing.tilt = limiter_options(slave_tilt.limits());
   const sim::CameraSpec& master_spec = *scenario.camera("master");
   const sim::CameraSpec& slave_spec = *scenario.camera("slave");
-  TrackingPipeline pipeline(models, pipeline_options,
-                            cv::Size(master_spec.width, master_spec.height),
-                            tracking::PixelFormat::kMono8);
+  // The simulator's Bayer master is RGGB (sim/render.cpp), as a real rig's BayerRG8 camera.
+  TrackingPipeline pipeline(
+      models, pipeline_options, cv::Size(master_spec.width, master_spec.height),
+      master_spec.pixel_format == drivers::PixelFormat::kBayerRG8 ? tracking::PixelFormat::kBayerRG8
+                                                                  : tracking::PixelFormat::kMono8);
 
   VirtualRunSummary summary;
   // Diagnosis: PTZ_VIRTUAL_RESIDUALS=file.csv writes one line of residuals per ranged sample.
