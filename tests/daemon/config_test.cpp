@@ -109,18 +109,18 @@ TEST_F(ConfigTest, CalibrationSurveyKeys) {
 // [tracking] is optional; its key reaches the tracker's options (realtime_loop.cpp).
 TEST_F(ConfigTest, TrackingTable) {
   EXPECT_EQ(load_config(write(text_)).tracking.stationary_hold_s, 60.0);
-  EXPECT_EQ(load_config(write(text_ + "\n[tracking]\nstationary_hold_s = 20\n"))
-                .tracking.stationary_hold_s,
-            20.0);
-  EXPECT_EQ(load_config(write(text_ + "\n[tracking]\nstationary_hold_s = 0\n"))
-                .tracking.stationary_hold_s,
-            0.0);
-  EXPECT_EQ(error_with("[service]", "[tracking]\nstationary_hold_s = -1\n\n[service]"),
+  // The shipped file with a [tracking] table holding `line`.
+  auto with = [&](const std::string& line) { return "[tracking]\n" + line + "\n\n[service]"; };
+  for (const double s : {20.0, 0.0}) {
+    std::string text = text_;
+    replace(&text, "[service]", with("stationary_hold_s = " + std::to_string(s)));
+    EXPECT_EQ(load_config(write(text)).tracking.stationary_hold_s, s);
+  }
+  EXPECT_EQ(error_with("[service]", with("stationary_hold_s = -1")),
             "tracking.stationary_hold_s: -1 is out of range [0, 3600]");
-  EXPECT_EQ(error_with("[service]", "[tracking]\nstationary_hold_s = \"long\"\n\n[service]"),
+  EXPECT_EQ(error_with("[service]", with("stationary_hold_s = \"long\"")),
             "tracking.stationary_hold_s: must be a number, not a string");
-  EXPECT_EQ(error_with("[service]", "[tracking]\nhold_s = 5\n\n[service]"),
-            "tracking.hold_s: unknown key");
+  EXPECT_EQ(error_with("[service]", with("hold_s = 5")), "tracking.hold_s: unknown key");
 }
 
 TEST_F(ConfigTest, MissingKeyAndMissingCalibrationFile) {

@@ -196,17 +196,22 @@ class TexturedWorld {
   cv::RNG rng_{7};
 };
 
+// The textured world through the test lens at 1/2 scale, and a default model.
+class EgoBackgroundLighting : public ::testing::Test {
+ protected:
+  const core::BrownConradyCamera cam_ = make_camera();
+  const WorkingCamera wc_{cam_, 0.5, {TexturedWorld::kWidth, TexturedWorld::kHeight}};
+  TexturedWorld world_{wc_};
+  EgoBackground bg_{wc_, EgoBackgroundOptions{}};
+  cv::Mat labels_;
+};
+
 // The scene's brightness falls to 0.7 over 40 frames while the master pans away and back (the
 // `lighting_change` sequence's case). Pixels first seen at different brightnesses must still agree
 // with one global gain: the model keeps every mean at one reference brightness. Until 2026-12-24
 // it learnt the raw frames: 4115 pixels foreground at the worst frame, and the benchmark's
 // lighting_change had 8 false tracks per move.
-TEST(EgoBackground, AGainRampDuringAPanGivesNoForeground) {
-  const core::BrownConradyCamera cam = make_camera();
-  const WorkingCamera wc(cam, 0.5, {TexturedWorld::kWidth, TexturedWorld::kHeight});
-  TexturedWorld world(wc);
-  EgoBackground bg(wc, EgoBackgroundOptions{});
-  cv::Mat labels;
+TEST_F(EgoBackgroundLighting, AGainRampDuringAPanGivesNoForeground) {
   int worst_fg = 0, worst_frame = -1;
   for (int k = 0; k < 170; ++k) {
     // Still for 30 frames, 0.3 rad right in 60, back in 60, still for 20.
@@ -215,14 +220,14 @@ TEST(EgoBackground, AGainRampDuringAPanGivesNoForeground) {
                        : k < 150 ? 0.3 - 0.005 * (k - 90)
                                  : 0.0;
     const double gain = 1.0 - 0.3 * std::clamp((k - 40) / 40.0, 0.0, 1.0);
-    bg.apply(world.render(yaw, gain), TexturedWorld::rotation(yaw), &labels);
-    const int fg = cv::countNonZero(labels == kLabelForeground);
+    bg_.apply(world_.render(yaw, gain), TexturedWorld::rotation(yaw), &labels_);
+    const int fg = cv::countNonZero(labels_ == kLabelForeground);
     if (k >= 30 && fg > worst_fg) {
       worst_fg = fg;
       worst_frame = k;
     }
   }
-  EXPECT_NEAR(bg.last_gain(), 0.7, 0.01);
+  EXPECT_NEAR(bg_.last_gain(), 0.7, 0.01);
   // No more than 0.2 % of the image in any frame (noise at the threshold).
   EXPECT_LE(worst_fg, TexturedWorld::kWidth * TexturedWorld::kHeight / 500)
       << "frame " << worst_frame;
@@ -231,26 +236,22 @@ TEST(EgoBackground, AGainRampDuringAPanGivesNoForeground) {
 // Ten black frames (a lens cap, a camera reset) and the scene again. Black, every pixel is an
 // outlier of the gain's fit: the gain stays, the frames are foreground (the blackout is seen), and
 // the foreground rate keeps the model; the scene's return is background at once.
-TEST(EgoBackground, ARunOfBlackFramesIsForgottenAtOnce) {
-  const core::BrownConradyCamera cam = make_camera();
-  const WorkingCamera wc(cam, 0.5, {TexturedWorld::kWidth, TexturedWorld::kHeight});
-  TexturedWorld world(wc);
-  EgoBackground bg(wc, EgoBackgroundOptions{});
-  cv::Mat labels;
+TEST_F(EgoBackgroundLighting, ARunOfBlackFramesIsForgottenAtOnce) {
   const cv::Mat black = cv::Mat::zeros(TexturedWorld::kHeight, TexturedWorld::kWidth, CV_8UC1);
   for (int k = 0; k < 30; ++k)
-    bg.apply(world.render(0.0, 1.0), TexturedWorld::rotation(0.0), &labels);
+    bg_.apply(world_.render(0.0, 1.0), TexturedWorld::rotation(0.0), &labels_);
   const int pixels = TexturedWorld::kWidth * TexturedWorld::kHeight;
   for (int k = 0; k < 10; ++k) {
-    bg.apply(black, TexturedWorld::rotation(0.0), &labels);
-    EXPECT_GT(cv::countNonZero(labels == kLabelForeground), pixels * 9 / 10) << "black frame " << k;
+    bg_.apply(black, TexturedWorld::rotation(0.0), &labels_);
+    EXPECT_GT(cv::countNonZero(labels_ == kLabelForeground), pixels * 9 / 10)
+        << "black frame " << k;
   }
-  EXPECT_NEAR(bg.last_gain(), 1.0, 0.01) << "kept through the black frames";
+  EXPECT_NEAR(bg_.last_gain(), 1.0, 0.01) << "kept through the black frames";
   for (int k = 0; k < 3; ++k) {
-    bg.apply(world.render(0.0, 1.0), TexturedWorld::rotation(0.0), &labels);
-    EXPECT_LE(cv::countNonZero(labels == kLabelForeground), 20) << "frame " << k << " back";
+    bg_.apply(world_.render(0.0, 1.0), TexturedWorld::rotation(0.0), &labels_);
+    EXPECT_LE(cv::countNonZero(labels_ == kLabelForeground), 20) << "frame " << k << " back";
   }
-  EXPECT_NEAR(bg.last_gain(), 1.0, 0.03);
+  EXPECT_NEAR(bg_.last_gain(), 1.0, 0.03);
 }
 
 TEST(EgoBackgroundOptions, RejectBadValues) {
