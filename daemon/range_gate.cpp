@@ -37,6 +37,16 @@ void drop_older(Entries* entries, std::size_t* size, std::int64_t time_ns, std::
   *size -= old;
 }
 
+// Appends `e` to [0, size), the oldest going when the array is full.
+template <typename Entries, typename Entry>
+void push_newest(Entries* entries, std::size_t* size, const Entry& e) {
+  if (*size == entries->size()) {
+    std::move(entries->begin() + 1, entries->end(), entries->begin());
+    --*size;
+  }
+  (*entries)[(*size)++] = e;
+}
+
 }  // namespace
 
 void RangeGate::prepare(std::uint64_t track_id, std::int64_t time_ns) {
@@ -84,7 +94,7 @@ RangeGate::Verdict RangeGate::judge(std::uint64_t track_id, std::int64_t time_ns
   if (!(range_m > 0.0) || !std::isfinite(range_m) || !std::isfinite(sigma_m)) {
     return Verdict::kAgrees;  // nothing to compare
   }
-  const Entry e{time_ns, 1.0 / range_m, sigma_m / (range_m * range_m)};
+  const Entry e = Entry::of(time_ns, range_m, sigma_m);
   if (size_ >= static_cast<std::size_t>(options_.min_history)) {
     if (near_median(history_.data(), size_, e)) return Verdict::kAgrees;
   } else if (have_last_) {
@@ -123,14 +133,10 @@ bool RangeGate::accepts(std::uint64_t track_id, std::int64_t time_ns, double ran
       break;
   }
   ++refused_;
-  const Entry e{time_ns, 1.0 / range_m, sigma_m / (range_m * range_m)};
+  const Entry e = Entry::of(time_ns, range_m, sigma_m);
   // A refusal unlike the run before it starts a new run.
   if (refusals_size_ > 0 && !near_median(refusals_.data(), refusals_size_, e)) refusals_size_ = 0;
-  if (refusals_size_ == kCapacity) {
-    std::move(refusals_.begin() + 1, refusals_.end(), refusals_.begin());
-    --refusals_size_;
-  }
-  refusals_[refusals_size_++] = e;
+  push_newest(&refusals_, &refusals_size_, e);
   return false;
 }
 
@@ -138,13 +144,9 @@ void RangeGate::remember(std::uint64_t track_id, std::int64_t time_ns, double ra
                          double sigma_m) {
   if (!(range_m > 0.0) || !std::isfinite(range_m) || !std::isfinite(sigma_m)) return;
   prepare(track_id, time_ns);
-  if (size_ == kCapacity) {
-    std::move(history_.begin() + 1, history_.end(), history_.begin());
-    --size_;
-  }
-  last_ = {time_ns, 1.0 / range_m, sigma_m / (range_m * range_m)};
+  last_ = Entry::of(time_ns, range_m, sigma_m);
   have_last_ = true;
-  history_[size_++] = last_;
+  push_newest(&history_, &size_, last_);
 }
 
 }  // namespace ptz::daemon

@@ -46,6 +46,9 @@ class RangeGate {
   struct Entry {
     std::int64_t time_ns = 0;
     double inverse_m = 0.0, inverse_sigma = 0.0;  // 1/m
+    static Entry of(std::int64_t time_ns, double range_m, double sigma_m) {
+      return {time_ns, 1.0 / range_m, sigma_m / (range_m * range_m)};
+    }
   };
   enum class Verdict { kAgrees, kAgreesWithRefusals, kRefused };
   static constexpr std::size_t kCapacity = 32;  // > window_s x 30 fps

@@ -227,8 +227,7 @@ struct RealtimeDaemon::Impl {
     if (pipeline) ranges_gated_before.fetch_add(pipeline->ranges_gated());  // the count runs on
     pipeline = std::make_unique<TrackingPipeline>(
         models, pipeline_options, cv::Size(config.master.camera.width, config.master.camera.height),
-        config.master.camera.pixel_format == "BayerRG8" ? tracking::PixelFormat::kBayerRG8
-                                                        : tracking::PixelFormat::kMono8);
+        tracking::pixel_format_from_string(config.master.camera.pixel_format));
   }
 
   void fault(const std::string& what) {

@@ -1,7 +1,5 @@
 #include "daemon/virtual_run.hpp"
 
-#include "daemon/hardware.hpp"
-
 #include <sys/resource.h>
 
 #include <algorithm>
@@ -10,6 +8,8 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include "daemon/hardware.hpp"
+#include "drivers/camera.hpp"
 #include "sim/inprocess.hpp"
 #include "sim/rig_sim.hpp"
 #include "sim/scenario.hpp"
@@ -94,11 +94,10 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
   pipeline_options.pointing.tilt = limiter_options(slave_tilt.limits());
   const sim::CameraSpec& master_spec = *scenario.camera("master");
   const sim::CameraSpec& slave_spec = *scenario.camera("slave");
-  // The simulator's Bayer master is RGGB (sim/render.cpp), as a real rig's BayerRG8 camera.
+  // The master's frames as the camera sends them (a Bayer master debayered as in real time).
   TrackingPipeline pipeline(
       models, pipeline_options, cv::Size(master_spec.width, master_spec.height),
-      master_spec.pixel_format == drivers::PixelFormat::kBayerRG8 ? tracking::PixelFormat::kBayerRG8
-                                                                  : tracking::PixelFormat::kMono8);
+      tracking::pixel_format_from_string(drivers::to_string(master_spec.pixel_format)));
 
   VirtualRunSummary summary;
   // Diagnosis: PTZ_VIRTUAL_RESIDUALS=file.csv writes one line of residuals per ranged sample.

@@ -18,6 +18,16 @@ const char* to_string(PixelFormat format) {
   return "unknown";
 }
 
+PixelFormat pixel_format_from_string(const std::string& name) {
+  for (const PixelFormat f : {PixelFormat::kMono8, PixelFormat::kBayerRG8, PixelFormat::kBayerGR8,
+                              PixelFormat::kBayerGB8, PixelFormat::kBayerBG8}) {
+    if (name == to_string(f)) return f;
+  }
+  throw std::invalid_argument("pixel format '" + name +
+                              "' is not one of Mono8, BayerRG8, "
+                              "BayerGR8, BayerGB8, BayerBG8");
+}
+
 cv::Size working_size(cv::Size full, double effective_scale) {
   return {std::max(1, static_cast<int>(std::lround(full.width * effective_scale))),
           std::max(1, static_cast<int>(std::lround(full.height * effective_scale)))};

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <opencv2/core.hpp>
+#include <string>
 
 namespace ptz::tracking {
 
@@ -10,6 +11,9 @@ namespace ptz::tracking {
 // in reading order (GenICam PFNC naming: BayerRG8 = R G / G B).
 enum class PixelFormat { kMono8, kBayerRG8, kBayerGR8, kBayerGB8, kBayerBG8 };
 const char* to_string(PixelFormat format);
+// The inverse of to_string ("Mono8", "BayerRG8", ...); throws std::invalid_argument naming the
+// value otherwise.
+PixelFormat pixel_format_from_string(const std::string& name);
 
 // Grey working image at `scale` (0 < scale <= 1) of the full-resolution frame `raw` (CV_8UC1).
 // Mono8 is resized with area averaging. Bayer uses only the green channel: the two green pixels of

@@ -46,5 +46,15 @@ TEST(ImageInput, RejectsBadInput) {
                std::invalid_argument);
 }
 
+// The daemon maps a camera's configured pixel format name to the detector's input with this.
+TEST(ImageInput, PixelFormatNamesRoundTrip) {
+  for (const PixelFormat f : {PixelFormat::kMono8, PixelFormat::kBayerRG8, PixelFormat::kBayerGR8,
+                              PixelFormat::kBayerGB8, PixelFormat::kBayerBG8}) {
+    EXPECT_EQ(pixel_format_from_string(to_string(f)), f) << to_string(f);
+  }
+  EXPECT_THROW(pixel_format_from_string("Mono16"), std::invalid_argument);
+  EXPECT_THROW(pixel_format_from_string(""), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace ptz::tracking
