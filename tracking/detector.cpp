@@ -16,9 +16,26 @@ void require(bool ok, const char* what) {
 constexpr double kCentroidSigmaWorkingPx = 0.5;  // blob centroid noise, working px
 }  // namespace
 
+namespace {
+// Opening by a side x side square (none for side <= 1). Erodes with the square's top-left at the
+// pixel and dilates with its bottom-right: no shift for an even side, which OpenCV's shared anchor
+// gives it.
+void open_square(const cv::Mat& in, int side, cv::Mat* scratch, cv::Mat* out) {
+  if (side <= 1) {
+    in.copyTo(*out);
+    return;
+  }
+  const cv::Mat square = cv::Mat::ones(side, side, CV_8U);
+  cv::erode(in, *scratch, square, {0, 0});
+  cv::dilate(*scratch, *out, square, {side - 1, side - 1});
+}
+}  // namespace
+
 void DetectorOptions::check() const {
   require(scale > 0.0 && scale <= 1.0, "detector.scale must be in (0, 1]");
-  require(open_radius_px >= 0 && open_radius_px <= 8, "detector.open_radius_px must be in [0, 8]");
+  require(open_size_px >= 0 && open_size_px <= 17, "detector.open_size_px must be in [0, 17]");
+  require(held_open_size_px >= 0 && held_open_size_px <= 17,
+          "detector.held_open_size_px must be in [0, 17]");
   require(close_radius_px >= 0 && close_radius_px <= 8,
           "detector.close_radius_px must be in [0, 8]");
   require(target_size_min_m > 0.0 && target_size_max_m >= target_size_min_m,
@@ -56,10 +73,6 @@ Detector::Detector(const core::CameraModel& camera, cv::Size full_size, PixelFor
   const double largest = options_.target_size_max_m / options_.range_min_m * f;
   min_area_ = std::max<double>(options_.min_blob_area_px, smallest * smallest * options_.min_fill);
   max_area_ = std::max(min_area_, largest * largest);
-  if (options_.open_radius_px > 0) {
-    const int k = 2 * options_.open_radius_px + 1;
-    open_kernel_ = cv::getStructuringElement(cv::MORPH_RECT, {k, k});
-  }
   if (options_.close_radius_px > 0) {
     const int k = 2 * options_.close_radius_px + 1;
     close_kernel_ = cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k});
@@ -94,8 +107,27 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
     stage_cpu_.input_ns = input_ns;
   }
 
-  cv::compare(raw_labels_, kLabelForeground, fg_, cv::CMP_EQ);
-  if (!open_kernel_.empty()) cv::morphologyEx(fg_, fg_, cv::MORPH_OPEN, open_kernel_);
+  cv::compare(raw_labels_, kLabelForeground, raw_fg_, cv::CMP_EQ);
+  open_square(raw_fg_, options_.open_size_px, &open_scratch_, &fg_);
+  if (!held_.empty() && options_.held_open_size_px < options_.open_size_px) {
+    // A held region (a tracked target) that the opening emptied gets the smaller square's
+    // pixels: a target two pixels high stays. Where something is left, nothing is added (more
+    // fragments of a faint target are more false tracks).
+    open_square(raw_fg_, options_.held_open_size_px, &open_scratch_, &held_fg_);
+    const cv::Rect image(0, 0, fg_.cols, fg_.rows);
+    const double f = working_->focal_px();
+    for (const HoldRegion& r : held_) {
+      const auto c = working_->project(frame.world_from_camera.transpose() * r.dir_in_world);
+      if (!c) continue;
+      const double hw = r.half_width_rad * f + 1.0, hh = r.half_height_rad * f + 1.0;
+      const cv::Rect box = cv::Rect(static_cast<int>(std::floor(c->x() - hw)),
+                                    static_cast<int>(std::floor(c->y() - hh)),
+                                    static_cast<int>(std::ceil(2.0 * hw)) + 1,
+                                    static_cast<int>(std::ceil(2.0 * hh)) + 1) &
+                           image;
+      if (box.area() > 0 && cv::countNonZero(fg_(box)) == 0) held_fg_(box).copyTo(fg_(box));
+    }
+  }
   if (!close_kernel_.empty()) cv::morphologyEx(fg_, fg_, cv::MORPH_CLOSE, close_kernel_);
   laps.lap(&stage_cpu_.cleanup_ns);
 

@@ -24,7 +24,11 @@ struct DetectorOptions {
   EgoBackgroundOptions ours;
   OpenCvBackgroundOptions opencv;
   // Clean-up of the foreground mask (working pixels): opening removes speckle, closing fills holes.
-  int open_radius_px = 1;
+  // The opening's square is open_size_px on a side (0 or 1: none); inside the held regions
+  // (hold(): tracked targets) held_open_size_px. The 3 x 3 square erases a target two pixels high,
+  // a car at 400 m, and a car that stopped so was lost; 2 x 2 everywhere let clutter through.
+  int open_size_px = 3;
+  int held_open_size_px = 2;
   int close_radius_px = 1;
   // Blob size limits from the expected targets: a target of extent [target_size_min_m,
   // target_size_max_m] seen at a range in [range_min_m, range_max_m].
@@ -84,7 +88,10 @@ class Detector {
   const BackgroundModel& background() const { return *background_; }
   // Regions the background model must not learn from the next frame on (the tracked targets:
   // Tracker::hold_regions()); see HoldRegion.
-  void hold(const std::vector<HoldRegion>& regions) { background_->hold(regions); }
+  void hold(const std::vector<HoldRegion>& regions) {
+    held_ = regions;
+    background_->hold(regions);
+  }
   double min_blob_area_px() const { return min_area_; }
   // Per-stage thread CPU time of the last process() (zeros unless measure_stage_cpu).
   const DetectorStageCpu& stage_cpu() const { return stage_cpu_; }
@@ -101,7 +108,8 @@ class Detector {
   RunComponents components_;
   std::vector<int> accepted_;       // component indices kept this frame
   std::vector<std::uint8_t> keep_;  // per component: painted into blob_mask_
-  cv::Mat open_kernel_, close_kernel_;
+  cv::Mat close_kernel_, raw_fg_, held_fg_, open_scratch_;
+  std::vector<HoldRegion> held_;
   std::vector<Detection> detections_;
   EgoBackground* ego_ = nullptr;  // background_ when it is ours (stage profile)
   DetectorStageCpu stage_cpu_;

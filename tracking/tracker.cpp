@@ -34,6 +34,8 @@ void TrackerOptions::check() const {
   require(keep_alive_out_of_view_s >= 0.0, "tracker.keep_alive_out_of_view_s must be >= 0");
   require(max_position_sigma_rad > 0.0, "tracker.max_position_sigma_rad must be > 0");
   require(stitch_velocity_sigma_rad_s >= 0.0, "tracker.stitch_velocity_sigma_rad_s must be >= 0");
+  require(stitch_memory_s >= 0.0 && std::isfinite(stitch_memory_s),
+          "tracker.stitch_memory_s must be finite and >= 0");
 }
 
 bool MasterView::contains(const Eigen::Vector3d& dir_in_world) const {
@@ -65,6 +67,7 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     t.hit_history <<= 1;
     t.detection_index = -1;
   }
+  for (Track& t : lost_) t.filter.predict(dt, options_.accel_psd_rad2_s3);
   auto sigma_of = [&](const Detection& d) {
     return std::max(d.centroid_sigma_rad, options_.measurement_sigma_floor_rad);
   };
@@ -122,13 +125,28 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     }
   }
 
-  // Stitching (see tracker.hpp): tracks confirmed this frame continue coasting confirmed ones.
+  // Stitching (see tracker.hpp): tracks confirmed this frame continue coasting confirmed ones,
+  // or lost ones.
+  std::erase_if(lost_, [&](const Track& t) {
+    return static_cast<double>(time_ns - t.last_seen_ns) / kNsPerS > options_.stitch_memory_s;
+  });
+  auto stitch_m2 = [&](const Track& old, const Track& fresh) {
+    const double gap_s = static_cast<double>(time_ns - old.last_seen_ns) / kNsPerS;
+    const double spread = options_.stitch_velocity_sigma_rad_s * gap_s;
+    const double cos_el = std::max(std::cos(old.filter.position().elevation_rad), kMinCosElevation);
+    Eigen::Matrix2d s = old.filter.covariance().topLeftCorner<2, 2>() +
+                        fresh.filter.covariance().topLeftCorner<2, 2>();
+    s(0, 0) += spread * spread / (cos_el * cos_el);
+    s(1, 1) += spread * spread;
+    const Eigen::Vector2d y = old.filter.innovation(fresh.filter.position());
+    return y.dot(s.ldlt().solve(y));
+  };
   std::vector<char> absorbed(tracks_.size(), 0);
   if (options_.stitch_velocity_sigma_rad_s > 0.0) {
     for (int i = 0; i < nt; ++i) {
       Track& fresh = tracks_[i];
       if (!fresh.confirmed() || fresh.confirmed_at_ns != time_ns || fresh.stitches > 0) continue;
-      int best = -1;
+      int best = -1, best_lost = -1;
       double best_m2 = options_.gate_chi2;
       for (int k = 0; k < nt; ++k) {
         const Track& old = tracks_[k];
@@ -136,30 +154,32 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
             old.last_seen_ns >= fresh.first_seen_ns) {
           continue;
         }
-        const double gap_s = static_cast<double>(time_ns - old.last_seen_ns) / kNsPerS;
-        const double spread = options_.stitch_velocity_sigma_rad_s * gap_s;
-        const double cos_el =
-            std::max(std::cos(old.filter.position().elevation_rad), kMinCosElevation);
-        Eigen::Matrix2d s = old.filter.covariance().topLeftCorner<2, 2>() +
-                            fresh.filter.covariance().topLeftCorner<2, 2>();
-        s(0, 0) += spread * spread / (cos_el * cos_el);
-        s(1, 1) += spread * spread;
-        const Eigen::Vector2d y = old.filter.innovation(fresh.filter.position());
-        const double m2 = y.dot(s.ldlt().solve(y));
-        if (m2 < best_m2) {
+        if (const double m2 = stitch_m2(old, fresh); m2 < best_m2) {
           best_m2 = m2;
           best = k;
         }
       }
-      if (best < 0) continue;
-      const Track& old = tracks_[best];
+      for (int k = 0; k < static_cast<int>(lost_.size()); ++k) {
+        if (lost_[k].last_seen_ns >= fresh.first_seen_ns) continue;
+        if (const double m2 = stitch_m2(lost_[k], fresh); m2 < best_m2) {
+          best_m2 = m2;
+          best_lost = k;
+          best = -1;
+        }
+      }
+      if (best < 0 && best_lost < 0) continue;
+      const Track& old = best >= 0 ? tracks_[best] : lost_[best_lost];
       fresh.id = old.id;
       fresh.first_seen_ns = old.first_seen_ns;
       fresh.confirmed_at_ns = old.confirmed_at_ns;
       fresh.hits += old.hits;
       fresh.stitches = old.stitches + 1;
       fresh.has_moved = fresh.has_moved || old.has_moved;
-      absorbed[best] = 1;
+      if (best >= 0) {
+        absorbed[best] = 1;
+      } else {
+        lost_.erase(lost_.begin() + best_lost);
+      }
     }
   }
 
@@ -178,9 +198,11 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
                                     : options_.keep_alive_out_of_view_s;
       remove = unseen_s > keep;
     }
+    const bool unseen = remove;
     if (t.filter.position_sigma_rad() > options_.max_position_sigma_rad) remove = true;
     if (remove) {
       if (t.confirmed()) deleted_.push_back(t.id);
+      if (t.confirmed() && unseen && options_.stitch_memory_s > 0.0) lost_.push_back(std::move(t));
     } else {
       kept.push_back(std::move(t));
     }

@@ -17,7 +17,11 @@
 // the new one was born and whose prediction it matches best (Mahalanobis distance within
 // gate_chi2, the prediction's uncertainty widened by stitch_velocity_sigma_rad_s times the gap, for
 // the velocity error a shrinking blob leaves). The older track then ends without being reported
-// deleted: the target keeps one id through the occlusion.
+// deleted: the target keeps one id through the occlusion. An occlusion can outlast the keep-alive
+// time: a confirmed track deleted for being unseen stays a stitch candidate (never reported, never
+// assigned a detection) until stitch_memory_s after it was last seen, so a target that re-emerges
+// later still takes its old id, and with it whether it has moved (the hold of a target that stops
+// right after it re-emerges depends on that).
 #pragma once
 
 #include <Eigen/Core>
@@ -45,6 +49,9 @@ struct TrackerOptions {
   // Velocity uncertainty added to a coasting track's prediction when matching a new track to it
   // (see stitching above); 0 disables stitching. 0.05 rad/s: half a car's rate at 150 m.
   double stitch_velocity_sigma_rad_s = 0.05;
+  // How long after it was last seen a deleted confirmed track can still be continued by a new one
+  // (see stitching above). 3 s: a car behind a roadside tree or a house corner.
+  double stitch_memory_s = 3.0;
   // Holding (hold_regions()): a confirmed track's surroundings are kept out of the background
   // model's learning once it has moved, so that a target that stops stays foreground and
   // tracked, until it has stayed within its own size for this long; then it is learnt like any
@@ -99,7 +106,8 @@ class Tracker {
                                    const MasterView* view);
   const std::vector<Track>& tracks() const { return tracks_; }
   const Track* find(uint64_t id) const;
-  // Ids of confirmed tracks deleted in the last update.
+  // Ids of confirmed tracks deleted in the last update. A deleted id comes back if a new track
+  // continues it within stitch_memory_s (see stitching above).
   const std::vector<uint64_t>& deleted_last_update() const { return deleted_; }
   // The regions the background model should not learn in the next frame (Detector::hold()):
   // every track in view confirmed for at least kHoldMinConfirmedS (a young one may be clutter)
@@ -115,6 +123,7 @@ class Tracker {
  private:
   TrackerOptions options_;
   std::vector<Track> tracks_;
+  std::vector<Track> lost_;  // deleted confirmed tracks kept for stitching, oldest first
   std::vector<uint64_t> deleted_;
   uint64_t next_id_ = 1;
   int64_t last_time_ns_ = 0;

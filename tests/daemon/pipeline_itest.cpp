@@ -4,18 +4,23 @@
 // simulator's true rig (see daemon/virtual_run.hpp).
 //
 // Range: within 2 sigma of the truth in >= 90 % of the ranged samples, and the ranges unbiased
-// (median relative error within 3 %) and precise (median |relative error| below 4 %). The master ray
-// is the cross-view match of the slave's located point in the master frame exposed nearest in
+// (median relative error within 3 %) and precise (median |relative error| below 4 %). The master
+// ray is the cross-view match of the slave's located point in the master frame exposed nearest in
 // time (docs/daemon.md, "Range and sigma"); before it (master ray = the track) the master blob
 // centroid's 1-2 px error gave 57 % within 2 sigma and 12 % median |error|.
-#include "daemon/virtual_run.hpp"
-
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
 #include <vector>
+
+#include "daemon/virtual_run.hpp"
 
 namespace ptz::daemon {
 namespace {
@@ -60,6 +65,46 @@ TEST(PipelineVirtual, DefaultScenarioAcquiresKeepsAndRanges) {
   EXPECT_LE(std::abs(median_rel), 0.03);
   EXPECT_LE(median_abs_rel, 0.04);
 }
+
+// The default scenario with other seeds (other trees, buildings and noise), in which the real-time
+// test's car was lost at its stop at 40 s (docs/tracking.md, "Stopped targets"): seed 6, the car
+// re-emerges from behind a tree 0.2 s before it stops, after its coasting track was deleted, and
+// the new track had not moved, so it was not held and was learnt away; seed 20, the car at 400 m
+// is two working pixels high and the 3x3 opening erased it at the stop. It must be in the slave's
+// central quarter from 7 s after the stop to the end.
+class StoppedCarSeeds : public ::testing::TestWithParam<int> {};
+
+TEST_P(StoppedCarSeeds, TheStoppedCarStaysTracked) {
+  std::ifstream in(std::string(PTZ_SOURCE_DIR) + "/sim/scenarios/default.toml");
+  std::stringstream text;
+  text << in.rdbuf();
+  std::string scenario = text.str();
+  const std::string seed_line = "seed = 42";
+  const auto at = scenario.find(seed_line);
+  ASSERT_NE(at, std::string::npos) << "the default scenario's seed line moved";
+  scenario.replace(at, seed_line.size(), "seed = " + std::to_string(GetParam()));
+  const std::filesystem::path path =
+      std::filesystem::temp_directory_path() /
+      ("ptztrack-seed-" + std::to_string(GetParam()) + "-" + std::to_string(::getpid()) + ".toml");
+  std::ofstream(path) << scenario;
+
+  VirtualRunOptions options;
+  options.scenario_path = path.string();
+  options.duration_s = 60.0;
+  int stopped = 0, stopped_central = 0;
+  run_virtual_pipeline(options, [&](const VirtualSample& v) {
+    if (v.time_s < 47.0) return;
+    ++stopped;
+    stopped_central += v.truth_matched && v.in_central_quarter;
+  });
+  std::filesystem::remove(path);
+  std::printf("seed %d: from 7 s after the stop, %d/%d slave frames with the car central\n",
+              GetParam(), stopped_central, stopped);
+  EXPECT_GT(stopped, 300);  // 13 s at 30 fps: every slave frame has the car selected
+  EXPECT_GE(stopped_central, 0.95 * stopped);
+}
+
+INSTANTIATE_TEST_SUITE_P(PipelineVirtual, StoppedCarSeeds, ::testing::Values(6, 20));
 
 }  // namespace
 }  // namespace ptz::daemon

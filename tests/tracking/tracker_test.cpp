@@ -150,19 +150,23 @@ TEST(Tracker, CrossingTargetsKeepTheirIds) {
 
 // A target passing behind an occluder: its blob shrinks (the centroid lags, so the track's rate
 // drops), vanishes for `gap_frames` and re-emerges further on, outside the coasting track's gate.
-// Returns the ids of the confirmed tracks at the end and counts reported deletions.
+// Returns the ids of the confirmed tracks at the end, counts reported deletions, and whether the
+// re-emerged target's track counted as moved in the frame it was confirmed.
 struct OcclusionRun {
   std::vector<uint64_t> confirmed_ids;
   int deletions = 0;
   int stitches = 0;
+  bool moved_when_confirmed_again = false;
 };
-OcclusionRun run_occlusion(const TrackerOptions& o, double reappear_el_offset_rad) {
+OcclusionRun run_occlusion(const TrackerOptions& o, double reappear_el_offset_rad,
+                           int gap_frames = 15 /* 0.6 s behind the tree */) {
   Tracker tracker(o);
   constexpr double kRate = 0.085;  // rad/s, a car at 150 m
-  constexpr int kGapFrames = 15;   // 0.6 s behind the tree
+  const int reappear = 28 + gap_frames;
   OcclusionRun run;
   double az = 0.0;
-  for (int k = 0; k < 70; ++k) {
+  bool reconfirmed = false;
+  for (int k = 0; k < reappear + 27; ++k) {
     const int64_t t = k * kFrameNs;
     std::vector<Detection> dets;
     if (k < 20) {
@@ -171,11 +175,15 @@ OcclusionRun run_occlusion(const TrackerOptions& o, double reappear_el_offset_ra
       az += (1.0 - 0.1 * (k - 19)) * kRate * kFrameNs * 1e-9;  // shrinking: the centroid slows
     }
     if (k < 28) dets.push_back(detection_at(az, 0.0, t));
-    if (k >= 28 + kGapFrames) {
-      dets.push_back(detection_at(kRate * t * 1e-9, reappear_el_offset_rad, t));
-    }
+    if (k >= reappear) dets.push_back(detection_at(kRate * t * 1e-9, reappear_el_offset_rad, t));
     tracker.update(t, dets, nullptr);
     run.deletions += static_cast<int>(tracker.deleted_last_update().size());
+    for (const Track& tr : tracker.tracks()) {
+      if (k >= reappear && !reconfirmed && tr.confirmed() && tr.last_seen_ns == t) {
+        reconfirmed = true;
+        run.moved_when_confirmed_again = tr.has_moved;
+      }
+    }
   }
   for (const Track& tr : tracker.tracks()) {
     if (tr.confirmed()) {
@@ -201,6 +209,33 @@ TEST(Tracker, TargetReemergingFromAnOcclusionKeepsItsId) {
   ASSERT_EQ(plain.confirmed_ids.size(), 1u);
   EXPECT_NE(plain.confirmed_ids[0], 1u);
   EXPECT_EQ(plain.deletions, 1);
+}
+
+// Hidden for 2 s, longer than the in-view keep-alive (1 s): the coasting track is deleted (and
+// reported), and the target that re-emerges takes its id back, and with it that it has moved, so
+// that it is held at once if it stops there. Without the lost tracks' memory, or hidden longer
+// than the memory (4 s against 3 s), it is a new target that has not moved yet.
+TEST(Tracker, ATargetHiddenLongerThanTheKeepAliveTakesItsIdBackWithinTheMemory) {
+  const OcclusionRun run = run_occlusion(TrackerOptions{}, 0.0, 50);
+  ASSERT_EQ(run.confirmed_ids.size(), 1u);
+  EXPECT_EQ(run.confirmed_ids[0], 1u);
+  EXPECT_EQ(run.stitches, 1);
+  EXPECT_EQ(run.deletions, 1);  // reported when the keep-alive ran out
+  EXPECT_TRUE(run.moved_when_confirmed_again);
+
+  TrackerOptions no_memory;
+  no_memory.stitch_memory_s = 0.0;
+  const OcclusionRun plain = run_occlusion(no_memory, 0.0, 50);
+  ASSERT_EQ(plain.confirmed_ids.size(), 1u);
+  EXPECT_NE(plain.confirmed_ids[0], 1u);
+  EXPECT_EQ(plain.stitches, 0);
+  EXPECT_FALSE(plain.moved_when_confirmed_again);
+
+  const OcclusionRun too_long = run_occlusion(TrackerOptions{}, 0.0, 100);
+  ASSERT_EQ(too_long.confirmed_ids.size(), 1u);
+  EXPECT_NE(too_long.confirmed_ids[0], 1u);
+  EXPECT_EQ(too_long.stitches, 0);
+  EXPECT_FALSE(too_long.moved_when_confirmed_again);
 }
 
 TEST(Tracker, ANewTargetFarFromTheCoastingPredictionIsNotStitched) {
@@ -312,6 +347,11 @@ TEST(TrackerOptions, RejectsBadValues) {
     TrackerOptions bad;
     bad.stitch_velocity_sigma_rad_s = -0.1;
     EXPECT_THROW(bad.check(), std::invalid_argument);
+  }
+  for (double memory : {-1.0, std::numeric_limits<double>::quiet_NaN()}) {
+    TrackerOptions bad;
+    bad.stitch_memory_s = memory;
+    EXPECT_THROW(bad.check(), std::invalid_argument) << memory;
   }
   {
     TrackerOptions bad;
