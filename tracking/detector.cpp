@@ -113,8 +113,8 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
     // A held region (a tracked target) that the opening emptied gets the smaller square's
     // pixels: a target two pixels high stays. Where something is left, nothing is added (more
     // fragments of a faint target are more false tracks).
-    open_square(raw_fg_, options_.held_open_size_px, &open_scratch_, &held_fg_);
     const cv::Rect image(0, 0, fg_.cols, fg_.rows);
+    const int margin = std::max(options_.held_open_size_px - 1, 0);
     const double f = working_->focal_px();
     for (const HoldRegion& r : held_) {
       const auto c = working_->project(frame.world_from_camera.transpose() * r.dir_in_world);
@@ -125,7 +125,13 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
                                     static_cast<int>(std::ceil(2.0 * hw)) + 1,
                                     static_cast<int>(std::ceil(2.0 * hh)) + 1) &
                            image;
-      if (box.area() > 0 && cv::countNonZero(fg_(box)) == 0) held_fg_(box).copyTo(fg_(box));
+      if (box.area() == 0 || cv::countNonZero(fg_(box)) > 0) continue;
+      // The opening of the box alone, from the raw mask around it (a square reaches `margin`).
+      const cv::Rect around = cv::Rect(box.x - margin, box.y - margin, box.width + 2 * margin,
+                                       box.height + 2 * margin) &
+                              image;
+      open_square(raw_fg_(around).clone(), options_.held_open_size_px, &open_scratch_, &held_fg_);
+      held_fg_(box - around.tl()).copyTo(fg_(box));
     }
   }
   if (!close_kernel_.empty()) cv::morphologyEx(fg_, fg_, cv::MORPH_CLOSE, close_kernel_);
