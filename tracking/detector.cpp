@@ -14,9 +14,7 @@ void require(bool ok, const char* what) {
   if (!ok) throw std::invalid_argument(what);
 }
 constexpr double kCentroidSigmaWorkingPx = 0.5;  // blob centroid noise, working px
-}  // namespace
 
-namespace {
 // Opening by a side x side square (none for side <= 1). Erodes with the square's top-left at the
 // pixel and dilates with its bottom-right: no shift for an even side, which OpenCV's shared anchor
 // gives it.
