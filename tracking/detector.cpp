@@ -128,7 +128,7 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
       const cv::Rect around = cv::Rect(box.x - margin, box.y - margin, box.width + 2 * margin,
                                        box.height + 2 * margin) &
                               image;
-      open_square(raw_fg_(around).clone(), options_.held_open_size_px, &open_scratch_, &held_fg_);
+      open_square(raw_fg_(around), options_.held_open_size_px, &open_scratch_, &held_fg_);
       held_fg_(box - around.tl()).copyTo(fg_(box));
     }
   }
