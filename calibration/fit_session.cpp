@@ -259,7 +259,7 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
   bool depth = o.scene == "depth";
   std::vector<double> ranges;
   nlohmann::json scene_json, probe_json;
-  int outliers = 0;
+  int outliers = 0, outlier_point_count = 0;
   double outlier_limit = 0.0;
   {
     RigFitOptions probe = rig;
@@ -291,11 +291,19 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
                               : 1e9;
       }
       const double limit = std::max(kOutlierFloorMrad, kOutlierFactor * percentile(err, 0.5));
+      // An outlier takes its whole point with it: the records of one point share its slave
+      // measurement, so either that match or a link is wrong, and the point's other records,
+      // each triangulated to a range of its own, hide the error below the limit.
+      std::set<int> outlier_points;
+      for (size_t k = 0; k < data.size(); ++k) {
+        if (err[k] > limit && data[k].point_id >= 0) outlier_points.insert(data[k].point_id);
+      }
       std::vector<Correspondence> kept;
       for (size_t k = 0; k < data.size(); ++k) {
-        if (err[k] <= limit) kept.push_back(data[k]);
+        if (err[k] <= limit && !outlier_points.contains(data[k].point_id)) kept.push_back(data[k]);
       }
       outliers = static_cast<int>(data.size() - kept.size());
+      outlier_point_count = static_cast<int>(outlier_points.size());
       outlier_limit = limit;
       if (static_cast<int>(kept.size()) >= o.min_correspondences) data = std::move(kept);
     }
@@ -425,8 +433,11 @@ FitSessionResult run_fit_session(const FitSessionOptions& o) {
       {"huber_sigmas", {{"probe", o.probe_huber_sigmas}, {"models", o.huber_sigmas}}},
       {"outliers",
        {{"removed", outliers},
+        {"points_removed", outlier_point_count},
         {"limit_mrad", outlier_limit},
-        {"rule", "pointing error of a first RigModel fit above max(3 mrad, 5 x median)"}}},
+        {"rule",
+         "pointing error of a first RigModel fit above max(3 mrad, 5 x median); every record of "
+         "a point with such a record"}}},
       {"selection", rep},
       {"selected_model", core::to_string(cal.report.recommended)},
       {"reference_pairs", cal.reference_pairs.size()},
