@@ -3,6 +3,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
 #include <cstdint>
 #include <memory>
 #include <opencv2/core.hpp>
@@ -66,6 +67,16 @@ struct HoldRegion {
   double half_width_rad = 0.0;
   double half_height_rad = 0.0;
 };
+
+// A hold region's pixel box (centre, half-extents in px) can be formed in int without overflow:
+// every value finite and within a few image sizes (a NaN size from a degenerate track, or a
+// direction near 90 deg off the axis projected far outside, is skipped instead).
+inline bool hold_box_in_range(const Eigen::Vector2d& centre_px, double half_width_px,
+                              double half_height_px, cv::Size image) {
+  const double w = 4.0 * image.width, h = 4.0 * image.height;
+  return std::abs(centre_px.x()) < w && std::abs(centre_px.y()) < h && half_width_px >= 0.0 &&
+         half_width_px < w && half_height_px >= 0.0 && half_height_px < h;
+}
 
 class BackgroundModel {
  public:

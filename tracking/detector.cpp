@@ -118,6 +118,7 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
       const auto c = working_->project(frame.world_from_camera.transpose() * r.dir_in_world);
       if (!c) continue;
       const double hw = r.half_width_rad * f + 1.0, hh = r.half_height_rad * f + 1.0;
+      if (!hold_box_in_range(*c, hw, hh, fg_.size())) continue;
       const cv::Rect box = cv::Rect(static_cast<int>(std::floor(c->x() - hw)),
                                     static_cast<int>(std::floor(c->y() - hh)),
                                     static_cast<int>(std::ceil(2.0 * hw)) + 1,

@@ -528,10 +528,11 @@ void EgoBackground::save_held(const Eigen::Matrix3d& world_from_camera) {
       const Eigen::Vector3d d = world_from_camera.transpose() * region.dir_in_world;
       if (d.z() > 0.0) centre = camera_.project(d);  // the canvas is the working image
     }
-    if (!centre || !centre->allFinite()) continue;
+    if (!centre) continue;
     // Canvas pitch 1 / f rad (ego_background.hpp); whole pixels, rounded outwards.
     const double hw = region.half_width_rad * f, hh = region.half_height_rad * f;
-    if (!(hw >= 0.0 && hh >= 0.0 && hw < canvas_size_.width && hh < canvas_size_.height)) continue;
+    if (!hold_box_in_range(*centre, hw, hh, canvas_size_)) continue;
+    if (!(hw < canvas_size_.width && hh < canvas_size_.height)) continue;
     const int x0 = static_cast<int>(std::floor(centre->x() - hw));
     const int y0 = static_cast<int>(std::floor(centre->y() - hh));
     const int x1 = static_cast<int>(std::ceil(centre->x() + hw));

@@ -4,7 +4,9 @@
 
 #include <gtest/gtest.h>
 
+#include <limits>
 #include <opencv2/core.hpp>
+#include <vector>
 
 #include "core/camera.hpp"
 
@@ -27,10 +29,10 @@ core::BrownConradyCamera make_camera() {
 // take one working pixel (the labels come back from the stabilised canvas).
 // With `held`, a hold region 12 px each side of the rectangle's centre is given from `appear` on,
 // as the tracker gives it for a tracked target.
-// `also` is painted too (not counted, not the hold's centre).
+// `also` is painted too (not counted, not the hold's centre); `more_held` are held as well.
 int detections_on_rectangle(const DetectorOptions& options, cv::Rect rect,
                             Eigen::Vector2d* centroid_px = nullptr, bool held = false,
-                            cv::Rect also = {}) {
+                            cv::Rect also = {}, const std::vector<HoldRegion>& more_held = {}) {
   const core::BrownConradyCamera cam = make_camera();
   Detector detector(cam, {kWidth, kHeight}, PixelFormat::kMono8, options);
   HoldRegion region;
@@ -53,7 +55,11 @@ int detections_on_rectangle(const DetectorOptions& options, cv::Rect rect,
     frame.convertTo(frame, CV_8UC1);
     if (k >= kAppear) frame(rect).setTo(20);
     if (k >= kAppear && also.area() > 0) frame(also).setTo(20);
-    if (k == kAppear && held) detector.hold({region});
+    if (k == kAppear && (held || !more_held.empty())) {
+      std::vector<HoldRegion> regions = more_held;
+      if (held) regions.push_back(region);
+      detector.hold(regions);
+    }
     const auto& dets = detector.process(
         {frame, PixelFormat::kMono8, k * 33'000'000LL, Eigen::Matrix3d::Identity()});
     on_rectangle = 0;
@@ -118,6 +124,26 @@ TEST(DetectorCleanUp, TheOpeningDoesNotShiftABlob) {
     EXPECT_NEAR(centroid.x(), 309.5, 0.01) << size;
     EXPECT_NEAR(centroid.y(), 209.5, 0.01) << size;
   }
+}
+
+// A hold region whose pixel box cannot be formed in int (a NaN size from a degenerate track; a
+// centre millions of pixels out, which the ego-motion canvas gives a direction near 90 deg off its
+// axis) is skipped: the held target is kept as with its own region alone, and one not held is not.
+TEST(DetectorCleanUp, AHoldRegionOutOfRangeIsSkipped) {
+  HoldRegion nan_size;
+  nan_size.dir_in_world = Eigen::Vector3d::UnitZ();
+  nan_size.half_width_rad = std::numeric_limits<double>::quiet_NaN();
+  nan_size.half_height_rad = 0.02;
+  const cv::Rect car(300, 200, 16, 4);  // 8 x 2 working pixels: kept only when held
+  EXPECT_EQ(detections_on_rectangle(DetectorOptions{}, car, nullptr, true, {}, {nan_size}), 1);
+  EXPECT_EQ(detections_on_rectangle(DetectorOptions{}, car, nullptr, false, {}, {nan_size}), 0);
+  const cv::Size image(320, 200);
+  EXPECT_TRUE(hold_box_in_range({160, 100}, 6, 6, image));
+  EXPECT_FALSE(hold_box_in_range({160, 100}, std::numeric_limits<double>::quiet_NaN(), 6, image));
+  EXPECT_FALSE(hold_box_in_range({3.0e6, 100}, 6, 6, image));
+  EXPECT_FALSE(hold_box_in_range({160, std::numeric_limits<double>::infinity()}, 6, 6, image));
+  EXPECT_FALSE(hold_box_in_range({160, 100}, 6, 1e12, image));
+  EXPECT_FALSE(hold_box_in_range({160, 100}, -1, 6, image));
 }
 
 TEST(DetectorCleanUp, RejectsAnOpeningOutOfRange) {
