@@ -87,6 +87,9 @@ struct Metrics {
   std::optional<double> f_measure, centroid_err_px, fp_tracks_per_move, frames_to_resume, mota,
       idf1;
   std::optional<int> id_switches;
+  // MOTA's losses: ground-truth targets no confirmed track matched, confirmed tracks on no target
+  // (summed over frames).
+  std::optional<long> misses, false_positives;
 };
 
 // Quantile by nearest rank (0 for an empty sample).
@@ -237,6 +240,8 @@ Metrics run_sequence(const std::vector<StoredFrame>& frames, const core::CameraM
   m.centroid_err_px = centroid_n > 0 ? std::optional<double>(centroid_sum / centroid_n)
                                      : std::nullopt;
   m.id_switches = idsw;
+  m.misses = fn;
+  m.false_positives = fp;
   m.mota = gt_total > 0 ? 1.0 - static_cast<double>(fn + fp + idsw) / gt_total : 0.0;
   // IDF1: global one-to-one gt <-> track correspondence maximising co-occurring frames.
   {
@@ -373,6 +378,8 @@ json config_json(const Config& c, const std::string& sequence, const Metrics& m,
   j["frames_to_resume"] = accuracy ? opt(m.frames_to_resume) : json(nullptr);
   j["id_switches"] = accuracy && m.id_switches ? json(*m.id_switches) : json(nullptr);
   j["mota"] = accuracy ? opt(m.mota) : json(nullptr);
+  j["misses"] = accuracy && m.misses ? json(*m.misses) : json(nullptr);
+  j["false_positives"] = accuracy && m.false_positives ? json(*m.false_positives) : json(nullptr);
   j["idf1"] = accuracy ? opt(m.idf1) : json(nullptr);
   return j;
 }

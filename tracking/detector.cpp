@@ -43,6 +43,10 @@ void DetectorOptions::check() const {
   require(min_fill > 0.0 && min_fill <= 1.0, "detector.min_fill must be in (0, 1]");
   require(min_blob_area_px >= 1, "detector.min_blob_area_px must be >= 1");
   require(max_detections >= 1, "detector.max_detections must be >= 1");
+  require(ghost_edge_ratio >= 0.0 && ghost_edge_ratio <= 1.0,
+          "detector.ghost_edge_ratio must be in [0, 1]");
+  require(ghost_min_edge_dn >= 0.0 && std::isfinite(ghost_min_edge_dn),
+          "detector.ghost_min_edge_dn must be finite and >= 0");
   ours.check();
   opencv.check();
 }
@@ -107,24 +111,29 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
 
   cv::compare(raw_labels_, kLabelForeground, raw_fg_, cv::CMP_EQ);
   open_square(raw_fg_, options_.open_size_px, &open_scratch_, &fg_);
-  if (!held_.empty() && options_.held_open_size_px < options_.open_size_px) {
-    // A held region (a tracked target) that the opening emptied gets the smaller square's
-    // pixels: a target two pixels high stays. Where something is left, nothing is added (more
-    // fragments of a faint target are more false tracks).
-    const cv::Rect image(0, 0, fg_.cols, fg_.rows);
-    const int margin = std::max(options_.held_open_size_px - 1, 0);
+  // The held regions (tracked targets) in this frame's working pixels, one pixel of slack.
+  held_boxes_.clear();
+  const cv::Rect image(0, 0, raw_fg_.cols, raw_fg_.rows);
+  for (const HoldRegion& r : held_) {
+    const auto c = working_->project(frame.world_from_camera.transpose() * r.dir_in_world);
+    if (!c) continue;
     const double f = working_->focal_px();
-    for (const HoldRegion& r : held_) {
-      const auto c = working_->project(frame.world_from_camera.transpose() * r.dir_in_world);
-      if (!c) continue;
-      const double hw = r.half_width_rad * f + 1.0, hh = r.half_height_rad * f + 1.0;
-      if (!hold_box_in_range(*c, hw, hh, fg_.size())) continue;
-      const cv::Rect box = cv::Rect(static_cast<int>(std::floor(c->x() - hw)),
-                                    static_cast<int>(std::floor(c->y() - hh)),
-                                    static_cast<int>(std::ceil(2.0 * hw)) + 1,
-                                    static_cast<int>(std::ceil(2.0 * hh)) + 1) &
-                           image;
-      if (box.area() == 0 || cv::countNonZero(fg_(box)) > 0) continue;
+    const double hw = r.half_width_rad * f + 1.0, hh = r.half_height_rad * f + 1.0;
+    if (!hold_box_in_range(*c, hw, hh, raw_fg_.size())) continue;
+    const cv::Rect box = cv::Rect(static_cast<int>(std::floor(c->x() - hw)),
+                                  static_cast<int>(std::floor(c->y() - hh)),
+                                  static_cast<int>(std::ceil(2.0 * hw)) + 1,
+                                  static_cast<int>(std::ceil(2.0 * hh)) + 1) &
+                         image;
+    if (box.area() > 0) held_boxes_.push_back(box);
+  }
+  if (options_.held_open_size_px < options_.open_size_px) {
+    // A held region that the opening emptied gets the smaller square's pixels: a target two
+    // pixels high stays. Where something is left, nothing is added (more fragments of a faint
+    // target are more false tracks).
+    const int margin = std::max(options_.held_open_size_px - 1, 0);
+    for (const cv::Rect& box : held_boxes_) {
+      if (cv::countNonZero(fg_(box)) > 0) continue;
       // The opening of the box alone, from the raw mask around it (a square reaches `margin`).
       const cv::Rect around = cv::Rect(box.x - margin, box.y - margin, box.width + 2 * margin,
                                        box.height + 2 * margin) &
@@ -156,7 +165,9 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
     accepted_.resize(options_.max_detections);
   }
   keep_.assign(blobs.size(), 0);
+  if (options_.ghost_edge_ratio > 0.0 && ego_ != nullptr) absorb_ghosts(blobs);
   for (int i : accepted_) {
+    if (i < 0) continue;  // a ghost
     const ComponentStats& st = blobs[static_cast<size_t>(i)];
     const Eigen::Vector2d centroid_w(st.centroid_x, st.centroid_y);
     const auto ray = working_->unproject(centroid_w);
@@ -178,6 +189,62 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
   components_.paint(keep_, 255, &blob_mask_);
   laps.lap(&stage_cpu_.blobs_ns);
   return detections_;
+}
+
+void Detector::absorb_ghosts(const std::vector<ComponentStats>& blobs) {
+  const cv::Rect image(0, 0, fg_.cols, fg_.rows);
+  bool any = false;
+  for (int& i : accepted_) {
+    const ComponentStats& st = blobs[static_cast<size_t>(i)];
+    const cv::Rect blob(st.left, st.top, st.width(), st.height());
+    const bool held = std::any_of(held_boxes_.begin(), held_boxes_.end(),
+                                  [&](const cv::Rect& b) { return (b & blob).area() > 0; });
+    if (held) continue;
+    // The blob's box with the neighbours its outline's gradients read.
+    const cv::Rect box = cv::Rect(blob.x - 1, blob.y - 1, blob.width + 2, blob.height + 2) & image;
+    if (!ego_->background_patch(box, &ghost_patch_)) break;
+    const OutlineEdges e = outline_edges(fg_(box), gray_(box), ghost_patch_, blob - box.tl());
+    if (e.pixels == 0 || e.background < options_.ghost_min_edge_dn * e.pixels ||
+        e.frame >= options_.ghost_edge_ratio * e.background) {
+      continue;
+    }
+    if (!any) ghost_keep_.assign(blobs.size(), 0);
+    any = true;
+    ghost_keep_[static_cast<size_t>(i)] = 1;
+    i = -1;
+    ++ghosts_absorbed_;
+  }
+  if (!any) return;
+  ghost_mask_.create(fg_.size(), CV_8UC1);
+  ghost_mask_.setTo(0);
+  components_.paint(ghost_keep_, 255, &ghost_mask_);
+  ego_->absorb(ghost_mask_);
+}
+
+OutlineEdges outline_edges(const cv::Mat& fg, const cv::Mat& frame, const cv::Mat& background,
+                           cv::Rect box) {
+  OutlineEdges e;
+  box &= cv::Rect(1, 1, fg.cols - 2, fg.rows - 2);  // every pixel has its four neighbours
+  for (int y = box.y; y < box.y + box.height; ++y) {
+    const uint8_t* m = fg.ptr<uint8_t>(y);
+    const uint8_t* mu = fg.ptr<uint8_t>(y - 1);
+    const uint8_t* md = fg.ptr<uint8_t>(y + 1);
+    const uint8_t* f = frame.ptr<uint8_t>(y);
+    const uint8_t* fu = frame.ptr<uint8_t>(y - 1);
+    const uint8_t* fd = frame.ptr<uint8_t>(y + 1);
+    const uint8_t* b = background.ptr<uint8_t>(y);
+    const uint8_t* bu = background.ptr<uint8_t>(y - 1);
+    const uint8_t* bd = background.ptr<uint8_t>(y + 1);
+    for (int x = box.x; x < box.x + box.width; ++x) {
+      if (!m[x] || (m[x - 1] && m[x + 1] && mu[x] && md[x])) continue;
+      e.frame += std::abs(f[x + 1] - f[x - 1]) + std::abs(fd[x] - fu[x]);
+      e.background += std::abs(b[x + 1] - b[x - 1]) + std::abs(bd[x] - bu[x]);
+      ++e.pixels;
+    }
+  }
+  e.frame *= 0.5;
+  e.background *= 0.5;
+  return e;
 }
 
 }  // namespace ptz::tracking

@@ -39,6 +39,13 @@ struct DetectorOptions {
   double min_fill = 0.3;       // blob area / bounding-box area of the smallest accepted blob
   int min_blob_area_px = 4;    // absolute floor (working pixels) against noise
   int max_detections = 64;     // largest blobs kept per frame
+  // Ghosts (the background a target left, e.g. one in view when the model started): a blob
+  // outside the held regions whose outline has less than ghost_edge_ratio of the edge strength in
+  // this frame that it has in the background model, at least ghost_min_edge_dn there on average
+  // (the model still holds the target's outline), is taken into the background at once
+  // (EgoBackground::absorb) and not reported. Our model only (method kOurs). 0: off.
+  double ghost_edge_ratio = 0.25;
+  double ghost_min_edge_dn = 6.0;
   // Profile: thread CPU time per stage of every frame (Detector::stage_cpu(); about ten clock
   // reads per frame). Off in service.
   bool measure_stage_cpu = false;
@@ -65,6 +72,16 @@ struct Detection {
 };
 
 class EgoBackground;
+
+// Edge strength along a blob's inner boundary (its pixels with a 4-neighbour outside it): the
+// sums of |central-difference gradient| of `frame` and of `background` there. `fg` is the mask
+// (non-zero: blob), all three the same size; only the pixels of `box` are visited.
+struct OutlineEdges {
+  double frame = 0.0, background = 0.0;  // DN summed over the outline
+  int pixels = 0;
+};
+OutlineEdges outline_edges(const cv::Mat& fg, const cv::Mat& frame, const cv::Mat& background,
+                           cv::Rect box);
 
 class Detector {
  public:
@@ -96,8 +113,13 @@ class Detector {
   // Per-stage thread CPU time of the last process() (zeros unless measure_stage_cpu).
   const DetectorStageCpu& stage_cpu() const { return stage_cpu_; }
   double max_blob_area_px() const { return max_area_; }
+  // Blobs taken into the background as ghosts since construction.
+  int ghosts_absorbed() const { return ghosts_absorbed_; }
 
  private:
+  // Takes the accepted blobs that are ghosts into the background; their accepted_ entry -> -1.
+  void absorb_ghosts(const std::vector<ComponentStats>& blobs);
+
   DetectorOptions options_;
   PixelFormat format_;
   cv::Size full_size_;
@@ -110,8 +132,12 @@ class Detector {
   std::vector<std::uint8_t> keep_;  // per component: painted into blob_mask_
   cv::Mat close_kernel_, raw_fg_, held_fg_, open_scratch_;
   std::vector<HoldRegion> held_;
+  std::vector<cv::Rect> held_boxes_;  // held_ in this frame's working pixels, clipped
+  cv::Mat ghost_mask_, ghost_patch_;
+  std::vector<std::uint8_t> ghost_keep_;  // per component: a ghost this frame
+  int ghosts_absorbed_ = 0;
   std::vector<Detection> detections_;
-  EgoBackground* ego_ = nullptr;  // background_ when it is ours (stage profile)
+  EgoBackground* ego_ = nullptr;  // background_ when it is ours (stage profile, ghosts)
   DetectorStageCpu stage_cpu_;
 };
 

@@ -304,6 +304,40 @@ bool EgoBackground::background_image(cv::Mat* out) const {
   return true;
 }
 
+bool EgoBackground::background_patch(cv::Rect rect, cv::Mat* out) const {
+  if (!initialised_ || (rect & cv::Rect(cv::Point(0, 0), camera_.size())) != rect) return false;
+  if (!options_.ego_motion) {
+    mean_(rect).convertTo(*out, CV_8UC1, gain_);
+    return true;
+  }
+  cv::Mat f;
+  cv::remap(mean_, f, image_to_canvas_(rect), cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+            0);
+  f.convertTo(*out, CV_8UC1, gain_);
+  return true;
+}
+
+void EgoBackground::absorb(const cv::Mat& mask) {
+  if (!initialised_ || mask.size() != camera_.size() || mask.type() != CV_8UC1) return;
+  const float inv_gain = static_cast<float>(1.0 / gain_);
+  const int cw = canvas_size_.width;
+  for (int y = 0; y < mask.rows; ++y) {
+    const uint8_t* m = mask.ptr<uint8_t>(y);
+    for (int x = 0; x < mask.cols; ++x) {
+      if (!m[x]) continue;
+      // The canvas pixel this image pixel's label came from, and the frame there.
+      int u = x, v = y;
+      if (options_.ego_motion) {
+        const int index = label_index_.at<int>(y, x);
+        if (index < 0) continue;
+        u = index % cw, v = index / cw;
+      }
+      if (!roi_.contains(cv::Point(u, v))) continue;
+      mean_.at<float>(v, u) = warped_.at<uint8_t>(v - roi_.y, u - roi_.x) * inv_gain;
+    }
+  }
+}
+
 void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from_camera_in,
                           cv::Mat* labels) {
   CV_Assert(gray.type() == CV_8UC1 && gray.size() == camera_.size());

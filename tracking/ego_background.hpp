@@ -32,6 +32,12 @@ class EgoBackground final : public BackgroundModel {
   void apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from_camera,
              cv::Mat* labels) override;
   bool background_image(cv::Mat* out) const override;
+  // background_image() over `rect` of the image only (CV_8UC1, rect's size); false before the
+  // first frame or for a rect not inside the image.
+  bool background_patch(cv::Rect rect, cv::Mat* out) const;
+  // Takes the last frame's pixels under `mask` (image size, non-zero: absorb) into the model as
+  // background at once: a ghost, the background a target left, stops being foreground.
+  void absorb(const cv::Mat& mask);
   bool compensates_ego_motion() const override { return options_.ego_motion; }
   void hold(const std::vector<HoldRegion>& regions) override { hold_regions_ = regions; }
   // Canvas rectangles the last apply() held (clipped to the view), for tests and diagnostics.

@@ -6,6 +6,7 @@
 
 #include <limits>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <vector>
 
 #include "core/camera.hpp"
@@ -146,6 +147,78 @@ TEST(DetectorCleanUp, AHoldRegionOutOfRangeIsSkipped) {
   EXPECT_FALSE(hold_box_in_range({160, 100}, -1, 6, image));
 }
 
+// A smooth textured scene (blurred noise: a few DN per pixel of gradient, as grass or tarmac) with
+// a dark 20 x 12 px target at `at` until frame `leave`, then at `to`. The model starts with the
+// target in view, so it leaves a ghost behind. Returns the detections of the last frame within
+// 12 px of `at` and of `to`.
+struct GhostRun {
+  int at_start = 0, at_end = 0;  // last frame: detections on the ghost, on the target
+  int absorbed = 0;              // Detector::ghosts_absorbed()
+};
+GhostRun run_ghost(const DetectorOptions& options, cv::Point at, cv::Point to) {
+  const core::BrownConradyCamera cam = make_camera();
+  Detector detector(cam, {kWidth, kHeight}, PixelFormat::kMono8, options);
+  cv::Mat noise_scene(kHeight, kWidth, CV_8UC1), scene;
+  cv::RNG rng(11);
+  rng.fill(noise_scene, cv::RNG::UNIFORM, 60, 200);
+  cv::GaussianBlur(noise_scene, scene, {0, 0}, 4.0);
+  constexpr int kLeave = 40, kFrames = 55;
+  cv::Mat frame, noise(kHeight, kWidth, CV_16SC1);
+  GhostRun run;
+  for (int k = 0; k < kFrames; ++k) {
+    rng.fill(noise, cv::RNG::NORMAL, 0, 1.5);
+    scene.convertTo(frame, CV_16SC1);
+    frame += noise;
+    frame.convertTo(frame, CV_8UC1);
+    frame(cv::Rect(k < kLeave ? at : to, cv::Size(20, 12))).setTo(20);
+    const auto& dets = detector.process(
+        {frame, PixelFormat::kMono8, k * 33'000'000LL, Eigen::Matrix3d::Identity()});
+    run.at_start = run.at_end = 0;
+    for (const Detection& d : dets) {
+      const Eigen::Vector2d c = d.centroid_px;
+      if ((c - Eigen::Vector2d(at.x + 10, at.y + 6)).norm() < 12) ++run.at_start;
+      if ((c - Eigen::Vector2d(to.x + 10, to.y + 6)).norm() < 12) ++run.at_end;
+    }
+  }
+  run.absorbed = detector.ghosts_absorbed();
+  return run;
+}
+
+// The ghost a target leaves where the model first saw it: the frame shows the ground there, the
+// model still the target's outline. Taken into the background, it is not reported; without the
+// test it still is 15 frames on. The target where it went is kept either way.
+TEST(DetectorGhosts, TheGhostATargetLeavesIsAbsorbedAndTheTargetKept) {
+  const cv::Point at(200, 150), to(420, 250);
+  const GhostRun with = run_ghost(DetectorOptions{}, at, to);
+  DetectorOptions off;
+  off.ghost_edge_ratio = 0.0;
+  const GhostRun without = run_ghost(off, at, to);
+  EXPECT_EQ(without.at_start, 1);
+  EXPECT_EQ(without.absorbed, 0);
+  EXPECT_EQ(with.at_start, 0);
+  EXPECT_GE(with.absorbed, 1);
+  EXPECT_EQ(with.at_end, 1);
+  EXPECT_EQ(without.at_end, 1);
+}
+
+// The outline's edge strength: a dark square on a flat frame has its edges in the frame; over a
+// flat background, none there.
+TEST(DetectorGhosts, OutlineEdgesAreReadOnTheBlobsInnerBoundary) {
+  cv::Mat fg = cv::Mat::zeros(20, 20, CV_8UC1), frame(20, 20, CV_8UC1, cv::Scalar(100));
+  const cv::Rect square(5, 5, 6, 6);
+  fg(square).setTo(255);
+  frame(square).setTo(40);
+  const cv::Mat background(20, 20, CV_8UC1, cv::Scalar(100));
+  const OutlineEdges e = outline_edges(fg, frame, background, square);
+  EXPECT_EQ(e.pixels, 20);  // the 6 x 6 square's ring
+  // Side pixels see the step in one direction (60 / 2 = 30 DN), corners in both (60 DN).
+  EXPECT_NEAR(e.frame, 16 * 30.0 + 4 * 60.0, 1e-9);
+  EXPECT_EQ(e.background, 0.0);
+  const OutlineEdges swapped = outline_edges(fg, background, frame, square);
+  EXPECT_EQ(swapped.frame, 0.0);
+  EXPECT_NEAR(swapped.background, e.frame, 1e-9);
+}
+
 TEST(DetectorCleanUp, RejectsAnOpeningOutOfRange) {
   DetectorOptions bad;
   bad.open_size_px = -1;
@@ -154,6 +227,12 @@ TEST(DetectorCleanUp, RejectsAnOpeningOutOfRange) {
   EXPECT_THROW(bad.check(), std::invalid_argument);
   bad.open_size_px = 3;
   bad.held_open_size_px = -1;
+  EXPECT_THROW(bad.check(), std::invalid_argument);
+  bad.held_open_size_px = 2;
+  bad.ghost_edge_ratio = 1.5;
+  EXPECT_THROW(bad.check(), std::invalid_argument);
+  bad.ghost_edge_ratio = 0.25;
+  bad.ghost_min_edge_dn = std::numeric_limits<double>::quiet_NaN();
   EXPECT_THROW(bad.check(), std::invalid_argument);
 }
 
