@@ -13,6 +13,9 @@ namespace {
 constexpr double kNsPerS = 1e9;
 constexpr int kMaxConfirmWindow = 32;
 constexpr double kMinCosElevation = 0.05;  // azimuth spread near the zenith, bounded
+// Frames a duplicate coasts before it is dropped (a target merged into clutter for a frame or two
+// keeps its track).
+constexpr int kDuplicateMisses = 3;
 void require(bool ok, const char* what) {
   if (!ok) throw std::invalid_argument(what);
 }
@@ -183,6 +186,27 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     }
   }
 
+  // Duplicates: confirmed tracks coasting for kDuplicateMisses frames, inside the box of one seen
+  // this frame.
+  std::vector<char> duplicate(tracks_.size(), 0);
+  if (options_.drop_coasting_duplicates) {
+    for (size_t i = 0; i < tracks_.size(); ++i) {
+      const Track& t = tracks_[i];
+      if (absorbed[i] || !t.confirmed() || t.consecutive_misses < kDuplicateMisses) continue;
+      const core::AzEl p = t.filter.position();
+      for (size_t k = 0; k < tracks_.size() && !duplicate[i]; ++k) {
+        const Track& seen = tracks_[k];
+        if (k == i || absorbed[k] || !seen.confirmed() || seen.detection_index < 0) continue;
+        const core::AzEl q = seen.filter.position();
+        const double dx = core::wrap_pi(p.azimuth_rad - q.azimuth_rad) *
+                          std::max(std::cos(q.elevation_rad), kMinCosElevation);
+        const double dy = p.elevation_rad - q.elevation_rad;
+        duplicate[i] = std::abs(dx) <= 0.5 * seen.angular_width_rad &&
+                       std::abs(dy) <= 0.5 * seen.angular_height_rad;
+      }
+    }
+  }
+
   // Deletion.
   std::vector<Track> kept;
   kept.reserve(tracks_.size() + dets.size());
@@ -198,6 +222,7 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
                                     : options_.keep_alive_out_of_view_s;
       remove = unseen_s > keep;
     }
+    remove = remove || duplicate[index];
     const bool unseen = remove;
     if (t.filter.position_sigma_rad() > options_.max_position_sigma_rad) remove = true;
     if (remove) {

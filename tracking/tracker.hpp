@@ -52,6 +52,12 @@ struct TrackerOptions {
   // How long after it was last seen a deleted confirmed track can still be continued by a new one
   // (see stitching above). 3 s: a car behind a roadside tree or a house corner.
   double stitch_memory_s = 3.0;
+  // A confirmed track that has missed 3 frames in a row while its position lies inside the box
+  // of a confirmed track seen this frame is a duplicate of that target (two tracks on one faint,
+  // fragmenting target, which took turns at its one blob): deleted then, into the lost tracks'
+  // memory (a target hidden behind another comes back under its id), instead of coasting as a
+  // false track for keep_alive_in_view_s.
+  bool drop_coasting_duplicates = true;
   // Holding (hold_regions()): a confirmed track's surroundings are kept out of the background
   // model's learning once it has moved, so that a target that stops stays foreground and
   // tracked, until it has stayed within its own size for this long; then it is learnt like any

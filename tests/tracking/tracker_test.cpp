@@ -102,7 +102,8 @@ TEST(Tracker, InViewMissesUseTheShorterKeepAlive) {
   Tracker tracker(o);
   const core::BrownConradyCamera cam = make_camera();
   const MasterView view{&cam, camera_at(0.0, 0.0)};
-  for (int k = 0; k < 5; ++k) tracker.update(k * kFrameNs, {detection_at(0.0, 0.0, k * kFrameNs)}, &view);
+  for (int k = 0; k < 5; ++k)
+    tracker.update(k * kFrameNs, {detection_at(0.0, 0.0, k * kFrameNs)}, &view);
   ASSERT_EQ(tracker.tracks().size(), 1u);
   int k = 5;
   for (; k < 40 && !tracker.tracks().empty(); ++k) tracker.update(k * kFrameNs, {}, &view);
@@ -137,8 +138,9 @@ TEST(Tracker, CrossingTargetsKeepTheirIds) {
     const int64_t t = k * kFrameNs;
     const double s = t * 1e-9;
     // Two targets crossing in azimuth with different elevations.
-    tracker.update(t, {detection_at(-0.05 + 0.03 * s, 0.0, t), detection_at(0.05 - 0.03 * s, 0.004, t)},
-                   nullptr);
+    tracker.update(
+        t, {detection_at(-0.05 + 0.03 * s, 0.0, t), detection_at(0.05 - 0.03 * s, 0.004, t)},
+        nullptr);
   }
   ASSERT_EQ(tracker.tracks().size(), 2u);
   // Track 1 started at az -0.05 moving right: it must now be at the right.
@@ -236,6 +238,31 @@ TEST(Tracker, ATargetHiddenLongerThanTheKeepAliveTakesItsIdBackWithinTheMemory) 
   EXPECT_NE(too_long.confirmed_ids[0], 1u);
   EXPECT_EQ(too_long.stitches, 0);
   EXPECT_FALSE(too_long.moved_when_confirmed_again);
+}
+
+// A faint target that fragments: for six frames a second blob 8 mrad from its centre (inside its
+// 30 mrad box, outside its gate) gives a second confirmed track; then only the target's blob is
+// seen. The fragment's track, coasting inside the target's box, is dropped after 3 missed frames
+// instead of coasting on as a false track for the keep-alive (1 s).
+int confirmed_tracks_after_a_fragment(const TrackerOptions& o) {
+  Tracker tracker(o);
+  int confirmed = 0;
+  for (int k = 0; k < 12; ++k) {
+    std::vector<Detection> dets = {detection_at(0.0, 0.0, k * kFrameNs, 0.03)};
+    if (k < 6) dets.push_back(detection_at(0.008, 0.0, k * kFrameNs, 0.005));
+    tracker.update(k * kFrameNs, dets, nullptr);
+    confirmed = 0;
+    for (const Track& t : tracker.tracks()) confirmed += t.confirmed() ? 1 : 0;
+    if (k == 5) EXPECT_EQ(confirmed, 2);
+  }
+  return confirmed;
+}
+
+TEST(Tracker, ADuplicateTrackCoastingInsideAnotherTargetsBoxIsDropped) {
+  EXPECT_EQ(confirmed_tracks_after_a_fragment(TrackerOptions{}), 1);
+  TrackerOptions keep;
+  keep.drop_coasting_duplicates = false;
+  EXPECT_EQ(confirmed_tracks_after_a_fragment(keep), 2);
 }
 
 TEST(Tracker, ANewTargetFarFromTheCoastingPredictionIsNotStitched) {
