@@ -253,7 +253,9 @@ int confirmed_tracks_after_a_fragment(const TrackerOptions& o) {
     tracker.update(k * kFrameNs, dets, nullptr);
     confirmed = 0;
     for (const Track& t : tracker.tracks()) confirmed += t.confirmed() ? 1 : 0;
-    if (k == 5) EXPECT_EQ(confirmed, 2);
+    if (k == 5) {
+      EXPECT_EQ(confirmed, 2);
+    }
   }
   return confirmed;
 }
