@@ -114,10 +114,10 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
   // The held regions (tracked targets) in this frame's working pixels, one pixel of slack.
   held_boxes_.clear();
   const cv::Rect image(0, 0, raw_fg_.cols, raw_fg_.rows);
+  const double f = working_->focal_px();
   for (const HoldRegion& r : held_) {
     const auto c = working_->project(frame.world_from_camera.transpose() * r.dir_in_world);
     if (!c) continue;
-    const double f = working_->focal_px();
     const double hw = r.half_width_rad * f + 1.0, hh = r.half_height_rad * f + 1.0;
     if (!hold_box_in_range(*c, hw, hh, raw_fg_.size())) continue;
     const cv::Rect box = cv::Rect(static_cast<int>(std::floor(c->x() - hw)),
@@ -149,7 +149,6 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
   const std::vector<ComponentStats>& blobs = components_.components();
   blob_mask_.create(fg_.size(), CV_8UC1);
   blob_mask_.setTo(0);
-  const double f = working_->focal_px();
   const double s = working_->scale();
   accepted_.clear();
   for (int i = 0; i < static_cast<int>(blobs.size()); ++i) {

@@ -292,20 +292,12 @@ double EgoBackground::estimate_gain(const cv::Mat& warped) const {
 }
 
 bool EgoBackground::background_image(cv::Mat* out) const {
-  if (!initialised_) return false;
-  // At the last frame's brightness (the model is at its reference brightness).
-  if (!options_.ego_motion) {
-    mean_.convertTo(*out, CV_8UC1, gain_);
-    return true;
-  }
-  cv::Mat f;
-  cv::remap(mean_, f, image_to_canvas_, cv::noArray(), cv::INTER_LINEAR, cv::BORDER_CONSTANT, 0);
-  f.convertTo(*out, CV_8UC1, gain_);
-  return true;
+  return background_patch(cv::Rect(cv::Point(0, 0), camera_.size()), out);
 }
 
 bool EgoBackground::background_patch(cv::Rect rect, cv::Mat* out) const {
   if (!initialised_ || (rect & cv::Rect(cv::Point(0, 0), camera_.size())) != rect) return false;
+  // At the last frame's brightness (the model is at its reference brightness).
   if (!options_.ego_motion) {
     mean_(rect).convertTo(*out, CV_8UC1, gain_);
     return true;
