@@ -370,8 +370,17 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
   PendingSlave observation;
   if (location.ok()) {
     slave_dir = world_from_slave.rotation() * location.dir_in_slave_camera;
-    // Closed loop: the joint change that would have centred the target at this exposure.
-    needed = models_.slave_gimbal.point_along(slave_dir, *slave_joints);
+    // Closed loop: the joint change that would have put the target at the centre of the slave's
+    // picture at this exposure. The principal point (the boresight) drifts with zoom, up to ~13 px
+    // from the picture's centre on the simulator's lens: the target seen at the pixel moved by
+    // (principal point - picture centre) lies on the boresight once the target is at the centre.
+    const Eigen::Vector2d picture_centre(0.5 * (slave_gray.cols - 1), 0.5 * (slave_gray.rows - 1));
+    const core::UnprojectResult centring =
+        slave_camera.unproject(location.pixel + (centre - picture_centre));
+    needed = models_.slave_gimbal.point_along(
+        world_from_slave.rotation() *
+            (centring.ok() ? centring.dir_in_camera : location.dir_in_slave_camera),
+        *slave_joints);
     // Range: the slave's measured ray (never the commanded direction) with the master ray to the
     // same point, from the master frame exposed nearest in time (now, or when it arrives).
     const double angular_rate = track.filter.angular_speed_rad_s(predicted);

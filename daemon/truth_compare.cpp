@@ -19,11 +19,6 @@ Eigen::Vector3d vec3(const nlohmann::json& j) {
   return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()};
 }
 
-bool in_central_quarter(const Eigen::Vector2d& px, int width, int height) {
-  return std::abs(px.x() - 0.5 * width) <= 0.25 * width &&
-         std::abs(px.y() - 0.5 * height) <= 0.25 * height;
-}
-
 }  // namespace
 
 TruthIndex::TruthIndex(const std::string& path, int slave_width, int slave_height)
@@ -124,10 +119,9 @@ std::optional<ScoredTrack> TruthIndex::score(const nlohmann::json& track) const 
     s.target = best->name;
     s.true_range_m = (best->position_m - f.master_camera_m).norm();
     s.in_central_quarter = best->in_front && in_central_quarter(best->centre_px, width_, height_);
-    s.pointing_error_px =
-        best->has_centre
-            ? (best->centre_px - Eigen::Vector2d(0.5 * width_, 0.5 * height_)).norm()
-            : std::numeric_limits<double>::infinity();  // behind the slave camera
+    s.pointing_error_px = best->has_centre
+                              ? (best->centre_px - picture_centre_px(width_, height_)).norm()
+                              : std::numeric_limits<double>::infinity();  // behind the slave camera
   }
   return s;
 }

@@ -31,6 +31,17 @@ struct TruthFrame {
   std::vector<TruthTarget> targets;
 };
 
+// Centre of a width x height picture (pixel (0,0) is the centre of the top-left pixel): where the
+// daemon puts the followed target in the slave image, and what pointing errors are measured from.
+inline Eigen::Vector2d picture_centre_px(int width, int height) {
+  return {0.5 * (width - 1), 0.5 * (height - 1)};
+}
+// Inside the middle half of the picture on both axes (the "central quarter" of its area).
+inline bool in_central_quarter(const Eigen::Vector2d& px, int width, int height) {
+  const Eigen::Vector2d d = (px - picture_centre_px(width, height)).cwiseAbs();
+  return d.x() <= 0.25 * width && d.y() <= 0.25 * height;
+}
+
 // One TRACK line scored against the truth of its slave frame.
 struct ScoredTrack {
   std::int64_t mono_ns = 0;

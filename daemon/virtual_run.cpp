@@ -9,6 +9,7 @@
 #include <cstdlib>
 
 #include "daemon/hardware.hpp"
+#include "daemon/truth_compare.hpp"
 #include "drivers/camera.hpp"
 #include "sim/inprocess.hpp"
 #include "sim/rig_sim.hpp"
@@ -29,11 +30,6 @@ Eigen::Vector2d ray_error(const Eigen::Vector3d& origin, const Eigen::Vector3d& 
   const Eigen::Vector3d p = n.cross(u);
   const Eigen::Vector3d d = measured.normalized();
   return {d.dot(p), d.dot(n)};
-}
-
-bool in_central_quarter(const Eigen::Vector2d& px, int width, int height) {
-  return std::abs(px.x() - 0.5 * width) <= 0.25 * width &&
-         std::abs(px.y() - 0.5 * height) <= 0.25 * height;
 }
 
 double cpu_seconds() {
@@ -284,7 +280,7 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       sample.in_central_quarter =
           truth->in_front && in_central_quarter(truth->centre_px, slave_spec.width, slave_spec.height);
       sample.pointing_error_px =
-          (truth->centre_px - Eigen::Vector2d(0.5 * slave_spec.width, 0.5 * slave_spec.height)).norm();
+          (truth->centre_px - picture_centre_px(slave_spec.width, slave_spec.height)).norm();
       sample.master_centroid_err_px = master_centroid_err.x();
       sample.master_centroid_err_y_px = master_centroid_err.y();
       if (summary.acquired_s < 0 && sample.in_central_quarter) summary.acquired_s = t_s;

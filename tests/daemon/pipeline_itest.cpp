@@ -29,12 +29,14 @@ TEST(PipelineVirtual, DefaultScenarioAcquiresKeepsAndRanges) {
   VirtualRunOptions options;
   options.scenario_path = std::string(PTZ_SOURCE_DIR) + "/sim/scenarios/default.toml";
   options.duration_s = 60.0;  // the whole scenario: the car crosses 120 deg, 200-400 m
-  std::vector<double> rel, abs_rel;
+  std::vector<double> rel, abs_rel, stopped_error_px;
   const VirtualRunSummary s = run_virtual_pipeline(options, [&](const VirtualSample& v) {
     if (v.has_range && v.truth_matched) {
       rel.push_back((v.range_m - v.true_range_m) / v.true_range_m);
       abs_rel.push_back(std::abs(rel.back()));
     }
+    // The car stands still from 40 s: settled by 45 s.
+    if (v.truth_matched && v.time_s >= 45.0) stopped_error_px.push_back(v.pointing_error_px);
   });
   auto median = [](std::vector<double> v) {
     if (v.empty()) return 0.0;
@@ -64,6 +66,14 @@ TEST(PipelineVirtual, DefaultScenarioAcquiresKeepsAndRanges) {
   EXPECT_GE(static_cast<double>(s.range_within_2sigma) / s.range_samples, 0.90);
   EXPECT_LE(std::abs(median_rel), 0.03);
   EXPECT_LE(median_abs_rel, 0.04);
+  // The stopped car at the centre of the slave's picture, not at its principal point: the lens's
+  // principal point drifts with zoom, (+5.5, -3.5) px from the centre at zoom 0.5 (6.5 px when
+  // the closed loop centred the boresight).
+  ASSERT_GT(stopped_error_px.size(), 100u);
+  const double stopped_p50 = median(stopped_error_px);
+  std::printf("pipeline virtual: stopped car %.1f px from the picture centre (p50 of %zu)\n",
+              stopped_p50, stopped_error_px.size());
+  EXPECT_LE(stopped_p50, 2.0);
 }
 
 // The default scenario with other seeds (other trees, buildings and noise), in which the real-time
