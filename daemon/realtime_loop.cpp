@@ -350,9 +350,10 @@ struct RealtimeDaemon::Impl {
         open.track_id = selected->id;
         open.exposure_ns = frame.exposure_mid_ns;
         open.unix_ns = unix_now_ns() - (now_ns() - frame.exposure_mid_ns);
-        // Without a range: the track predicted to the exposure (the car moves ~85 mrad/s).
+        // Without a range: the track predicted to the exposure (the car moves ~85 mrad/s), from
+        // the time its filter is at (a coasting track's is later than when it was last seen).
         open.direction = selected->filter.position_at(
-            static_cast<double>(frame.exposure_mid_ns - selected->last_seen_ns) * 1e-9);
+            static_cast<double>(frame.exposure_mid_ns - selected->filter_time_ns) * 1e-9);
         open.report = pipeline->report_snapshot();
         open.quality = std::clamp(open.report.confidence, 0.0, 1.0);
         open_has_range = false;

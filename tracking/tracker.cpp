@@ -67,10 +67,14 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
 
   for (Track& t : tracks_) {
     t.filter.predict(dt, options_.accel_psd_rad2_s3);
+    t.filter_time_ns = time_ns;
     t.hit_history <<= 1;
     t.detection_index = -1;
   }
-  for (Track& t : lost_) t.filter.predict(dt, options_.accel_psd_rad2_s3);
+  for (Track& t : lost_) {
+    t.filter.predict(dt, options_.accel_psd_rad2_s3);
+    t.filter_time_ns = time_ns;
+  }
   auto sigma_of = [&](const Detection& d) {
     return std::max(d.centroid_sigma_rad, options_.measurement_sigma_floor_rad);
   };
@@ -241,7 +245,7 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     t.id = next_id_++;
     t.filter = AngularKalman(dets[j].az_el, sigma_of(dets[j]),
                              options_.initial_velocity_sigma_rad_s);
-    t.first_seen_ns = t.last_seen_ns = time_ns;
+    t.first_seen_ns = t.last_seen_ns = t.filter_time_ns = time_ns;
     t.hits = 1;
     t.hit_history = 1u;
     t.detection_index = j;

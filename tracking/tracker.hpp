@@ -74,6 +74,9 @@ struct Track {
   AngularKalman filter;
   int64_t first_seen_ns = 0;
   int64_t last_seen_ns = 0;
+  // The time `filter` is predicted to: the tracker's latest frame, later than last_seen_ns while
+  // the track coasts. Extrapolate from this, never from last_seen_ns.
+  int64_t filter_time_ns = 0;
   int64_t confirmed_at_ns = 0;
   int hits = 0;
   int consecutive_misses = 0;

@@ -52,6 +52,28 @@ TEST(Tracker, ConfirmsAfterHitsAndDropsClutter) {
   EXPECT_EQ(tracker.tracks().front().id, 1u);
 }
 
+// A coasting track's filter is predicted to every frame: filter_time_ns is the latest frame's time,
+// and extrapolating from it (not from last_seen_ns, which counts the coast twice) lands on the
+// constant-velocity target. 10 missed frames at 0.1 rad/s: 40 mrad off from last_seen_ns.
+TEST(Tracker, ACoastingTracksFilterIsAtTheLatestFrame) {
+  constexpr double kRateRadS = 0.1;
+  Tracker tracker(TrackerOptions{});
+  int64_t t = 0;
+  for (int k = 0; k < 20; ++k, t += kFrameNs) {
+    tracker.update(t, {detection_at(kRateRadS * 1e-9 * static_cast<double>(t), 0.0, t)}, nullptr);
+  }
+  const int64_t seen_ns = t - kFrameNs;
+  for (int k = 0; k < 10; ++k, t += kFrameNs) tracker.update(t, {}, nullptr);
+  ASSERT_EQ(tracker.tracks().size(), 1u);
+  const Track& coasting = tracker.tracks().front();
+  EXPECT_EQ(coasting.last_seen_ns, seen_ns);
+  EXPECT_EQ(coasting.filter_time_ns, t - kFrameNs);
+  const int64_t exposure_ns = t;  // a slave frame after the last master frame
+  const double truth = kRateRadS * 1e-9 * static_cast<double>(exposure_ns);
+  const double dt_s = 1e-9 * static_cast<double>(exposure_ns - coasting.filter_time_ns);
+  EXPECT_NEAR(coasting.filter.position_at(dt_s).azimuth_rad, truth, 2e-3);
+}
+
 TEST(Tracker, TargetLeavingTheImageKeepsItsTrackForTheConfiguredTime) {
   TrackerOptions o;
   o.keep_alive_out_of_view_s = 1.0;
