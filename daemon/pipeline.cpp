@@ -42,6 +42,9 @@ void PipelineOptions::check() const {
     throw std::invalid_argument("pipeline.slave_locate_sigma_px: must be > 0");
   }
   if (!(encoder_sigma_rad >= 0.0)) throw std::invalid_argument("pipeline.encoder_sigma: must be >= 0");
+  if (feedback_max_master_misses < 0) {
+    throw std::invalid_argument("pipeline.feedback_max_master_misses: must be >= 0");
+  }
   cross_view.check();
   if (!(master_match_sigma_px > 0.0) || !(master_centroid_sigma_px > 0.0)) {
     throw std::invalid_argument("pipeline.master_match_sigma_px / master_centroid_sigma_px: must be > 0");
@@ -415,7 +418,7 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
   }
   report_.time_ns = exposure_ns;
   report_.slave_pixel = location.pixel;
-  if (needed.ok()) {
+  if (needed.ok() && track.consecutive_misses <= options_.feedback_max_master_misses) {
     report_.offset_pan_rad = core::angle_diff(needed.joints.pan_rad, slave_joints->pan_rad);
     report_.offset_tilt_rad = needed.joints.tilt_rad - slave_joints->tilt_rad;
     last_offset_ = {report_.offset_pan_rad, report_.offset_tilt_rad, location.confidence,

@@ -91,6 +91,10 @@ struct PipelineOptions {
   // epipolar line. Off by default: no range then.
   bool range_without_match = false;
   double range_max_age_s = 1.0;            // older ranges are not used for pointing
+  // Closed loop only while the master sees the target: once the track has missed more master
+  // frames in a row than this, the locator's template is stale and the target may be hidden (a
+  // tree, a house corner), and its best match is the occluder; the slave then follows the track.
+  int feedback_max_master_misses = 2;
   RangeGateOptions range_gate;             // a range far from the track's recent ones: no range
   // Zoom loop: the master blob's extent (noisy frame to frame: segmentation, quantisation at the
   // working scale) is smoothed in log with this time constant before the zoom policy sees it.
