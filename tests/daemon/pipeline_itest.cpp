@@ -67,8 +67,8 @@ TEST(PipelineVirtual, DefaultScenarioAcquiresKeepsAndRanges) {
   EXPECT_LE(std::abs(median_rel), 0.03);
   EXPECT_LE(median_abs_rel, 0.04);
   // The stopped car at the centre of the slave's picture, not at its principal point: the lens's
-  // principal point drifts with zoom, (+5.5, -3.5) px from the centre at zoom 0.5 (7.0 px measured when
-  // the closed loop centred the boresight).
+  // principal point drifts with zoom, (+5.5, -3.5) px from the centre at zoom 0.5 (7.0 px measured
+  // when the closed loop centred the boresight).
   ASSERT_GT(stopped_error_px.size(), 100u);
   const double stopped_p50 = median(stopped_error_px);
   std::printf("pipeline virtual: stopped car %.1f px from the picture centre (p50 of %zu)\n",
