@@ -144,7 +144,6 @@ TruthScore TruthIndex::score_run(const std::vector<nlohmann::json>& tracks) cons
       followed = s.target;
     }
     if (acquired_ns < 0 || !s.matched) continue;
-    errors.push_back(s.pointing_error_px);
     if (s.has_range) {
       ++out.range_samples;
       if (std::abs(s.range_m - s.true_range_m) <= 2.0 * s.range_sigma_m) ++out.range_within_2sigma;
@@ -152,16 +151,19 @@ TruthScore TruthIndex::score_run(const std::vector<nlohmann::json>& tracks) cons
   }
   if (acquired_ns >= 0) {
     out.acquired_s = 1e-9 * static_cast<double>(acquired_ns - first_frame_ns_);
-    // Every slave frame after acquisition counts, also those the daemon did not report on.
+    // Every slave frame after acquisition counts, also those the daemon did not report on, with
+    // the target acquired wherever it is (a TRACK that strays from it still counts against it).
     const std::int64_t last_ns = scored.empty() ? acquired_ns : scored.back().mono_ns;
     for (auto it = slave_frames_.lower_bound(acquired_ns); it != slave_frames_.end() && it->first <= last_ns;
          ++it) {
       ++out.slave_frames_after_acquisition;
+      double error_px = std::numeric_limits<double>::infinity();  // behind the slave camera
       for (const auto& t : it->second.targets) {
-        if (t.name == followed && t.in_front && in_central_quarter(t.centre_px, width_, height_)) {
-          ++out.in_central_quarter;
-        }
+        if (t.name != followed || !t.in_front || !t.has_centre) continue;
+        if (in_central_quarter(t.centre_px, width_, height_)) ++out.in_central_quarter;
+        error_px = (t.centre_px - picture_centre_px(width_, height_)).norm();
       }
+      errors.push_back(error_px);
     }
   }
   std::sort(errors.begin(), errors.end());

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 
 #include "daemon/hardware.hpp"
 #include "daemon/truth_compare.hpp"
@@ -108,6 +109,7 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
     }
   }
   std::vector<double> pointing_errors;
+  int followed_index = -1;  // the truth target acquired (sim::TargetTruth::target_index)
   // The sample of the last slave frame stays open until the next slave frame: the pipeline pairs it
   // with the master frame exposed nearest in time, which may be processed after it (until then its
   // range is provisional, from the previous master frame).
@@ -243,12 +245,32 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
     }
     ++summary.slave_frames;
     finish_open();  // the previous slave frame's sample, with its final range (or none)
-    if (!pipeline.on_slave_frame(image, frame.exposure_mid_ns) || !pipeline.selected()) continue;
+    // After acquisition a slave frame without a sample (no selected track, nothing to locate with)
+    // still counts, with the acquired target wherever the slave then points.
+    auto count_unsampled_frame = [&]() {
+      if (followed_index < 0) return;
+      ++summary.slave_frames_after_acquisition;
+      double error_px = std::numeric_limits<double>::infinity();
+      for (const auto& t : slave_cam.last_truth()) {
+        if (t.target_index != followed_index || !t.in_front) continue;
+        summary.in_central_quarter +=
+            in_central_quarter(t.centre_px, slave_spec.width, slave_spec.height);
+        error_px = (t.centre_px - picture_centre_px(slave_spec.width, slave_spec.height)).norm();
+      }
+      pointing_errors.push_back(error_px);
+    };
+    if (!pipeline.on_slave_frame(image, frame.exposure_mid_ns) || !pipeline.selected()) {
+      count_unsampled_frame();
+      continue;
+    }
     const tracking::Track* selected = nullptr;
     for (const auto& track : pipeline.tracks()) {
       if (track.id == *pipeline.selected()) selected = &track;
     }
-    if (selected == nullptr) continue;
+    if (selected == nullptr) {
+      count_unsampled_frame();
+      continue;
+    }
 
     VirtualSample& sample = open.sample;
     sample = VirtualSample{};
@@ -263,9 +285,16 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
         rig.world_from_camera(sim::GimbalRole::kMaster, t_s).translation();
     const Eigen::Vector3d track_dir = core::direction_from_az_el(sample.direction.azimuth_rad,
                                                                  sample.direction.elevation_rad);
+    // Until acquisition the truth target nearest the track's direction; from then on the target
+    // acquired, in every slave frame: a track that strays from it (a coast behind a tree, a jump
+    // to another target) still counts, against the target it should follow.
     const sim::TargetTruth* truth = nullptr;
     double best = kTruthGateRad;
     for (const auto& candidate : slave_cam.last_truth()) {
+      if (followed_index >= 0) {
+        if (candidate.target_index == followed_index) truth = &candidate;
+        continue;
+      }
       const double angle = core::angle_between(candidate.centre_m - master_origin, track_dir);
       if (angle < best) {
         best = angle;
@@ -280,15 +309,20 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       sample.in_central_quarter =
           truth->in_front && in_central_quarter(truth->centre_px, slave_spec.width, slave_spec.height);
       sample.pointing_error_px =
-          (truth->centre_px - picture_centre_px(slave_spec.width, slave_spec.height)).norm();
+          truth->in_front
+              ? (truth->centre_px - picture_centre_px(slave_spec.width, slave_spec.height)).norm()
+              : std::numeric_limits<double>::infinity();  // behind the slave camera
       sample.master_centroid_err_px = master_centroid_err.x();
       sample.master_centroid_err_y_px = master_centroid_err.y();
-      if (summary.acquired_s < 0 && sample.in_central_quarter) summary.acquired_s = t_s;
+      if (summary.acquired_s < 0 && sample.in_central_quarter) {
+        summary.acquired_s = t_s;
+        followed_index = truth->target_index;
+      }
       open.after_acquisition = summary.acquired_s >= 0;
       if (open.after_acquisition) {
         ++summary.slave_frames_after_acquisition;
         summary.in_central_quarter += sample.in_central_quarter ? 1 : 0;
-        if (truth->in_front) pointing_errors.push_back(sample.pointing_error_px);
+        pointing_errors.push_back(sample.pointing_error_px);
       }
     }
     take_range();  // paired at once when the master frame was already there

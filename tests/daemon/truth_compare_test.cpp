@@ -69,5 +69,30 @@ TEST(TruthIndex, TargetsBehindTheSlaveCameraDoNotHideTheFrame) {
   fs::remove(path);
 }
 
+// After acquisition the pointing error is the acquired target's in every slave frame, also where
+// the TRACK has strayed more than the match gate from it (it coasts on behind a tree): those were
+// the frames left out when only matched TRACK lines counted.
+TEST(TruthIndex, PointingErrorsCountTheAcquiredTargetWhereTheTrackStrays) {
+  const fs::path path =
+      fs::temp_directory_path() / ("ptztrack-truth-stray-" + std::to_string(::getpid()) + ".jsonl");
+  {
+    std::ofstream out(path);
+    // The car central in slave frames 0-5, then 560.5 px off the picture centre (1200, 400).
+    for (int i = 0; i < 10; ++i) {
+      out << frame("master", i, true).dump() << "\n" << frame("slave", i, i < 6).dump() << "\n";
+    }
+  }
+  TruthIndex truth(path.string(), 1280, 800);
+  std::vector<json> tracks;
+  for (int i = 0; i < 10; ++i) tracks.push_back(track(i, i < 6 ? 0.0 : 0.030 * 180 / M_PI));
+  EXPECT_FALSE(truth.score(tracks.back())->matched);
+  const TruthScore run = truth.score_run(tracks);
+  EXPECT_EQ(run.slave_frames_after_acquisition, 10);
+  EXPECT_EQ(run.in_central_quarter, 6);
+  EXPECT_NEAR(run.pointing_error_p50_px, std::hypot(0.5, 0.5), 1e-9);  // (640, 400): central
+  EXPECT_NEAR(run.pointing_error_p95_px, std::hypot(1200.0 - 639.5, 400.0 - 399.5), 1e-9);
+  fs::remove(path);
+}
+
 }  // namespace
 }  // namespace ptz::daemon
