@@ -129,6 +129,11 @@ struct UnprojectResult {
   bool ok() const { return status == UnprojectStatus::kOk; }
 };
 
+// Centre of a width x height picture: pixel (0,0) is the centre of the top-left pixel.
+inline Eigen::Vector2d picture_centre_px(int width, int height) {
+  return {0.5 * (width - 1), 0.5 * (height - 1)};
+}
+
 // A calibrated camera: image size, projection and unprojection. Implementations are immutable
 // value types; they are safe to share between threads.
 class CameraModel {

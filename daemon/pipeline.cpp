@@ -362,9 +362,9 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
   const Eigen::Vector3d expected_point =
       master_origin + master_dir * (recent_range ? last_range_m : kFarRangeM);
   const auto expected_px = slave_camera.project(world_from_slave.inverse() * expected_point);
-  const Eigen::Vector2d centre(slave_camera.pinhole().cx, slave_camera.pinhole().cy);
+  const Eigen::Vector2d principal_point(slave_camera.pinhole().cx, slave_camera.pinhole().cy);
   const tracking::SlaveLocation location =
-      locator_.locate(slave_gray, slave_camera, target, expected_px.value_or(centre));
+      locator_.locate(slave_gray, slave_camera, target, expected_px.value_or(principal_point));
 
   // The rest of the heavy part, still outside the lock: closed-loop offset, the slave ray and the
   // view for the cross-view match.
@@ -377,9 +377,9 @@ bool TrackingPipeline::on_slave_frame(const cv::Mat& slave_gray, std::int64_t ex
     // picture at this exposure. The principal point (the boresight) drifts with zoom, up to ~13 px
     // from the picture's centre on the simulator's lens: the target seen at the pixel moved by
     // (principal point - picture centre) lies on the boresight once the target is at the centre.
-    const Eigen::Vector2d picture_centre(0.5 * (slave_gray.cols - 1), 0.5 * (slave_gray.rows - 1));
-    const core::UnprojectResult centring =
-        slave_camera.unproject(location.pixel + (centre - picture_centre));
+    const core::UnprojectResult centring = slave_camera.unproject(
+        location.pixel +
+        (principal_point - core::picture_centre_px(slave_gray.cols, slave_gray.rows)));
     needed = models_.slave_gimbal.point_along(
         world_from_slave.rotation() *
             (centring.ok() ? centring.dir_in_camera : location.dir_in_slave_camera),

@@ -19,6 +19,12 @@ Eigen::Vector3d vec3(const nlohmann::json& j) {
   return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()};
 }
 
+// The target's distance from the slave picture's centre; infinite behind the slave camera.
+double pointing_error_px(const TruthTarget& t, int width, int height) {
+  return t.has_centre ? (t.centre_px - core::picture_centre_px(width, height)).norm()
+                      : std::numeric_limits<double>::infinity();
+}
+
 }  // namespace
 
 TruthIndex::TruthIndex(const std::string& path, int slave_width, int slave_height)
@@ -119,9 +125,7 @@ std::optional<ScoredTrack> TruthIndex::score(const nlohmann::json& track) const 
     s.target = best->name;
     s.true_range_m = (best->position_m - f.master_camera_m).norm();
     s.in_central_quarter = best->in_front && in_central_quarter(best->centre_px, width_, height_);
-    s.pointing_error_px = best->has_centre
-                              ? (best->centre_px - picture_centre_px(width_, height_)).norm()
-                              : std::numeric_limits<double>::infinity();  // behind the slave camera
+    s.pointing_error_px = pointing_error_px(*best, width_, height_);
   }
   return s;
 }
@@ -157,11 +161,13 @@ TruthScore TruthIndex::score_run(const std::vector<nlohmann::json>& tracks) cons
     for (auto it = slave_frames_.lower_bound(acquired_ns); it != slave_frames_.end() && it->first <= last_ns;
          ++it) {
       ++out.slave_frames_after_acquisition;
-      double error_px = std::numeric_limits<double>::infinity();  // behind the slave camera
+      double error_px = std::numeric_limits<double>::infinity();  // not in this frame's truth
       for (const auto& t : it->second.targets) {
-        if (t.name != followed || !t.in_front || !t.has_centre) continue;
-        if (in_central_quarter(t.centre_px, width_, height_)) ++out.in_central_quarter;
-        error_px = (t.centre_px - picture_centre_px(width_, height_)).norm();
+        if (t.name != followed) continue;
+        if (t.in_front && t.has_centre && in_central_quarter(t.centre_px, width_, height_)) {
+          ++out.in_central_quarter;
+        }
+        error_px = pointing_error_px(t, width_, height_);
       }
       errors.push_back(error_px);
     }

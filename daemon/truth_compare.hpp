@@ -5,14 +5,15 @@
 // simulator and the daemon share the host's monotonic clock).
 #pragma once
 
+#include <Eigen/Core>
 #include <cstdint>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
-#include <Eigen/Core>
-#include <nlohmann/json.hpp>
+#include "core/camera.hpp"
 
 namespace ptz::daemon {
 
@@ -31,14 +32,11 @@ struct TruthFrame {
   std::vector<TruthTarget> targets;
 };
 
-// Centre of a width x height picture (pixel (0,0) is the centre of the top-left pixel): where the
-// daemon puts the followed target in the slave image, and what pointing errors are measured from.
-inline Eigen::Vector2d picture_centre_px(int width, int height) {
-  return {0.5 * (width - 1), 0.5 * (height - 1)};
-}
-// Inside the middle half of the picture on both axes (the "central quarter" of its area).
+// Pointing errors are measured from core::picture_centre_px, where the daemon puts the followed
+// target in the slave image. Inside the middle half of the picture on both axes (the "central
+// quarter" of its area):
 inline bool in_central_quarter(const Eigen::Vector2d& px, int width, int height) {
-  const Eigen::Vector2d d = (px - picture_centre_px(width, height)).cwiseAbs();
+  const Eigen::Vector2d d = (px - core::picture_centre_px(width, height)).cwiseAbs();
   return d.x() <= 0.25 * width && d.y() <= 0.25 * height;
 }
 

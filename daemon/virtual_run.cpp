@@ -110,6 +110,16 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
   }
   std::vector<double> pointing_errors;
   int followed_index = -1;  // the truth target acquired (sim::TargetTruth::target_index)
+  // A truth target in the slave's picture: in its central quarter; its distance from the picture
+  // centre (infinite behind the slave camera).
+  auto central = [&](const sim::TargetTruth& t) {
+    return t.in_front && in_central_quarter(t.centre_px, slave_spec.width, slave_spec.height);
+  };
+  auto pointing_error_px = [&](const sim::TargetTruth& t) {
+    return t.in_front
+               ? (t.centre_px - core::picture_centre_px(slave_spec.width, slave_spec.height)).norm()
+               : std::numeric_limits<double>::infinity();
+  };
   // The sample of the last slave frame stays open until the next slave frame: the pipeline pairs it
   // with the master frame exposed nearest in time, which may be processed after it (until then its
   // range is provisional, from the previous master frame).
@@ -252,10 +262,9 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       ++summary.slave_frames_after_acquisition;
       double error_px = std::numeric_limits<double>::infinity();
       for (const auto& t : slave_cam.last_truth()) {
-        if (t.target_index != followed_index || !t.in_front) continue;
-        summary.in_central_quarter +=
-            in_central_quarter(t.centre_px, slave_spec.width, slave_spec.height);
-        error_px = (t.centre_px - picture_centre_px(slave_spec.width, slave_spec.height)).norm();
+        if (t.target_index != followed_index) continue;
+        summary.in_central_quarter += central(t) ? 1 : 0;
+        error_px = pointing_error_px(t);
       }
       pointing_errors.push_back(error_px);
     };
@@ -306,12 +315,8 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       open.truth = *truth;
       sample.truth_matched = true;
       sample.true_range_m = (truth->centre_m - master_origin).norm();
-      sample.in_central_quarter =
-          truth->in_front && in_central_quarter(truth->centre_px, slave_spec.width, slave_spec.height);
-      sample.pointing_error_px =
-          truth->in_front
-              ? (truth->centre_px - picture_centre_px(slave_spec.width, slave_spec.height)).norm()
-              : std::numeric_limits<double>::infinity();  // behind the slave camera
+      sample.in_central_quarter = central(*truth);
+      sample.pointing_error_px = pointing_error_px(*truth);
       sample.master_centroid_err_px = master_centroid_err.x();
       sample.master_centroid_err_y_px = master_centroid_err.y();
       if (summary.acquired_s < 0 && sample.in_central_quarter) {

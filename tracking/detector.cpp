@@ -193,6 +193,7 @@ const std::vector<Detection>& Detector::process(const MasterFrame& frame) {
 void Detector::absorb_ghosts(const std::vector<ComponentStats>& blobs) {
   const cv::Rect image(0, 0, fg_.cols, fg_.rows);
   bool any = false;
+  cv::Rect ghosts;  // the ghosts' boxes together
   for (int& i : accepted_) {
     const ComponentStats& st = blobs[static_cast<size_t>(i)];
     const cv::Rect blob(st.left, st.top, st.width(), st.height());
@@ -208,6 +209,7 @@ void Detector::absorb_ghosts(const std::vector<ComponentStats>& blobs) {
       continue;
     }
     if (!any) ghost_keep_.assign(blobs.size(), 0);
+    ghosts = any ? (ghosts | blob) : blob;
     any = true;
     ghost_keep_[static_cast<size_t>(i)] = 1;
     i = -1;
@@ -217,7 +219,7 @@ void Detector::absorb_ghosts(const std::vector<ComponentStats>& blobs) {
   ghost_mask_.create(fg_.size(), CV_8UC1);
   ghost_mask_.setTo(0);
   components_.paint(ghost_keep_, 255, &ghost_mask_);
-  ego_->absorb(ghost_mask_);
+  ego_->absorb(ghost_mask_, ghosts);
 }
 
 OutlineEdges outline_edges(const cv::Mat& fg, const cv::Mat& frame, const cv::Mat& background,

@@ -309,13 +309,14 @@ bool EgoBackground::background_patch(cv::Rect rect, cv::Mat* out) const {
   return true;
 }
 
-void EgoBackground::absorb(const cv::Mat& mask) {
+void EgoBackground::absorb(const cv::Mat& mask, cv::Rect where) {
   if (!initialised_ || mask.size() != camera_.size() || mask.type() != CV_8UC1) return;
+  where &= cv::Rect(cv::Point(0, 0), mask.size());
   const float inv_gain = static_cast<float>(1.0 / gain_);
   const int cw = canvas_size_.width;
-  for (int y = 0; y < mask.rows; ++y) {
+  for (int y = where.y; y < where.y + where.height; ++y) {
     const uint8_t* m = mask.ptr<uint8_t>(y);
-    for (int x = 0; x < mask.cols; ++x) {
+    for (int x = where.x; x < where.x + where.width; ++x) {
       if (!m[x]) continue;
       // The canvas pixel this image pixel's label came from, and the frame there.
       int u = x, v = y;

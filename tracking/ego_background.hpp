@@ -36,8 +36,9 @@ class EgoBackground final : public BackgroundModel {
   // first frame or for a rect not inside the image.
   bool background_patch(cv::Rect rect, cv::Mat* out) const;
   // Takes the last frame's pixels under `mask` (image size, non-zero: absorb) into the model as
-  // background at once: a ghost, the background a target left, stops being foreground.
-  void absorb(const cv::Mat& mask);
+  // background at once: a ghost, the background a target left, stops being foreground. Only the
+  // pixels of `where` (the mask's non-zero part lies inside it) are visited.
+  void absorb(const cv::Mat& mask, cv::Rect where);
   bool compensates_ego_motion() const override { return options_.ego_motion; }
   void hold(const std::vector<HoldRegion>& regions) override { hold_regions_ = regions; }
   // Canvas rectangles the last apply() held (clipped to the view), for tests and diagnostics.
