@@ -450,13 +450,21 @@ __attribute__((always_inline)) inline void mid2_fast(const Ray& ray_a, const Ray
     r->status = TriangulationStatus::kParallel;
     return;
   }
-  // t x b and t x a: |t x b| / |c|, |t x a| / |c| are the Mid2 depths (law of sines); their dot
-  // products with c are the signed closest-point numerators (cheirality).
-  const double pbx = ty * bz - tz * by, pby = tz * bx - tx * bz, pbz = tx * by - ty * bx;
-  const double pax = ty * az - tz * ay, pay = tz * ax - tx * az, paz = tx * ay - ty * ax;
-  const double s_num = pbx * cx + pby * cy + pbz * cz, u_num = pax * cx + pay * cy + paz * cz;
-  const double m1 = pbx * pbx + pby * pby + pbz * pbz, m0 = pax * pax + pay * pay + paz * paz;
+  // |t x b| / |c|, |t x a| / |c| are the Mid2 depths (law of sines); (t x b).c, (t x a).c are
+  // the signed closest-point numerators (cheirality). For unit a, b by Lagrange's identity:
+  // |t x b|^2 = |t|^2 - (t.b)^2, (t x b).c = t.a - k t.b, (t x a).c = k t.a - t.b (18 multiplies
+  // fewer than the cross products). Where t lies within ~14.5 deg of a ray (near the epipole)
+  // the differences cancel, and the cross products are used instead.
   const double tv0 = tx * ax + ty * ay + tz * az, tv1 = tx * bx + ty * by + tz * bz;
+  double s_num = tv0 - k * tv1, u_num = k * tv0 - tv1;
+  double m1 = tt - tv1 * tv1, m0 = tt - tv0 * tv0;
+  constexpr double kNoCancellation = 1.0 / 16.0;  // sin^2 of the angle between t and a ray
+  if (!((m1 >= kNoCancellation * tt) & (m0 >= kNoCancellation * tt))) [[unlikely]] {
+    const double pbx = ty * bz - tz * by, pby = tz * bx - tx * bz, pbz = tx * by - ty * bx;
+    const double pax = ty * az - tz * ay, pay = tz * ax - tx * az, paz = tx * ay - ty * ax;
+    s_num = pbx * cx + pby * cy + pbz * cz, u_num = pax * cx + pay * cy + paz * cz;
+    m1 = pbx * pbx + pby * pby + pbz * pbz, m0 = pax * pax + pay * pay + paz * paz;
+  }
   const double tc = tx * cx + ty * cy + tz * cz;
   // One divide for 1/|c|^2 and one packed square root and one packed divide for |t x b|,
   // |t x a| and their reciprocal squares start together; everything below that waits for them

@@ -469,6 +469,27 @@ TEST(Triangulation, BatchMatchesSingleCalls) {
   }
 }
 
+// One call's depths and cheirality numerators come from Lagrange's identity unless the baseline
+// lies within ~14.5 deg of a ray, where they come from cross products; the batch always uses
+// cross products. Both sides of that switch, down to 1e-5 rad from the baseline (where the
+// identity alone would cancel to ~1e-6 relative), against the batch to 1e-12.
+TEST(Triangulation, Mid2DepthsAgreeWithCrossProductsOnBothSidesOfTheEpipoleSwitch) {
+  const Eigen::Vector3d oa(3.0, -2.0, 1.0), baseline(2.0, 0.0, 0.0);
+  for (const double angle : {1e-5, 1e-3, 0.05, 0.2, 0.25, 0.26, 0.3, 1.0, 1.5}) {
+    const Eigen::Vector3d target =
+        oa + 200.0 * Eigen::Vector3d(std::cos(angle), std::sin(angle), 0.0);
+    std::vector<Ray> a(8, ray_to(oa, target, 1e-9)), b(8, ray_to(oa + baseline, target, 1e-9));
+    b[0].direction = (b[0].direction + Eigen::Vector3d(0, 0, 1e-7)).normalized();  // a miss
+    for (Ray& r : b) r.direction = b[0].direction;
+    std::vector<Triangulation> out(8);
+    triangulate_batch<double>(a, b, out);
+    const Triangulation one = triangulate(a[0], b[0]);
+    SCOPED_TRACE(testing::Message() << "angle to the baseline " << angle << " rad");
+    ASSERT_TRUE(one.valid()) << to_string(one.status);
+    expect_same_result(out[0], one, 1e-12);
+  }
+}
+
 }  // namespace
 }  // namespace ptz::core
 
