@@ -16,6 +16,9 @@ constexpr double kMinCosElevation = 0.05;  // azimuth spread near the zenith, bo
 // Frames a duplicate coasts before it is dropped (a target merged into clutter for a frame or two
 // keeps its track).
 constexpr int kDuplicateMisses = 3;
+constexpr double kRecentSizeTimeS = 2.0;  // decay time of Track::recent_width_rad / _height_rad
+// Size changes up to this fraction of the recent size are the segmentation's jitter.
+constexpr double kSizeJitter = 0.3;
 void require(bool ok, const char* what) {
   if (!ok) throw std::invalid_argument(what);
 }
@@ -98,7 +101,23 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     Track& t = tracks_[i];
     const int j = assignment.col_of_row[i];
     if (j >= 0) {
-      t.filter.update(dets[j].az_el, sigma_of(dets[j]));
+      // A blob that is smaller than the target has lately been (entering behind an occluder) or
+      // larger than last frame (merged with clutter) has its centroid off the target's centre by
+      // up to half the difference, and frame after frame the same way: measured with the whole
+      // difference (beyond the segmentation's jitter) as extra uncertainty, so that its
+      // centroid's drift does not become the track's rate (with half of it the bias still pulled
+      // at one sigma per frame).
+      // Only for a target with a record of motion (has_travelled): clutter's blobs change size
+      // all the time, and its tracks stay as they were (docs/tracking.md, "Size changes").
+      const double decay = std::exp(-dt / kRecentSizeTimeS);
+      t.recent_width_rad = std::max(t.angular_width_rad, t.recent_width_rad * decay);
+      t.recent_height_rad = std::max(t.angular_height_rad, t.recent_height_rad * decay);
+      const double w = dets[j].angular_width_rad, h = dets[j].angular_height_rad;
+      const double change = std::max({t.recent_width_rad - w, t.recent_height_rad - h,
+                                      w - t.angular_width_rad, h - t.angular_height_rad, 0.0});
+      const double jitter = kSizeJitter * std::max(t.recent_width_rad, t.recent_height_rad);
+      const double size_sigma = t.has_travelled ? std::max(0.0, change - jitter) : 0.0;
+      t.filter.update(dets[j].az_el, std::hypot(sigma_of(dets[j]), size_sigma));
       t.hit_history |= 1u;
       ++t.hits;
       t.consecutive_misses = 0;
@@ -113,8 +132,9 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
         t.hold_since_ns = time_ns;
       }
       t.max_size_rad = std::max(t.max_size_rad, size);
-      t.has_moved = t.has_moved || core::angle_between(dets[j].dir_in_world, t.birth_dir) >
-                                       kMovedSizes * t.max_size_rad;
+      const double from_birth = core::angle_between(dets[j].dir_in_world, t.birth_dir);
+      t.has_moved = t.has_moved || from_birth > kMovedSizes * t.max_size_rad;
+      t.has_travelled = t.has_travelled || from_birth > kTravelledSizes * t.max_size_rad;
     } else {
       ++t.consecutive_misses;
     }
@@ -182,6 +202,7 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
       fresh.hits += old.hits;
       fresh.stitches = old.stitches + 1;
       fresh.has_moved = fresh.has_moved || old.has_moved;
+      fresh.has_travelled = fresh.has_travelled || old.has_travelled;
       if (best >= 0) {
         absorbed[best] = 1;
       } else {

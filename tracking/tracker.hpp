@@ -84,6 +84,9 @@ struct Track {
   bool in_view = true;           // predicted inside the master image at the last frame
   int detection_index = -1;      // index into this frame's detections, -1 when missed
   double angular_width_rad = 0.0, angular_height_rad = 0.0;  // of the last detection
+  // The detection box's extent over the last seconds (a maximum that decays with
+  // kRecentSizeTimeS): what a blob shrinking behind an occluder is measured against.
+  double recent_width_rad = 0.0, recent_height_rad = 0.0;
   // Where the track has stayed within its own size since hold_since_ns (see stationary_hold_s).
   Eigen::Vector3d hold_anchor_dir = Eigen::Vector3d::Zero();
   int64_t hold_since_ns = 0;
@@ -93,6 +96,10 @@ struct Track {
   Eigen::Vector3d birth_dir = Eigen::Vector3d::Zero();
   double max_size_rad = 0.0;
   bool has_moved = false;
+  // Whether it has gone kTravelledSizes of its largest size from where it was born: a target
+  // with a record of motion (a swaying bush or a flickering shadow edge earns has_moved at
+  // times, rarely this). Carried through stitches.
+  bool has_travelled = false;
   int stitches = 0;              // occlusions this id was carried through (see stitching above)
   bool confirmed() const { return status == TrackStatus::kConfirmed; }
   double angular_area_sr() const { return angular_width_rad * angular_height_rad; }
@@ -127,6 +134,7 @@ class Tracker {
   void hold_regions(std::vector<HoldRegion>* out) const;
   static constexpr double kHoldLeadS = 0.1;
   static constexpr double kMovedSizes = 2.0;
+  static constexpr double kTravelledSizes = 8.0;
   static constexpr double kHoldMinConfirmedS = 1.0;
 
  private:

@@ -74,6 +74,36 @@ TEST(Tracker, ACoastingTracksFilterIsAtTheLatestFrame) {
   EXPECT_NEAR(coasting.filter.position_at(dt_s).azimuth_rad, truth, 2e-3);
 }
 
+// A target with a record of motion drives behind an occluder: its blob shrinks from the front
+// (the visible part ends at the occluder's edge), so the centroid slows to half the rate. The
+// shrinking blob is measured with its loss of size as extra uncertainty, and the track leaves
+// with 0.72 of its true rate (with the centroid taken at face value: 0.48).
+TEST(Tracker, ATargetShrinkingBehindAnOccluderKeepsItsRate) {
+  constexpr double kRateRadS = 0.05, kWidthRad = 0.02, kHeightRad = 0.008;
+  Tracker tracker(TrackerOptions{});
+  auto box = [&](double x0, double x1, int64_t t) {
+    Detection d = detection_at(0.5 * (x0 + x1), 0.0, t);
+    d.angular_width_rad = x1 - x0;
+    d.angular_height_rad = kHeightRad;
+    return d;
+  };
+  int64_t t = 0;
+  auto centre = [&](int64_t at) { return kRateRadS * 1e-9 * static_cast<double>(at); };
+  for (; centre(t) < 10.0 * kWidthRad; t += kFrameNs) {  // travels 10 of its sizes
+    tracker.update(t, {box(centre(t) - kWidthRad / 2, centre(t) + kWidthRad / 2, t)}, nullptr);
+  }
+  ASSERT_EQ(tracker.tracks().size(), 1u);
+  ASSERT_TRUE(tracker.tracks().front().has_travelled);
+  const double occluder_edge = centre(t) + kWidthRad / 2;
+  for (; occluder_edge - (centre(t) - kWidthRad / 2) > 0.1 * kWidthRad; t += kFrameNs) {
+    tracker.update(t, {box(centre(t) - kWidthRad / 2, occluder_edge, t)}, nullptr);
+  }
+  ASSERT_EQ(tracker.tracks().size(), 1u);
+  const Track& track = tracker.tracks().front();
+  EXPECT_GT(track.filter.velocity_rad_s().x(), 0.65 * kRateRadS);
+  EXPECT_LT(track.filter.velocity_rad_s().x(), 1.05 * kRateRadS);
+}
+
 TEST(Tracker, TargetLeavingTheImageKeepsItsTrackForTheConfiguredTime) {
   TrackerOptions o;
   o.keep_alive_out_of_view_s = 1.0;
