@@ -101,14 +101,10 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
     Track& t = tracks_[i];
     const int j = assignment.col_of_row[i];
     if (j >= 0) {
-      // A blob that is smaller than the target has lately been (entering behind an occluder) or
-      // larger than last frame (merged with clutter) has its centroid off the target's centre by
-      // up to half the difference, and frame after frame the same way: measured with the whole
-      // difference (beyond the segmentation's jitter) as extra uncertainty, so that its
-      // centroid's drift does not become the track's rate (with half of it the bias still pulled
-      // at one sigma per frame).
-      // Only for a target with a record of motion (has_travelled): clutter's blobs change size
-      // all the time, and its tracks stay as they were (docs/tracking.md, "Size changes").
+      // A blob smaller than the target lately was (behind an occluder) or larger than last frame
+      // (merged with clutter) has a biased centroid: its size change beyond the jitter is added
+      // to the sigma, so the drift does not become the rate. Only for targets with a record of
+      // motion: clutter's tracks stay as they were (docs/tracking.md, "Size changes").
       const double decay = std::exp(-dt / kRecentSizeTimeS);
       t.recent_width_rad = std::max(t.angular_width_rad, t.recent_width_rad * decay);
       t.recent_height_rad = std::max(t.angular_height_rad, t.recent_height_rad * decay);

@@ -85,7 +85,8 @@ struct Track {
   int detection_index = -1;      // index into this frame's detections, -1 when missed
   double angular_width_rad = 0.0, angular_height_rad = 0.0;  // of the last detection
   // The detection box's extent over the last seconds (a maximum that decays with
-  // kRecentSizeTimeS): what a blob shrinking behind an occluder is measured against.
+  // kRecentSizeTimeS at each hit, held while the track coasts): what a blob shrinking behind an
+  // occluder, or emerging from behind it, is measured against.
   double recent_width_rad = 0.0, recent_height_rad = 0.0;
   // Where the track has stayed within its own size since hold_since_ns (see stationary_hold_s).
   Eigen::Vector3d hold_anchor_dir = Eigen::Vector3d::Zero();
