@@ -19,12 +19,6 @@ Eigen::Vector3d vec3(const nlohmann::json& j) {
   return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()};
 }
 
-// The target's distance from the slave picture's centre; infinite behind the slave camera.
-double pointing_error_px(const TruthTarget& t, int width, int height) {
-  return t.has_centre ? (t.centre_px - core::picture_centre_px(width, height)).norm()
-                      : std::numeric_limits<double>::infinity();
-}
-
 }  // namespace
 
 TruthIndex::TruthIndex(const std::string& path, int slave_width, int slave_height)
@@ -125,7 +119,7 @@ std::optional<ScoredTrack> TruthIndex::score(const nlohmann::json& track) const 
     s.target = best->name;
     s.true_range_m = (best->position_m - f.master_camera_m).norm();
     s.in_central_quarter = best->in_front && in_central_quarter(best->centre_px, width_, height_);
-    s.pointing_error_px = pointing_error_px(*best, width_, height_);
+    s.pointing_error_px = pointing_error_px(best->centre_px, best->has_centre, width_, height_);
   }
   return s;
 }
@@ -167,7 +161,7 @@ TruthScore TruthIndex::score_run(const std::vector<nlohmann::json>& tracks) cons
         if (t.in_front && t.has_centre && in_central_quarter(t.centre_px, width_, height_)) {
           ++out.in_central_quarter;
         }
-        error_px = pointing_error_px(t, width_, height_);
+        error_px = pointing_error_px(t.centre_px, t.has_centre, width_, height_);
       }
       errors.push_back(error_px);
     }

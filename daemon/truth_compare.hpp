@@ -7,6 +7,7 @@
 
 #include <Eigen/Core>
 #include <cstdint>
+#include <limits>
 #include <map>
 #include <nlohmann/json.hpp>
 #include <optional>
@@ -38,6 +39,13 @@ struct TruthFrame {
 inline bool in_central_quarter(const Eigen::Vector2d& px, int width, int height) {
   const Eigen::Vector2d d = (px - core::picture_centre_px(width, height)).cwiseAbs();
   return d.x() <= 0.25 * width && d.y() <= 0.25 * height;
+}
+// A target's distance from the picture's centre when it is `seen` at centre_px; infinite when not
+// (behind the slave camera). Both scorers (this one and virtual_run) count a frame by it.
+inline double pointing_error_px(const Eigen::Vector2d& centre_px, bool seen, int width,
+                                int height) {
+  return seen ? (centre_px - core::picture_centre_px(width, height)).norm()
+              : std::numeric_limits<double>::infinity();
 }
 
 // One TRACK line scored against the truth of its slave frame.

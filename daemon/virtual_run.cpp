@@ -115,10 +115,8 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
   auto central = [&](const sim::TargetTruth& t) {
     return t.in_front && in_central_quarter(t.centre_px, slave_spec.width, slave_spec.height);
   };
-  auto pointing_error_px = [&](const sim::TargetTruth& t) {
-    return t.in_front
-               ? (t.centre_px - core::picture_centre_px(slave_spec.width, slave_spec.height)).norm()
-               : std::numeric_limits<double>::infinity();
+  auto error_px_of = [&](const sim::TargetTruth& t) {
+    return pointing_error_px(t.centre_px, t.in_front, slave_spec.width, slave_spec.height);
   };
   // The sample of the last slave frame stays open until the next slave frame: the pipeline pairs it
   // with the master frame exposed nearest in time, which may be processed after it (until then its
@@ -264,7 +262,7 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       for (const auto& t : slave_cam.last_truth()) {
         if (t.target_index != followed_index) continue;
         summary.in_central_quarter += central(t) ? 1 : 0;
-        error_px = pointing_error_px(t);
+        error_px = error_px_of(t);
       }
       pointing_errors.push_back(error_px);
     };
@@ -316,7 +314,7 @@ VirtualRunSummary run_virtual_pipeline(const VirtualRunOptions& options,
       sample.truth_matched = true;
       sample.true_range_m = (truth->centre_m - master_origin).norm();
       sample.in_central_quarter = central(*truth);
-      sample.pointing_error_px = pointing_error_px(*truth);
+      sample.pointing_error_px = error_px_of(*truth);
       sample.master_centroid_err_px = master_centroid_err.x();
       sample.master_centroid_err_y_px = master_centroid_err.y();
       if (summary.acquired_s < 0 && sample.in_central_quarter) {

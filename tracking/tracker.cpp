@@ -108,11 +108,14 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
       const double decay = std::exp(-dt / kRecentSizeTimeS);
       t.recent_width_rad = std::max(t.angular_width_rad, t.recent_width_rad * decay);
       t.recent_height_rad = std::max(t.angular_height_rad, t.recent_height_rad * decay);
-      const double w = dets[j].angular_width_rad, h = dets[j].angular_height_rad;
-      const double change = std::max({t.recent_width_rad - w, t.recent_height_rad - h,
-                                      w - t.angular_width_rad, h - t.angular_height_rad, 0.0});
-      const double jitter = kSizeJitter * std::max(t.recent_width_rad, t.recent_height_rad);
-      const double size_sigma = t.has_travelled ? std::max(0.0, change - jitter) : 0.0;
+      double size_sigma = 0.0;
+      if (t.has_travelled) {
+        const double w = dets[j].angular_width_rad, h = dets[j].angular_height_rad;
+        const double change = std::max({t.recent_width_rad - w, t.recent_height_rad - h,
+                                        w - t.angular_width_rad, h - t.angular_height_rad});
+        const double jitter = kSizeJitter * std::max(t.recent_width_rad, t.recent_height_rad);
+        size_sigma = std::max(0.0, change - jitter);
+      }
       t.filter.update(dets[j].az_el, std::hypot(sigma_of(dets[j]), size_sigma));
       t.hit_history |= 1u;
       ++t.hits;
