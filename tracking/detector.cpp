@@ -47,6 +47,8 @@ void DetectorOptions::check() const {
           "detector.ghost_edge_ratio must be in [0, 1]");
   require(ghost_min_edge_dn >= 0.0 && std::isfinite(ghost_min_edge_dn),
           "detector.ghost_min_edge_dn must be finite and >= 0");
+  require(ghost_outline_fraction > 0.0 && ghost_outline_fraction <= 1.0,
+          "detector.ghost_outline_fraction must be in (0, 1]");
   ours.check();
   opencv.check();
 }
@@ -203,11 +205,12 @@ void Detector::absorb_ghosts(const std::vector<ComponentStats>& blobs) {
     // The blob's box with the neighbours its outline's gradients read.
     const cv::Rect box = cv::Rect(blob.x - 1, blob.y - 1, blob.width + 2, blob.height + 2) & image;
     if (!ego_->background_patch(box, &ghost_patch_)) break;
-    const OutlineEdges e = outline_edges(fg_(box), gray_(box), ghost_patch_, blob - box.tl());
-    if (e.pixels == 0 || e.background < options_.ghost_min_edge_dn * e.pixels ||
-        e.frame >= options_.ghost_edge_ratio * e.background) {
-      continue;
-    }
+    const OutlineEdges e = outline_edges(fg_(box), gray_(box), ghost_patch_, blob - box.tl(),
+                                         options_.ghost_edge_ratio, options_.ghost_min_edge_dn);
+    if (e.pixels == 0 || e.background < options_.ghost_min_edge_dn * e.pixels) continue;
+    const bool faded_outline = e.frame < options_.ghost_edge_ratio * e.background;
+    const bool mostly_faded = e.ghost_pixels >= options_.ghost_outline_fraction * e.pixels;
+    if (!faded_outline && !mostly_faded) continue;
     if (!any) ghost_keep_.assign(blobs.size(), 0);
     ghosts = any ? (ghosts | blob) : blob;
     any = true;
@@ -223,7 +226,7 @@ void Detector::absorb_ghosts(const std::vector<ComponentStats>& blobs) {
 }
 
 OutlineEdges outline_edges(const cv::Mat& fg, const cv::Mat& frame, const cv::Mat& background,
-                           cv::Rect box) {
+                           cv::Rect box, double edge_ratio, double min_edge_dn) {
   OutlineEdges e;
   box &= cv::Rect(1, 1, fg.cols - 2, fg.rows - 2);  // every pixel has its four neighbours
   for (int y = box.y; y < box.y + box.height; ++y) {
@@ -238,13 +241,14 @@ OutlineEdges outline_edges(const cv::Mat& fg, const cv::Mat& frame, const cv::Ma
     const uint8_t* bd = background.ptr<uint8_t>(y + 1);
     for (int x = box.x; x < box.x + box.width; ++x) {
       if (!m[x] || (m[x - 1] && m[x + 1] && mu[x] && md[x])) continue;
-      e.frame += std::abs(f[x + 1] - f[x - 1]) + std::abs(fd[x] - fu[x]);
-      e.background += std::abs(b[x + 1] - b[x - 1]) + std::abs(bd[x] - bu[x]);
+      const double fe = 0.5 * (std::abs(f[x + 1] - f[x - 1]) + std::abs(fd[x] - fu[x]));
+      const double be = 0.5 * (std::abs(b[x + 1] - b[x - 1]) + std::abs(bd[x] - bu[x]));
+      e.frame += fe;
+      e.background += be;
       ++e.pixels;
+      if (be >= min_edge_dn && fe < edge_ratio * be) ++e.ghost_pixels;
     }
   }
-  e.frame *= 0.5;
-  e.background *= 0.5;
   return e;
 }
 

@@ -43,9 +43,13 @@ struct DetectorOptions {
   // outside the held regions whose outline has less than ghost_edge_ratio of the edge strength in
   // this frame that it has in the background model, at least ghost_min_edge_dn there on average
   // (the model still holds the target's outline), is taken into the background at once
-  // (EgoBackground::absorb) and not reported. Our model only (method kOurs). 0: off.
+  // (EgoBackground::absorb) and not reported. So is one on at least ghost_outline_fraction of
+  // whose outline pixels the same holds pixel by pixel: the ghost a target has just left touches
+  // the target, whose edge raises the frame's sum on that side only. Our model only (method
+  // kOurs). 0: off.
   double ghost_edge_ratio = 0.25;
   double ghost_min_edge_dn = 6.0;
+  double ghost_outline_fraction = 0.6;
   // Profile: thread CPU time per stage of every frame (Detector::stage_cpu(); about ten clock
   // reads per frame). Off in service.
   bool measure_stage_cpu = false;
@@ -74,14 +78,17 @@ struct Detection {
 class EgoBackground;
 
 // Edge strength along a blob's inner boundary (its pixels with a 4-neighbour outside it): the
-// sums of |central-difference gradient| of `frame` and of `background` there. `fg` is the mask
-// (non-zero: blob), all three the same size; only the pixels of `box` are visited.
+// sums of |central-difference gradient| of `frame` and of `background` there, and the number of
+// those pixels whose background edge is at least `min_edge_dn` and their frame edge below
+// `edge_ratio` of it. `fg` is the mask (non-zero: blob), all three the same size; only the pixels
+// of `box` are visited.
 struct OutlineEdges {
   double frame = 0.0, background = 0.0;  // DN summed over the outline
   int pixels = 0;
+  int ghost_pixels = 0;  // outline pixels that look like a ghost's
 };
 OutlineEdges outline_edges(const cv::Mat& fg, const cv::Mat& frame, const cv::Mat& background,
-                           cv::Rect box);
+                           cv::Rect box, double edge_ratio, double min_edge_dn);
 
 class Detector {
  public:

@@ -19,7 +19,6 @@ constexpr double kGainStepMin = 0.5, kGainStepMax = 2.0;  // of the gain from on
 constexpr double kGainMin = 0.125, kGainMax = 8.0;
 constexpr double kGainTrimSigma = 3.0;
 constexpr uint8_t kMaxAge = 255;
-constexpr uint16_t kOutsideCoord = 0xFFFF;  // canvas coordinate image: outside the canvas
 }  // namespace
 
 EgoBackground::EgoBackground(const WorkingCamera& camera, const EgoBackgroundOptions& options)
@@ -63,17 +62,6 @@ EgoBackground::EgoBackground(const WorkingCamera& camera, const EgoBackgroundOpt
     var_spare_ = cv::Mat::zeros(canvas_size_, CV_32FC1);
     age_spare_ = cv::Mat::zeros(canvas_size_, CV_8UC1);
     label_index_ = cv::Mat::zeros(img, CV_32SC1);
-    // Canvas coordinates as images (for fixed_label_index).
-    canvas_u_.create(canvas_size_, CV_16UC1);
-    canvas_v_.create(canvas_size_, CV_16UC1);
-    for (int y = 0; y < canvas_size_.height; ++y) {
-      uint16_t* u = canvas_u_.ptr<uint16_t>(y);
-      uint16_t* v = canvas_v_.ptr<uint16_t>(y);
-      for (int x = 0; x < canvas_size_.width; ++x) {
-        u[x] = static_cast<uint16_t>(x);
-        v[x] = static_cast<uint16_t>(y);
-      }
-    }
     roi_valid_storage_ = cv::Mat::zeros(canvas_size_, CV_8UC1);
     warped_storage_ = cv::Mat::zeros(canvas_size_, CV_8UC1);
   }
@@ -230,27 +218,6 @@ void EgoBackground::update_label_index() {
   }
 }
 
-void EgoBackground::fixed_label_index() {
-  // The canvas pixel that cv::remap(INTER_NEAREST) picks through the fixed-point map, found by
-  // remapping the canvas coordinates themselves: the labels of a still master go back to the
-  // image exactly as they did by that remap (which does not pick the same pixels as rounding the
-  // float map; see docs/tracking.md, "Cost per frame").
-  cv::convertMaps(image_to_canvas_, cv::noArray(), fixed_b1_, fixed_b2_, CV_16SC2);
-  cv::remap(canvas_u_, picked_u_, fixed_b1_, fixed_b2_, cv::INTER_NEAREST, cv::BORDER_CONSTANT,
-            kOutsideCoord);
-  cv::remap(canvas_v_, picked_v_, fixed_b1_, fixed_b2_, cv::INTER_NEAREST, cv::BORDER_CONSTANT,
-            kOutsideCoord);
-  const int cw = canvas_size_.width;
-  for (int y = 0; y < label_index_.rows; ++y) {
-    const uint16_t* u = picked_u_.ptr<uint16_t>(y);
-    const uint16_t* v = picked_v_.ptr<uint16_t>(y);
-    int* out = label_index_.ptr<int>(y);
-    for (int x = 0; x < label_index_.cols; ++x) {
-      out[x] = u[x] == kOutsideCoord || v[x] == kOutsideCoord ? -1 : v[x] * cw + u[x];
-    }
-  }
-}
-
 bool EgoBackground::footprint_inside_canvas() const {
   return roi_.x >= 0 && roi_.y >= 0 && roi_.x + roi_.width <= canvas_size_.width &&
          roi_.y + roi_.height <= canvas_size_.height;
@@ -364,7 +331,6 @@ void EgoBackground::apply(const cv::Mat& gray, const Eigen::Matrix3d& world_from
       // The master holds still: a fixed-point map makes the warp cheaper from now on.
       cv::convertMaps(canvas_to_image_, cv::noArray(), fixed_a1_, fixed_a2_, CV_16SC2);
       fixed_maps_valid_ = true;
-      fixed_label_index();
     }
     stage_cpu_.maps_rebuilt = !maps_reused_;
     laps.lap(&stage_cpu_.maps_ns);

@@ -64,8 +64,7 @@ class EgoBackground final : public BackgroundModel {
   void update_maps(const Eigen::Matrix3d& keyframe_from_camera);
   bool footprint_inside_canvas() const;
   double estimate_gain(const cv::Mat& warped) const;
-  void update_label_index();  // from image_to_canvas_, rounded (moving master)
-  void fixed_label_index();   // as the fixed-point nearest remap picks (still master)
+  void update_label_index();  // from image_to_canvas_, rounded
 
   WorkingCamera camera_;
   EgoBackgroundOptions options_;
@@ -92,11 +91,12 @@ class EgoBackground final : public BackgroundModel {
   cv::Mat roi_valid_;             // CV_8UC1, roi size: the canvas pixel is inside the image
   cv::Mat fixed_a1_, fixed_a2_;   // fixed-point canvas -> image map for a still master
   // CV_32SC1, working image size: element index into canvas_labels_ of each image pixel's nearest
-  // canvas pixel, -1 outside the canvas. The labels go back to the image by this gather (a
-  // nearest-neighbour remap without the per-pixel coordinate work).
+  // canvas pixel (the float map rounded), -1 outside the canvas, for a moving and a still master
+  // alike. The labels go back to the image by this gather (a nearest-neighbour remap without the
+  // per-pixel coordinate work). Not OpenCV's nearest remap through the fixed-point map: in 4.6 it
+  // rounds the wrong way on both axes (opencv/opencv#24106), which moved a still master's blobs
+  // by 0.5-1 working pixel.
   cv::Mat label_index_;
-  cv::Mat fixed_b1_, fixed_b2_;  // fixed-point image -> canvas map (still master)
-  cv::Mat canvas_u_, canvas_v_, picked_u_, picked_v_;  // CV_16UC1 coordinates, fixed_label_index
   bool fixed_maps_valid_ = false;
   bool maps_reused_ = false;
   cv::Mat warped_;  // CV_8UC1, roi size

@@ -17,12 +17,14 @@ constexpr double kMinClassSeparation = 1.0;  // |mean_t - mean_b| in units of th
 constexpr double kMinDiffContrast = 1.5;     // core / ring mean background difference
 constexpr double kBackgroundDiffFraction = 0.25;  // of the core-ring difference: 'differs'
 constexpr double kSigmaFloorDn = 1.0;
-// Accepted silhouette area relative to the scaled master mask.
-constexpr double kMinAreaRatio = 0.4, kMaxAreaRatio = 2.5;
+// Accepted silhouette area relative to the scaled master mask. The mask, in whole working pixels,
+// overstates a small target: an 18x13 px target cut by the border had 0.35 of its area.
+constexpr double kMinAreaRatio = 0.3, kMaxAreaRatio = 2.5;
 constexpr int kSilhouetteIterations = 5;
-// A detection box this close to the master image border is taken as cut by it (the blob loses a
-// working pixel or two at the border to the clean-up).
-constexpr double kBorderTolerancePx = 6.0;
+// A detection box this close to the master image border is taken as cut by it: a blob touching
+// the border has its box edge at -0.5 px. (6 px while the still master's masks came back a
+// working pixel off: a whole target 6 px from the border was then taken as cut.)
+constexpr double kBorderTolerancePx = 1.0;
 enum : int { kLeft = 1, kRight = 2, kTop = 4, kBottom = 8 };
 constexpr double kSilhouetteConvergedPx = 0.05;
 

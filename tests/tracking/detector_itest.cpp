@@ -165,8 +165,16 @@ TEST(DetectorOnSequence, TargetLeavingTheImageKeepsItsTrackForTheConfiguredTime)
     const sim::SequenceFrame f = seq.frame(i);
     const MasterView view{&seq.camera(), f.world_from_camera};
     tracker.update(f.time_ns, det.process(master_frame(f)), &view);
+    // The target's track: the first confirmed one on it. The model starts with the target in
+    // view, and the ghost it leaves behind can be confirmed first (docs/tracking.md).
+    const sim::TruthTarget& target = f.targets.front();
     for (const Track& tr : tracker.tracks()) {
-      if (tr.confirmed() && id == 0) id = tr.id;
+      if (!tr.confirmed() || id != 0 || !target.visible) continue;
+      const auto px =
+          seq.camera().project(f.world_from_camera.transpose() *
+                               core::direction_from_az_el(tr.filter.position().azimuth_rad,
+                                                          tr.filter.position().elevation_rad));
+      if (px && (*px - target.centre_px).norm() <= 0.5 * target.box_px.width + 3.0) id = tr.id;
     }
     if (id == 0) continue;
     const Track* tr = tracker.find(id);

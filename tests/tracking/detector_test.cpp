@@ -4,6 +4,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cstdio>
 #include <limits>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -27,7 +29,7 @@ core::BrownConradyCamera make_camera() {
 // A still textured scene with sensor noise, and on it from frame `appear` on a dark rectangle of
 // full-resolution pixels [x, x + w) x [y, y + h) (on even coordinates: whole working pixels).
 // Returns the number of detections in the last frame whose centroid lies on the rectangle, give or
-// take one working pixel (the labels come back from the stabilised canvas).
+// take one working pixel.
 // With `held`, a hold region 12 px each side of the rectangle's centre is given from `appear` on,
 // as the tracker gives it for a tracked target.
 // `also` is painted too (not counted, not the hold's centre); `more_held` are held as well.
@@ -127,6 +129,18 @@ TEST(DetectorCleanUp, TheOpeningDoesNotShiftABlob) {
   }
 }
 
+// The same through the stabilised canvas (ego_motion, the default): a still master's labels come
+// back from the canvas pixel nearest each image pixel. OpenCV 4.6's nearest remap through a
+// fixed-point map, which they came back by before, put this blob one working pixel up and left
+// (centroid 307.5, 207.5).
+TEST(DetectorCleanUp, AStillMastersBlobComesBackFromTheCanvasWhereItIs) {
+  const cv::Rect square(300, 200, 20, 20);
+  Eigen::Vector2d centroid = Eigen::Vector2d::Zero();
+  ASSERT_EQ(detections_on_rectangle(DetectorOptions{}, square, &centroid), 1);
+  EXPECT_NEAR(centroid.x(), 309.5, 0.01);
+  EXPECT_NEAR(centroid.y(), 209.5, 0.01);
+}
+
 // A hold region whose pixel box cannot be formed in int (a NaN size from a degenerate track; a
 // centre millions of pixels out, which the ego-motion canvas gives a direction near 90 deg off its
 // axis) is skipped: the held target is kept as with its own region alone, and one not held is not.
@@ -201,6 +215,59 @@ TEST(DetectorGhosts, TheGhostATargetLeavesIsAbsorbedAndTheTargetKept) {
   EXPECT_EQ(without.at_end, 1);
 }
 
+// A target in view when the model starts, then driving off slowly (1 px a frame): the ghost it
+// leaves grows behind it and touches it for many frames, and the target's edge next to it raises
+// the frame's edge sum over the ghost's whole outline. Pixel by pixel most of that outline has
+// faded. Returns the frames from `kStartMoving` on with a detection on the start position.
+int frames_with_trailing_ghost(const DetectorOptions& options, int* target_frames) {
+  const core::BrownConradyCamera cam = make_camera();
+  Detector detector(cam, {kWidth, kHeight}, PixelFormat::kMono8, options);
+  cv::Mat noise_scene(kHeight, kWidth, CV_8UC1), scene;
+  cv::RNG rng(11);
+  rng.fill(noise_scene, cv::RNG::UNIFORM, 60, 200);
+  cv::GaussianBlur(noise_scene, scene, {0, 0}, 4.0);
+  constexpr int kStartMoving = 30, kFrames = 70;
+  const cv::Point at(200, 150);
+  cv::Mat frame, noise(kHeight, kWidth, CV_16SC1);
+  int ghost_frames = 0;
+  *target_frames = 0;
+  for (int k = 0; k < kFrames; ++k) {
+    rng.fill(noise, cv::RNG::NORMAL, 0, 1.5);
+    scene.convertTo(frame, CV_16SC1);
+    frame += noise;
+    frame.convertTo(frame, CV_8UC1);
+    const int x = at.x + std::max(0, k - kStartMoving);
+    frame(cv::Rect(x, at.y, 20, 12)).setTo(20);
+    const auto& dets = detector.process(
+        {frame, PixelFormat::kMono8, k * 33'000'000LL, Eigen::Matrix3d::Identity()});
+    if (k < kStartMoving) continue;
+    bool ghost = false, target = false;
+    for (const Detection& d : dets) {
+      const Eigen::Vector2d c = d.centroid_px;
+      if (c.x() < at.x + 12 && std::abs(c.y() - (at.y + 6)) < 8) ghost = true;
+      if (std::abs(c.x() - (x + 10)) < 4 && std::abs(c.y() - (at.y + 6)) < 4) target = true;
+    }
+    ghost_frames += ghost ? 1 : 0;
+    *target_frames += target ? 1 : 0;
+  }
+  return ghost_frames;
+}
+
+TEST(DetectorGhosts, AGhostTrailingItsTargetIsAbsorbed) {
+  int target_with = 0, target_without = 0;
+  const int with = frames_with_trailing_ghost(DetectorOptions{}, &target_with);
+  DetectorOptions sum_only;
+  sum_only.ghost_outline_fraction = 1.0;
+  const int without = frames_with_trailing_ghost(sum_only, &target_without);
+  std::printf("trailing ghost: %d frames (sum only: %d); target %d / %d frames\n", with, without,
+              target_with, target_without);
+  // Measured (seeded): 4 and 10 frames with the ghost; the target found in 27 and 16 frames (the
+  // ghost merged with it in the others).
+  EXPECT_LE(with, 5);
+  EXPECT_GE(without, 9);
+  EXPECT_GE(target_with, target_without + 5);
+}
+
 // The outline's edge strength: a dark square on a flat frame has its edges in the frame; over a
 // flat background, none there.
 TEST(DetectorGhosts, OutlineEdgesAreReadOnTheBlobsInnerBoundary) {
@@ -209,12 +276,12 @@ TEST(DetectorGhosts, OutlineEdgesAreReadOnTheBlobsInnerBoundary) {
   fg(square).setTo(255);
   frame(square).setTo(40);
   const cv::Mat background(20, 20, CV_8UC1, cv::Scalar(100));
-  const OutlineEdges e = outline_edges(fg, frame, background, square);
+  const OutlineEdges e = outline_edges(fg, frame, background, square, 0.25, 6.0);
   EXPECT_EQ(e.pixels, 20);  // the 6 x 6 square's ring
   // Side pixels see the step in one direction (60 / 2 = 30 DN), corners in both (60 DN).
   EXPECT_NEAR(e.frame, 16 * 30.0 + 4 * 60.0, 1e-9);
   EXPECT_EQ(e.background, 0.0);
-  const OutlineEdges swapped = outline_edges(fg, background, frame, square);
+  const OutlineEdges swapped = outline_edges(fg, background, frame, square, 0.25, 6.0);
   EXPECT_EQ(swapped.frame, 0.0);
   EXPECT_NEAR(swapped.background, e.frame, 1e-9);
 }
