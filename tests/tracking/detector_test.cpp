@@ -169,21 +169,35 @@ struct GhostRun {
   int at_start = 0, at_end = 0;  // last frame: detections on the ghost, on the target
   int absorbed = 0;              // Detector::ghosts_absorbed()
 };
+// A smooth random ground (seeded), each frame with fresh sensor noise (1.5 DN).
+class SmoothScene {
+ public:
+  SmoothScene() : rng_(11), noise_(kHeight, kWidth, CV_16SC1) {
+    cv::Mat random(kHeight, kWidth, CV_8UC1);
+    rng_.fill(random, cv::RNG::UNIFORM, 60, 200);
+    cv::GaussianBlur(random, scene_, {0, 0}, 4.0);
+  }
+  const cv::Mat& next_frame() {
+    rng_.fill(noise_, cv::RNG::NORMAL, 0, 1.5);
+    scene_.convertTo(frame_, CV_16SC1);
+    frame_ += noise_;
+    frame_.convertTo(frame_, CV_8UC1);
+    return frame_;
+  }
+
+ private:
+  cv::RNG rng_;
+  cv::Mat scene_, noise_, frame_;
+};
+
 GhostRun run_ghost(const DetectorOptions& options, cv::Point at, cv::Point to) {
   const core::BrownConradyCamera cam = make_camera();
   Detector detector(cam, {kWidth, kHeight}, PixelFormat::kMono8, options);
-  cv::Mat noise_scene(kHeight, kWidth, CV_8UC1), scene;
-  cv::RNG rng(11);
-  rng.fill(noise_scene, cv::RNG::UNIFORM, 60, 200);
-  cv::GaussianBlur(noise_scene, scene, {0, 0}, 4.0);
+  SmoothScene scene;
   constexpr int kLeave = 40, kFrames = 55;
-  cv::Mat frame, noise(kHeight, kWidth, CV_16SC1);
   GhostRun run;
   for (int k = 0; k < kFrames; ++k) {
-    rng.fill(noise, cv::RNG::NORMAL, 0, 1.5);
-    scene.convertTo(frame, CV_16SC1);
-    frame += noise;
-    frame.convertTo(frame, CV_8UC1);
+    cv::Mat frame = scene.next_frame();
     frame(cv::Rect(k < kLeave ? at : to, cv::Size(20, 12))).setTo(20);
     const auto& dets = detector.process(
         {frame, PixelFormat::kMono8, k * 33'000'000LL, Eigen::Matrix3d::Identity()});
@@ -222,20 +236,13 @@ TEST(DetectorGhosts, TheGhostATargetLeavesIsAbsorbedAndTheTargetKept) {
 int frames_with_trailing_ghost(const DetectorOptions& options, int* target_frames) {
   const core::BrownConradyCamera cam = make_camera();
   Detector detector(cam, {kWidth, kHeight}, PixelFormat::kMono8, options);
-  cv::Mat noise_scene(kHeight, kWidth, CV_8UC1), scene;
-  cv::RNG rng(11);
-  rng.fill(noise_scene, cv::RNG::UNIFORM, 60, 200);
-  cv::GaussianBlur(noise_scene, scene, {0, 0}, 4.0);
+  SmoothScene scene;
   constexpr int kStartMoving = 30, kFrames = 70;
   const cv::Point at(200, 150);
-  cv::Mat frame, noise(kHeight, kWidth, CV_16SC1);
   int ghost_frames = 0;
   *target_frames = 0;
   for (int k = 0; k < kFrames; ++k) {
-    rng.fill(noise, cv::RNG::NORMAL, 0, 1.5);
-    scene.convertTo(frame, CV_16SC1);
-    frame += noise;
-    frame.convertTo(frame, CV_8UC1);
+    cv::Mat frame = scene.next_frame();
     const int x = at.x + std::max(0, k - kStartMoving);
     frame(cv::Rect(x, at.y, 20, 12)).setTo(20);
     const auto& dets = detector.process(
