@@ -46,7 +46,7 @@ struct DetectorOptions {
   // (EgoBackground::absorb) and not reported. So is one on at least ghost_outline_fraction of
   // whose outline pixels the same holds pixel by pixel: the ghost a target has just left touches
   // the target, whose edge raises the frame's sum on that side only. Our model only (method
-  // kOurs). 0: off.
+  // kOurs). ghost_edge_ratio 0 turns both tests off.
   double ghost_edge_ratio = 0.25;
   double ghost_min_edge_dn = 6.0;
   double ghost_outline_fraction = 0.6;

@@ -177,7 +177,8 @@ class SmoothScene {
     rng_.fill(random, cv::RNG::UNIFORM, 60, 200);
     cv::GaussianBlur(random, scene_, {0, 0}, 4.0);
   }
-  const cv::Mat& next_frame() {
+  // The next frame; the caller may paint on it until the following call.
+  cv::Mat next_frame() {
     rng_.fill(noise_, cv::RNG::NORMAL, 0, 1.5);
     scene_.convertTo(frame_, CV_16SC1);
     frame_ += noise_;
@@ -288,9 +289,11 @@ TEST(DetectorGhosts, OutlineEdgesAreReadOnTheBlobsInnerBoundary) {
   // Side pixels see the step in one direction (60 / 2 = 30 DN), corners in both (60 DN).
   EXPECT_NEAR(e.frame, 16 * 30.0 + 4 * 60.0, 1e-9);
   EXPECT_EQ(e.background, 0.0);
+  EXPECT_EQ(e.ghost_pixels, 0);  // no edge in the background: nothing has faded
   const OutlineEdges swapped = outline_edges(fg, background, frame, square, 0.25, 6.0);
   EXPECT_EQ(swapped.frame, 0.0);
   EXPECT_NEAR(swapped.background, e.frame, 1e-9);
+  EXPECT_EQ(swapped.ghost_pixels, 20);  // every outline pixel's edge has faded from the frame
 }
 
 TEST(DetectorCleanUp, RejectsAnOpeningOutOfRange) {
