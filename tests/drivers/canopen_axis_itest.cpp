@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <functional>
 #include <numbers>
 #include <thread>
@@ -78,6 +79,23 @@ struct Rig {
       return std::abs(s.position_rad - rad) < 2e-4 && std::abs(s.velocity_rad_s) < 1e-3;
     });
   }
+  // What a failed wait leaves to read: the drive as the axis and the simulated drive see it,
+  // and how close the master's heartbeat came to the drive's 50 ms deadline.
+  std::string describe() {
+    const auto s = state();
+    const auto [lost, last_emcy] = host->with_slave(0, [](sim::canopen::Cia402Slave& d) {
+      return std::make_pair(d.events().heartbeat_lost_at.has_value(), d.events().last_emcy);
+    });
+    char text[256];
+    std::snprintf(text, sizeof text,
+                  "position %.6f rad, velocity %.6f rad/s, drive %s, error 0x%04X %s; the drive "
+                  "lost the master heartbeat: %s, last EMCY 0x%04X; longest heartbeat gap %.1f ms",
+                  s.position_rad, s.velocity_rad_s, to_string(s.drive_state),
+                  static_cast<unsigned>(s.error_code), s.error_text.c_str(), lost ? "yes" : "no",
+                  static_cast<unsigned>(last_emcy),
+                  1e-6 * static_cast<double>(bus->counters().heartbeat_gap_max_ns.load()));
+    return text;
+  }
   double slave_true_position() {
     return host->with_slave(0, [](sim::canopen::Cia402Slave& s) { return s.dynamics().true_position_rad(); });
   }
@@ -98,14 +116,14 @@ TEST(CanopenAxisItest, BootHomeSlewTrackPark) {
   // Home: method 19 drives to the switch (true 0) and sets the encoder there.
   ASSERT_TRUE(rig.axis->home().is_ok());
   EXPECT_EQ(rig.state().drive_state, DriveState::kHoming);
-  ASSERT_TRUE(rig.wait([&] { return rig.axis->homed(); }, 10.0));
+  ASSERT_TRUE(rig.wait([&] { return rig.axis->homed(); }, 10.0)) << rig.describe();
   EXPECT_NEAR(rig.slave_true_position(), 0.0, 1e-4);
   EXPECT_NEAR(rig.state().position_rad, 0.0, 1e-4);
 
   // Slew (profile position).
   ASSERT_TRUE(rig.axis->set_mode(AxisMode::kProfilePosition).is_ok());
   ASSERT_TRUE(rig.axis->write_position(1.0).is_ok());
-  ASSERT_TRUE(rig.settle_at(1.0));
+  ASSERT_TRUE(rig.settle_at(1.0)) << rig.describe();
   EXPECT_NEAR(rig.slave_true_position(), 1.0, 1e-4);
   EXPECT_EQ(rig.axis->write_position(2.5).status, CycleStatus::kError);  // soft limit
 
@@ -142,7 +160,7 @@ TEST(CanopenAxisItest, BootHomeSlewTrackPark) {
   // Park.
   ASSERT_TRUE(rig.axis->set_mode(AxisMode::kProfilePosition).is_ok());
   ASSERT_TRUE(rig.axis->write_position(0.0).is_ok());
-  ASSERT_TRUE(rig.settle_at(0.0));
+  ASSERT_TRUE(rig.settle_at(0.0)) << rig.describe();
   rig.axis->deactivate();
   EXPECT_EQ(rig.state().drive_state, DriveState::kDisabled);
   EXPECT_EQ(rig.bus->counters().sdo_failures.load(), 0u);
@@ -208,7 +226,7 @@ TEST(CanopenAxisItest, EmcyIsDecodedAndFaultResetRecovers) {
   EXPECT_EQ(s.drive_state, DriveState::kEnabled);
   EXPECT_EQ(s.error_code, 0u);  // EMCY 0x0000 (error reset) received
   ASSERT_TRUE(rig.axis->write_position(0.3).is_ok());
-  EXPECT_TRUE(rig.settle_at(0.3));
+  EXPECT_TRUE(rig.settle_at(0.3)) << rig.describe();
 
   // Reset and enable at once, the moment the fault shows (the daemon's recovery): activate()
   // returns only once the drive is enabled, though the controller saw it enabled a SYNC ago.
