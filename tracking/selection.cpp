@@ -66,21 +66,26 @@ double TargetSelector::score(const Track& t) const {
 }
 
 std::optional<uint64_t> TargetSelector::update(const std::vector<Track>& tracks) {
+  // Evidence of motion, ranked: travelled (8 of its sizes from its birth) over moved (2 sizes)
+  // over none. A swaying bush or a flickering shadow edge is confirmed like a target and earns
+  // "moved" at times, rarely "travelled".
+  const auto motion_rank = [](const Track& t) { return t.has_travelled ? 2 : t.has_moved ? 1 : 0; };
   const Track* current = nullptr;
-  const Track* best = nullptr;        // by the rule, among every confirmed track
-  const Track* best_moved = nullptr;  // among those that have moved (Track::has_moved)
+  const Track* best = nullptr;  // by the rule, among the confirmed tracks of the highest rank
   const Track* op = nullptr;
   for (const Track& t : tracks) {
     if (!t.confirmed()) continue;
     if (operator_id_ && t.id == *operator_id_) op = &t;
     if (selected_ && t.id == *selected_) current = &t;
-    if (best == nullptr || score(t) > score(*best)) best = &t;
-    if (t.has_moved && (best_moved == nullptr || score(t) > score(*best_moved))) best_moved = &t;
+    if (best == nullptr || motion_rank(t) > motion_rank(*best) ||
+        (motion_rank(t) == motion_rank(*best) && score(t) > score(*best))) {
+      best = &t;
+    }
   }
-  // A target that has moved beats one that never has (a swaying bush, a flickering shadow):
-  // among the moved ones by the rule, and at once when the selection has not moved.
-  if (best_moved != nullptr) best = best_moved;
-  if (current != nullptr && !current->has_moved && best_moved != nullptr) current = nullptr;
+  // A selection with less evidence of motion than the best gives way at once.
+  if (current != nullptr && best != nullptr && motion_rank(*current) < motion_rank(*best)) {
+    current = nullptr;
+  }
   if (op != nullptr) {
     selected_ = op->id;
     challenger_.reset();

@@ -34,8 +34,9 @@ class TargetSelector {
 
   // The operator's choice wins while that track lives; nullopt returns to the rule.
   void set_operator_choice(std::optional<uint64_t> id) { operator_id_ = id; }
-  // Picks among confirmed tracks, those that have moved (Track::has_moved) first; returns the
-  // selected id (nullopt when none is confirmed).
+  // Picks among confirmed tracks, those with the most evidence of motion first (travelled, then
+  // moved: Track::has_travelled, has_moved); returns the selected id (nullopt when none is
+  // confirmed).
   std::optional<uint64_t> update(const std::vector<Track>& tracks);
   std::optional<uint64_t> selected() const { return selected_; }
 

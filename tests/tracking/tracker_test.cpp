@@ -515,6 +515,34 @@ TEST(TargetSelector, AMovedTargetBeatsOneThatNeverMoved) {
   EXPECT_EQ(sel.update(tracks), 2u);
 }
 
+// A bush that sways or a shadow edge that flickers earns "moved" at times, a car "travelled"
+// (8 of its sizes from its birth): the travelled one wins at once, whatever the rule; among
+// travelled ones the rule and its stickiness hold again; the operator's choice beats both.
+TEST(TargetSelector, ATravelledTargetBeatsOneThatOnlyMoved) {
+  for (const SelectionRule rule : {SelectionRule::kFirstConfirmed, SelectionRule::kLargest}) {
+    SelectionOptions o;
+    o.rule = rule;
+    TargetSelector sel(o);
+    std::vector<Track> tracks = two_tracks(5.0, 1.0);  // 1: first confirmed and larger
+    tracks[0].has_moved = tracks[1].has_moved = true;
+    EXPECT_EQ(sel.update(tracks), 1u) << to_string(rule);
+    tracks[1].has_travelled = true;
+    EXPECT_EQ(sel.update(tracks), 2u) << to_string(rule) << ": the travelled one, at once";
+    tracks[0].has_travelled = true;
+    std::vector<uint64_t> picked;
+    for (int i = 0; i < 10; ++i) picked.push_back(*sel.update(tracks));
+    EXPECT_EQ(picked[3], 2u) << to_string(rule);
+    EXPECT_EQ(picked[9], rule == SelectionRule::kFirstConfirmed ? 2u : 1u) << to_string(rule);
+  }
+  TargetSelector sel(SelectionOptions{});
+  std::vector<Track> tracks = two_tracks(1.0, 1.0);
+  tracks[1].has_moved = tracks[1].has_travelled = true;
+  sel.set_operator_choice(1);
+  EXPECT_EQ(sel.update(tracks), 1u);
+  sel.set_operator_choice(std::nullopt);
+  EXPECT_EQ(sel.update(tracks), 2u) << "without the operator, the travelled one at once";
+}
+
 TEST(CheckRegion, ReportsWhenTheTargetLeavesTheRegion) {
   const core::BrownConradyCamera cam = make_camera();
   Track t;
