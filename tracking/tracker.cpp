@@ -221,6 +221,9 @@ const std::vector<Track>& Tracker::update(int64_t time_ns, const std::vector<Det
       for (size_t k = 0; k < tracks_.size() && !duplicate[i]; ++k) {
         const Track& seen = tracks_[k];
         if (k == i || absorbed[k] || !seen.confirmed() || seen.detection_index < 0) continue;
+        // A target with a record of motion whose blob has merged with clutter is not the
+        // duplicate of the clutter's track: it coasts on, to take its own blob back.
+        if (t.has_travelled && !seen.has_travelled) continue;
         const core::AzEl q = seen.filter.position();
         const double dx = core::wrap_pi(p.azimuth_rad - q.azimuth_rad) *
                           std::max(std::cos(q.elevation_rad), kMinCosElevation);

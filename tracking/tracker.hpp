@@ -56,7 +56,8 @@ struct TrackerOptions {
   // of a confirmed track seen this frame is a duplicate of that target (two tracks on one faint,
   // fragmenting target, which took turns at its one blob): deleted then, into the lost tracks'
   // memory (a target hidden behind another comes back under its id), instead of coasting as a
-  // false track for keep_alive_in_view_s.
+  // false track for keep_alive_in_view_s. Not a track that has travelled (Track::has_travelled)
+  // inside the box of one that has not: that is a target whose blob merged with clutter's.
   bool drop_coasting_duplicates = true;
   // Holding (hold_regions()): a confirmed track's surroundings are kept out of the background
   // model's learning once it has moved, so that a target that stops stays foreground and

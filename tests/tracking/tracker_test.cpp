@@ -4,6 +4,7 @@
 #include <gtest/gtest.h>
 
 #include <limits>
+#include <optional>
 
 #include "core/camera.hpp"
 #include "core/gimbal.hpp"
@@ -317,6 +318,44 @@ TEST(Tracker, ADuplicateTrackCoastingInsideAnotherTargetsBoxIsDropped) {
   TrackerOptions keep;
   keep.drop_coasting_duplicates = false;
   EXPECT_EQ(confirmed_tracks_after_a_fragment(keep), 2);
+}
+
+// A car that has travelled passes a bush whose swaying made it a confirmed track: for a few
+// frames the detector gives one blob at the bush, inside the bush track's box, and the car's
+// track coasts. It is not the bush track's duplicate (it has a record of motion, the bush none):
+// it coasts on, is never reported deleted and takes the car's blob again on the far side.
+TEST(Tracker, ATravelledTargetMergedIntoClutterIsNotDroppedAsItsDuplicate) {
+  Tracker tracker(TrackerOptions{});
+  const double rate = 0.085, bush_az = 0.2;  // rad/s; the car reaches the bush at ~2.35 s
+  const double bush_size = 0.04, car_size = 0.01;
+  std::optional<uint64_t> car_id;
+  bool car_deleted = false;
+  int merged_frames = 0;
+  for (int k = 0; k < 75; ++k) {
+    const int64_t t = k * kFrameNs;
+    const double car_az = rate * static_cast<double>(t) * 1e-9;
+    std::vector<Detection> dets;
+    if (std::abs(car_az - bush_az) < 0.5 * bush_size) {
+      dets.push_back(detection_at(bush_az, 0.0, t, bush_size + car_size));  // merged
+      ++merged_frames;
+    } else {
+      dets.push_back(detection_at(car_az, 0.0, t, car_size));
+      dets.push_back(detection_at(bush_az, 0.0, t, bush_size));
+    }
+    tracker.update(t, dets, nullptr);
+    for (const Track& tr : tracker.tracks()) {
+      if (!car_id && tr.confirmed() && tr.has_travelled) car_id = tr.id;
+    }
+    for (const uint64_t id : tracker.deleted_last_update()) car_deleted |= car_id && id == *car_id;
+  }
+  ASSERT_TRUE(car_id.has_value());
+  EXPECT_GE(merged_frames, 5);
+  EXPECT_FALSE(car_deleted) << "the car's track was dropped as the bush track's duplicate";
+  const Track* car = tracker.find(*car_id);
+  ASSERT_NE(car, nullptr);
+  EXPECT_EQ(car->consecutive_misses, 0);
+  EXPECT_NEAR(car->filter.position().azimuth_rad, rate * 74 * 0.04, 0.005);
+  EXPECT_EQ(car->stitches, 0);
 }
 
 TEST(Tracker, ANewTargetFarFromTheCoastingPredictionIsNotStitched) {
