@@ -526,26 +526,33 @@ TEST(TargetSelector, OperatorChoiceWinsAndFirstConfirmedIsSticky) {
   EXPECT_EQ(sel.update({}), std::nullopt);
 }
 
-// A swaying bush confirmed first must not keep the selection from a car: a track that has moved
-// beats one that never has, at once, and among moved tracks the rule (and its stickiness) holds.
-TEST(TargetSelector, AMovedTargetBeatsOneThatNeverMoved) {
+// Two confirmed tracks at one tier of evidence of motion (`base`), track 1 confirmed first and
+// larger: lifted a tier (`raise`), track 2 wins at once, whatever the rule; with track 1 lifted
+// too, the rule decides again (first_confirmed keeps 2; largest goes back to the larger 1 after
+// its hysteresis frames, 5).
+void expect_a_higher_tier_wins_at_once(void (*base)(Track&), void (*raise)(Track&)) {
   for (const SelectionRule rule : {SelectionRule::kFirstConfirmed, SelectionRule::kLargest}) {
     SelectionOptions o;
     o.rule = rule;
     TargetSelector sel(o);
-    std::vector<Track> tracks = two_tracks(5.0, 1.0);  // 1: first confirmed and larger
+    std::vector<Track> tracks = two_tracks(5.0, 1.0);
+    base(tracks[0]);
+    base(tracks[1]);
     EXPECT_EQ(sel.update(tracks), 1u) << to_string(rule);
-    tracks[1].has_moved = true;
-    EXPECT_EQ(sel.update(tracks), 2u) << to_string(rule) << ": the moved one, at once";
-    // Both moved: the rule again. First-confirmed keeps 2; largest goes back to the larger 1
-    // after its hysteresis frames (5).
-    tracks[0].has_moved = true;
+    raise(tracks[1]);
+    EXPECT_EQ(sel.update(tracks), 2u) << to_string(rule) << ": the raised one, at once";
+    raise(tracks[0]);
     std::vector<uint64_t> picked;
     for (int i = 0; i < 10; ++i) picked.push_back(*sel.update(tracks));
-    const uint64_t later = rule == SelectionRule::kFirstConfirmed ? 2u : 1u;
     EXPECT_EQ(picked[3], 2u) << to_string(rule);
-    EXPECT_EQ(picked[9], later) << to_string(rule);
+    EXPECT_EQ(picked[9], rule == SelectionRule::kFirstConfirmed ? 2u : 1u) << to_string(rule);
   }
+}
+
+// A swaying bush confirmed first must not keep the selection from a car: a track that has moved
+// beats one that never has.
+TEST(TargetSelector, AMovedTargetBeatsOneThatNeverMoved) {
+  expect_a_higher_tier_wins_at_once([](Track&) {}, [](Track& t) { t.has_moved = true; });
   // With none moved, the rule alone decides.
   TargetSelector sel(SelectionOptions{});
   std::vector<Track> tracks = two_tracks(1.0, 5.0);
@@ -555,24 +562,10 @@ TEST(TargetSelector, AMovedTargetBeatsOneThatNeverMoved) {
 }
 
 // A bush that sways or a shadow edge that flickers earns "moved" at times, a car "travelled"
-// (8 of its sizes from its birth): the travelled one wins at once, whatever the rule; among
-// travelled ones the rule and its stickiness hold again; the operator's choice beats both.
+// (8 of its sizes from its birth): the travelled one wins; the operator's choice beats both.
 TEST(TargetSelector, ATravelledTargetBeatsOneThatOnlyMoved) {
-  for (const SelectionRule rule : {SelectionRule::kFirstConfirmed, SelectionRule::kLargest}) {
-    SelectionOptions o;
-    o.rule = rule;
-    TargetSelector sel(o);
-    std::vector<Track> tracks = two_tracks(5.0, 1.0);  // 1: first confirmed and larger
-    tracks[0].has_moved = tracks[1].has_moved = true;
-    EXPECT_EQ(sel.update(tracks), 1u) << to_string(rule);
-    tracks[1].has_travelled = true;
-    EXPECT_EQ(sel.update(tracks), 2u) << to_string(rule) << ": the travelled one, at once";
-    tracks[0].has_travelled = true;
-    std::vector<uint64_t> picked;
-    for (int i = 0; i < 10; ++i) picked.push_back(*sel.update(tracks));
-    EXPECT_EQ(picked[3], 2u) << to_string(rule);
-    EXPECT_EQ(picked[9], rule == SelectionRule::kFirstConfirmed ? 2u : 1u) << to_string(rule);
-  }
+  expect_a_higher_tier_wins_at_once([](Track& t) { t.has_moved = true; },
+                                    [](Track& t) { t.has_travelled = true; });
   TargetSelector sel(SelectionOptions{});
   std::vector<Track> tracks = two_tracks(1.0, 1.0);
   tracks[1].has_moved = tracks[1].has_travelled = true;
