@@ -88,11 +88,11 @@ struct Rig {
     });
     char text[256];
     std::snprintf(text, sizeof text,
-                  "position %.6f rad, velocity %.6f rad/s, drive %s, error 0x%04X %s; the drive "
+                  "position %.6f rad, velocity %.6f rad/s, drive %s, error 0x%04X%s%s; the drive "
                   "lost the master heartbeat: %s, last EMCY 0x%04X; longest heartbeat gap %.1f ms",
                   s.position_rad, s.velocity_rad_s, to_string(s.drive_state),
-                  static_cast<unsigned>(s.error_code), s.error_text.c_str(), lost ? "yes" : "no",
-                  static_cast<unsigned>(last_emcy),
+                  static_cast<unsigned>(s.error_code), s.error_text.empty() ? "" : " ",
+                  s.error_text.c_str(), lost ? "yes" : "no", static_cast<unsigned>(last_emcy),
                   1e-6 * static_cast<double>(bus->counters().heartbeat_gap_max_ns.load()));
     return text;
   }
