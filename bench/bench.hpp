@@ -3,6 +3,8 @@
 // speed-against-error points that `./ptz bench` plots.
 #pragma once
 
+#include <sched.h>
+
 #include <algorithm>
 #include <chrono>
 #include <functional>
@@ -67,6 +69,38 @@ double median_ns_per_call(size_t n, int repeats, Fn&& fn) {
                        static_cast<double>(n));
   }
   return median(per_pass);
+}
+
+// Keeps the calling thread on the CPU it runs on while alive, so that a suite's timings of ours
+// and of its baseline come from one core (this machine's two cores time the same code 1.45x
+// apart: docs/geometry.md). Threads started meanwhile inherit it: for single-threaded suites.
+// cpu() is -1 when the kernel refused; the affinity is restored at destruction.
+class PinToCurrentCpu {
+ public:
+  PinToCurrentCpu() {
+    if (sched_getaffinity(0, sizeof(saved_), &saved_) != 0) return;
+    const int cpu = sched_getcpu();
+    if (cpu < 0) return;
+    cpu_set_t one;
+    CPU_ZERO(&one);
+    CPU_SET(cpu, &one);
+    if (sched_setaffinity(0, sizeof(one), &one) == 0) cpu_ = cpu;
+  }
+  ~PinToCurrentCpu() {
+    if (cpu_ >= 0) sched_setaffinity(0, sizeof(saved_), &saved_);
+  }
+  PinToCurrentCpu(const PinToCurrentCpu&) = delete;
+  PinToCurrentCpu& operator=(const PinToCurrentCpu&) = delete;
+  int cpu() const { return cpu_; }
+
+ private:
+  cpu_set_t saved_{};
+  int cpu_ = -1;
+};
+
+// JSON for a suite's summary: the pinned CPU, or null.
+inline nlohmann::json pinned_cpu_json(const PinToCurrentCpu& pin) {
+  return pin.cpu() >= 0 ? nlohmann::json(pin.cpu()) : nlohmann::json(nullptr);
 }
 
 // Keeps a value alive so the optimiser cannot drop the computation that made it.

@@ -5,7 +5,6 @@
 // perpendicular bisector, 2 deg above the horizon; both gimbals point at it (GimbalKinematics::
 // point_at) and each measured ray gets Gaussian angular noise sigma per camera axis. OpenCV gets
 // the same rays as normalised image coordinates with P = [R_cw | -R_cw c] per camera.
-#include <sched.h>
 #include <time.h>
 
 #include <chrono>
@@ -171,32 +170,6 @@ nlohmann::json method_json(const std::string& name, double ns, double ns_no_cov,
   (void)c;
   return j;
 }
-
-// Keeps the calling thread on the CPU it runs on for the suite's life, so that ours and OpenCV's
-// timings of a case come from one core (this machine's two cores time the same code 1.45x
-// apart: docs/geometry.md). cpu() is -1 when the kernel refused.
-class PinToCurrentCpu {
- public:
-  PinToCurrentCpu() {
-    if (sched_getaffinity(0, sizeof(saved_), &saved_) != 0) return;
-    const int cpu = sched_getcpu();
-    if (cpu < 0) return;
-    cpu_set_t one;
-    CPU_ZERO(&one);
-    CPU_SET(cpu, &one);
-    if (sched_setaffinity(0, sizeof(one), &one) == 0) cpu_ = cpu;
-  }
-  ~PinToCurrentCpu() {
-    if (cpu_ >= 0) sched_setaffinity(0, sizeof(saved_), &saved_);
-  }
-  PinToCurrentCpu(const PinToCurrentCpu&) = delete;
-  PinToCurrentCpu& operator=(const PinToCurrentCpu&) = delete;
-  int cpu() const { return cpu_; }
-
- private:
-  cpu_set_t saved_{};
-  int cpu_ = -1;
-};
 
 SuiteResult run(const SuiteArgs& args) {
   const PinToCurrentCpu pin;
@@ -488,7 +461,7 @@ SuiteResult run(const SuiteArgs& args) {
       "speedup_vs_opencv_single: single against single; speedup_vs_opencv_batch: batch against "
       "batch; speedup_columns_vs_opencv_batch: column batch against OpenCV's batch. The suite "
       "runs on one CPU (pinned_cpu; null if the kernel refused)";
-  summary["pinned_cpu"] = pin.cpu() >= 0 ? nlohmann::json(pin.cpu()) : nlohmann::json(nullptr);
+  summary["pinned_cpu"] = pinned_cpu_json(pin);
   summary["goal_cases"] = "parallax > 0.5 deg";
   summary["max_abs_rmse_over_first_order_minus_1"] = worst_rmse_ratio_dev;
   summary["max_abs_bias_over_first_order_sigma"] = worst_bias_ratio;

@@ -27,6 +27,8 @@
 
 namespace {
 
+using ptz::bench::pinned_cpu_json;
+using ptz::bench::PinToCurrentCpu;
 using ptz::bench::SuiteArgs;
 using ptz::bench::SuiteResult;
 using ptz::core::BrownConrady;
@@ -277,6 +279,7 @@ nlohmann::json run_kannala_brandt(const std::vector<Eigen::Vector2d>& grid, int 
 }
 
 SuiteResult run_undistort(const SuiteArgs& args) {
+  const PinToCurrentCpu pin;  // ours and OpenCV's per-point times from one core
   cv::setNumThreads(1);  // single-threaded, like ours (undistortPoints is serial anyway)
   const int passes = args.quick ? kQuickPasses : kPasses;
   const std::vector<Eigen::Vector2d> grid = pixel_grid(args.quick ? kQuickGridStep : 1);
@@ -303,6 +306,7 @@ SuiteResult run_undistort(const SuiteArgs& args) {
                  {"grid_step_px", args.quick ? kQuickGridStep : 1},
                  {"passes", passes},
                  {"real_lens", real_note},
+                 {"pinned_cpu", pinned_cpu_json(pin)},
                  {"lenses", lens_json}};
   return result;
 }
